@@ -1,0 +1,164 @@
+"""Reader for NAIF text kernels (PCK ``.tpc``, leap seconds ``.tls``).
+
+The format is documented in NAIF's "Kernel Required Reading": only the text
+between a ``\\begindata`` line and the next ``\\begintext`` line is data; in
+it, ``NAME = value`` assigns and ``NAME += value`` appends; a value is a
+number (``D`` or ``E`` exponents), a quoted string, an ``@`` date, or a
+parenthesised list of them spread over any number of lines.  A later
+assignment to the same name replaces the earlier one.
+"""
+
+from __future__ import annotations
+
+import re
+from functools import lru_cache
+from pathlib import Path
+
+from .errors import SainsInputError
+
+__all__ = ["read_text_kernel", "data_path", "resolve_kernel"]
+
+_DATA_DIR = Path(__file__).resolve().parent / "data"
+
+_TOKEN = re.compile(
+    r"""\s*(?:
+        (?P<lparen>\() |
+        (?P<rparen>\)) |
+        (?P<comma>,) |
+        (?P<str>'(?:[^']|'')*') |
+        (?P<date>@[^\s,()]+) |
+        (?P<num>[+-]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][+-]?\d+)?)
+    )""",
+    re.VERBOSE,
+)
+_ASSIGN = re.compile(r"\s*([A-Za-z0-9_./\-]+)\s*(\+?=)\s*")
+
+
+def data_path(name: str) -> Path:
+    """Path of a data file shipped in ``sains/data``."""
+    return _DATA_DIR / name
+
+
+def resolve_kernel(name_or_path: str | Path) -> Path:
+    """A kernel given by a file name shipped with sains or by a path."""
+    p = Path(name_or_path)
+    if not p.is_absolute() and not p.exists() and data_path(str(name_or_path)).exists():
+        return data_path(str(name_or_path))
+    return p
+
+
+def _data_sections(text: str) -> list[tuple[int, str]]:
+    """(first line number, text) of each ``\\begindata`` section."""
+    sections: list[tuple[int, str]] = []
+    in_data = False
+    buf: list[str] = []
+    start = 0
+    for n, line in enumerate(text.splitlines(), start=1):
+        marker = line.strip()
+        if marker == "\\begindata":
+            if in_data and buf:
+                sections.append((start, "\n".join(buf)))
+            in_data, buf, start = True, [], n + 1
+            continue
+        if marker == "\\begintext":
+            if in_data and buf:
+                sections.append((start, "\n".join(buf)))
+            in_data, buf = False, []
+            continue
+        if in_data:
+            buf.append(line)
+    if in_data and buf:
+        sections.append((start, "\n".join(buf)))
+    return sections
+
+
+def _parse_value(tok) -> float | str:
+    if tok.group("num") is not None:
+        return float(tok.group("num").replace("D", "E").replace("d", "e"))
+    if tok.group("str") is not None:
+        return tok.group("str")[1:-1].replace("''", "'")
+    return tok.group("date")
+
+
+def _parse_section(path: Path, first_line: int, text: str, out: dict) -> None:
+    pos = 0
+    n = len(text)
+
+    def where(p: int) -> str:
+        return f"{path.name} line {first_line + text.count(chr(10), 0, p)}"
+
+    while True:
+        while pos < n and text[pos].isspace():
+            pos += 1
+        if pos >= n:
+            return
+        m = _ASSIGN.match(text, pos)
+        if not m:
+            snippet = text[pos:pos + 30].split("\n")[0]
+            raise SainsInputError("kernel file", str(path),
+                                  f"malformed at {where(pos)}: expected NAME = value, got {snippet!r}")
+        name, op = m.group(1), m.group(2)
+        pos = m.end()
+        tok = _TOKEN.match(text, pos)
+        if tok is None:
+            raise SainsInputError("kernel file", str(path), f"malformed value for {name} at {where(pos)}")
+        values: list[float | str] = []
+        if tok.group("lparen"):
+            pos = tok.end()
+            while True:
+                tok = _TOKEN.match(text, pos)
+                if tok is None:
+                    raise SainsInputError("kernel file", str(path),
+                                          f"malformed list for {name} at {where(pos)}")
+                pos = tok.end()
+                if tok.group("rparen"):
+                    break
+                if tok.group("comma") or tok.group("lparen"):
+                    if tok.group("lparen"):
+                        raise SainsInputError("kernel file", str(path),
+                                              f"nested '(' in {name} at {where(pos)}")
+                    continue
+                values.append(_parse_value(tok))
+        elif tok.group("rparen") or tok.group("comma"):
+            raise SainsInputError("kernel file", str(path), f"malformed value for {name} at {where(pos)}")
+        else:
+            values.append(_parse_value(tok))
+            pos = tok.end()
+        if op == "+=" and name in out:
+            out[name] = out[name] + values
+        else:
+            out[name] = values
+
+
+@lru_cache(maxsize=16)
+def _read_cached(path_str: str, mtime_ns: int, size: int) -> dict[str, tuple]:
+    path = Path(path_str)
+    try:
+        text = path.read_text(encoding="latin-1")
+    except OSError as exc:
+        raise SainsInputError("kernel file", path_str, f"cannot be read ({exc.strerror})") from None
+    sections = _data_sections(text)
+    if not sections:
+        raise SainsInputError("kernel file", path_str, "is not a NAIF text kernel (no \\begindata section)")
+    out: dict[str, list] = {}
+    for first_line, body in sections:
+        _parse_section(path, first_line, body, out)
+    return {k: tuple(v) for k, v in out.items()}
+
+
+def read_text_kernel(path: str | Path) -> dict[str, tuple]:
+    """All variables of a NAIF text kernel, as ``{name: tuple_of_values}``.
+
+    Raises
+    ------
+    SainsInputError
+        If the file is missing, unreadable or malformed.
+    """
+    p = resolve_kernel(path)
+    try:
+        st = p.stat()
+    except OSError:
+        raise SainsInputError("kernel file", str(path), "does not exist") from None
+    if not p.is_file():
+        raise SainsInputError("kernel file", str(path), "is not a file")
+    return _read_cached(str(p), st.st_mtime_ns, st.st_size)

@@ -1,0 +1,188 @@
+"""IAU rotation models of the planets and satellites, read from a NAIF PCK.
+
+The WGCCRE model (Seidelmann et al. 2002 for IAU 2000; Archinal et al. 2011
+for IAU 2009, 2018 for IAU 2015) gives the pole's right ascension and
+declination in ICRF and the angle W of the prime meridian:
+
+    alpha0 = a0 + a1 T + a2 T^2 + sum_k A_k sin(theta_k)
+    delta0 = d0 + d1 T + d2 T^2 + sum_k D_k cos(theta_k)
+    W      = w0 + w1 d + w2 d^2 + sum_k W_k sin(theta_k)
+    theta_k = sum_n c_kn T^n
+
+with ``T`` Julian centuries and ``d`` days of TDB past J2000.  These are the
+rules of NAIF's BODEUL and the ``BODYnnn_*`` kernel variables; the phase
+angles come from the system barycentre's ``BODYbbb_NUT_PREC_ANGLES`` with
+``BODYbbb_MAX_PHASE_DEGREE + 1`` coefficients each (default 2).  The
+J2000-to-body-fixed rotation is
+
+    mat_mj = R3(W) R1(pi/2 - delta0) R3(pi/2 + alpha0)
+
+and the planet-centred inertial frame of the paper (MCI, frame ``i``) is the
+part before ``R3(W)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .constants import DAYS_PER_JULIAN_CENTURY, DEG, SECONDS_PER_DAY
+from .errors import SainsInputError
+from .kernels import read_text_kernel, resolve_kernel
+
+__all__ = ["RotationModel", "load_rotation_model", "rot1", "rot3", "PCK_MODELS"]
+
+#: The report behind each NAIF generic PCK we ship.
+PCK_MODELS = {
+    "pck00008.tpc": "IAU 2000 (Seidelmann et al. 2002), NAIF pck00008.tpc",
+    "pck00010.tpc": "IAU 2009 (Archinal et al. 2011), NAIF pck00010.tpc",
+    "pck00011.tpc": "IAU 2015 (Archinal et al. 2018), NAIF pck00011.tpc",
+}
+
+
+def rot1(angle_rad: float) -> np.ndarray:
+    """Frame rotation about x by ``angle_rad`` (passive, as SPICE's ROTATE)."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+
+
+def rot3(angle_rad: float) -> np.ndarray:
+    """Frame rotation about z by ``angle_rad`` (passive, as SPICE's ROTATE)."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _poly(coef: np.ndarray, x: float) -> tuple[float, float]:
+    """Value and derivative of ``sum_n coef[n] x**n``."""
+    val = sum(c * x**n for n, c in enumerate(coef))
+    der = sum(n * c * x ** (n - 1) for n, c in enumerate(coef) if n)
+    return float(val), float(der)
+
+
+@dataclass(frozen=True)
+class RotationModel:
+    """IAU rotation elements of one body, in degrees (as in the PCK)."""
+
+    body_id: int
+    source: str  #: the kernel file name
+    model: str  #: which IAU report, for the record of every result
+    pole_ra_deg: tuple[float, ...]  #: polynomial in T (centuries)
+    pole_dec_deg: tuple[float, ...]  #: polynomial in T
+    pm_deg: tuple[float, ...]  #: polynomial in d (days)
+    nut_ra_deg: tuple[float, ...]
+    nut_dec_deg: tuple[float, ...]
+    nut_pm_deg: tuple[float, ...]
+    #: phase-angle polynomials in T, shape (n_angles, degree + 1), degrees
+    angles_deg: tuple[tuple[float, ...], ...]
+
+    @property
+    def spin_rate_radps(self) -> float:
+        """Mean sidereal rotation rate, the linear term of W (rad/s)."""
+        return self.pm_deg[1] * DEG / SECONDS_PER_DAY
+
+    def euler_angles(self, t_tdb_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(alpha0, delta0, W) in radians and their rates in rad/s."""
+        d = t_tdb_s / SECONDS_PER_DAY
+        T = d / DAYS_PER_JULIAN_CENTURY
+        ra, dra = _poly(np.asarray(self.pole_ra_deg), T)
+        dec, ddec = _poly(np.asarray(self.pole_dec_deg), T)
+        w, dw = _poly(np.asarray(self.pm_deg), d)
+        dra /= DAYS_PER_JULIAN_CENTURY  # per day
+        ddec /= DAYS_PER_JULIAN_CENTURY
+        if self.angles_deg:
+            ang = np.asarray(self.angles_deg)
+            powers = T ** np.arange(ang.shape[1])
+            dpowers = np.array([n * T ** (n - 1) if n else 0.0 for n in range(ang.shape[1])])
+            theta = np.radians(ang @ powers)
+            dtheta = np.radians(ang @ dpowers) / DAYS_PER_JULIAN_CENTURY  # rad per day
+            s, c = np.sin(theta), np.cos(theta)
+            for coef, func, dfunc, which in (
+                    (self.nut_ra_deg, s, c, 0), (self.nut_dec_deg, c, -s, 1), (self.nut_pm_deg, s, c, 2)):
+                if not coef:
+                    continue
+                k = np.asarray(coef)
+                n = min(len(k), len(theta))
+                val = float(k[:n] @ func[:n])
+                der = float(k[:n] @ (dfunc[:n] * dtheta[:n]))  # deg per day
+                if which == 0:
+                    ra, dra = ra + val, dra + der
+                elif which == 1:
+                    dec, ddec = dec + val, ddec + der
+                else:
+                    w, dw = w + val, dw + der
+        angles = np.radians([ra, dec, w])
+        rates = np.radians([dra, ddec, dw]) / SECONDS_PER_DAY
+        return angles, rates
+
+    def mat_ij(self, t_tdb_s: float) -> np.ndarray:
+        """J2000 to planet-centred inertial (MCI, pole of date)."""
+        (ra, dec, _), _ = self.euler_angles(t_tdb_s)
+        return rot1(np.pi / 2 - dec) @ rot3(np.pi / 2 + ra)
+
+    def mat_mj(self, t_tdb_s: float) -> np.ndarray:
+        """J2000 to planet-fixed."""
+        (ra, dec, w), _ = self.euler_angles(t_tdb_s)
+        return rot3(w) @ rot1(np.pi / 2 - dec) @ rot3(np.pi / 2 + ra)
+
+    def mat_mj_and_omega(self, t_tdb_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``mat_mj`` and the angular velocity of m relative to j, in m (rad/s)."""
+        (ra, dec, w), (dra, ddec, dw) = self.euler_angles(t_tdb_s)
+        r3w = rot3(w)
+        r1 = rot1(np.pi / 2 - dec)
+        mat = r3w @ r1 @ rot3(np.pi / 2 + ra)
+        omega_m = (np.array([0.0, 0.0, dw]) + r3w @ np.array([-ddec, 0.0, 0.0])
+                   + r3w @ r1 @ np.array([0.0, 0.0, dra]))
+        return mat, omega_m
+
+    def pole_and_w_deg(self, t_tdb_s: float) -> tuple[float, float, float]:
+        """Pole RA, Dec and W in degrees (W reduced to [0, 360))."""
+        (ra, dec, w), _ = self.euler_angles(t_tdb_s)
+        return float(np.degrees(ra)), float(np.degrees(dec)), float(np.degrees(w) % 360.0)
+
+
+def _floats(kv: dict, name: str, src: str, required: bool = True) -> tuple[float, ...]:
+    if name not in kv:
+        if required:
+            raise SainsInputError("kernel file", src, f"does not define {name}")
+        return ()
+    vals = kv[name]
+    if not all(isinstance(v, float) for v in vals):
+        raise SainsInputError("kernel file", src, f"{name} must hold numbers")
+    return tuple(vals)
+
+
+def load_rotation_model(body_id: int, pck: str | Path = "pck00008.tpc") -> RotationModel:
+    """The IAU rotation model of a body from a NAIF text PCK."""
+    path = resolve_kernel(pck)
+    kv = read_text_kernel(path)
+    src = path.name
+    pre = f"BODY{body_id}_"
+    ra = _floats(kv, pre + "POLE_RA", src)
+    dec = _floats(kv, pre + "POLE_DEC", src)
+    pm = _floats(kv, pre + "PM", src)
+    if len(ra) < 2 or len(dec) < 2 or len(pm) < 2:
+        raise SainsInputError("kernel file", src, f"{pre}POLE_RA/POLE_DEC/PM need at least two terms")
+    ref = kv.get(pre + "CONSTANTS_REF_FRAME")
+    if ref is not None and ref[0] not in (1.0, "J2000"):
+        raise SainsInputError("kernel file", src, f"{pre}CONSTANTS_REF_FRAME must be J2000 (1)")
+    nra = _floats(kv, pre + "NUT_PREC_RA", src, required=False)
+    ndec = _floats(kv, pre + "NUT_PREC_DEC", src, required=False)
+    npm = _floats(kv, pre + "NUT_PREC_PM", src, required=False)
+    angles: tuple[tuple[float, ...], ...] = ()
+    if nra or ndec or npm:
+        bary = body_id // 100 if body_id >= 100 else body_id
+        raw = _floats(kv, f"BODY{bary}_NUT_PREC_ANGLES", src)
+        deg = int(kv.get(f"BODY{bary}_MAX_PHASE_DEGREE", (1.0,))[0])
+        width = deg + 1
+        if len(raw) % width:
+            raise SainsInputError("kernel file", src,
+                                  f"BODY{bary}_NUT_PREC_ANGLES length {len(raw)} is not a multiple of {width}")
+        angles = tuple(tuple(raw[i:i + width]) for i in range(0, len(raw), width))
+        need = max(len(nra), len(ndec), len(npm))
+        if need > len(angles):
+            raise SainsInputError("kernel file", src,
+                                  f"{pre}NUT_PREC_* use {need} angles, BODY{bary}_NUT_PREC_ANGLES has {len(angles)}")
+    model = PCK_MODELS.get(path.name, f"IAU rotation elements from {path.name}")
+    return RotationModel(body_id, src, model, ra, dec, pm, nra, ndec, npm, angles)

@@ -1,0 +1,221 @@
+"""Time scales, IAU rotations and ellipsoid geometry against their authorities.
+
+* UTC -> TDB and back against SPICE ``str2et``/``et2utc`` with naif0012.tls.
+* J2000 -> IAU_MARS / IAU_MOON against SPICE ``pxform`` with pck00008.tpc
+  (IAU 2000, the paper's model), pck00010.tpc (IAU 2009) and pck00011.tpc
+  (IAU 2015, Mars with nutation terms) at 25 epochs over 1990-2050.
+* The paper's equations (13), (14), (15), (18), (19) against closed forms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import shared_or_packaged
+from sains.bodies import get_body
+from sains.constants import ARCSEC
+from sains.errors import SainsInputError
+from sains.geodesy import (geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, pf_to_geodetic,
+                           position_rate, r_l, radii_of_curvature)
+from sains.timescales import load_leap_seconds, tdb_s_to_utc, utc_to_tdb_s
+
+UTC_CASES = [
+    "1990-01-01T00:00:00", "1997-06-30T23:59:60.5", "2000-01-01T12:00:00", "2005-12-31T23:59:59.999",
+    "2016-12-31T23:59:60", "2017-01-01T00:00:00", "2030-01-01T00:00:00", "2050-06-15T07:08:09.25",
+]
+ET_EPOCHS = np.linspace(-315_576_000.0, 1_577_880_000.0, 25)  # 1990-01-01 to 2050-01-01, TDB s
+
+
+def _rotation_angle_rad(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle of the rotation a @ b.T (exact for small angles)."""
+    d = a @ b.T
+    return float(np.linalg.norm([d[2, 1] - d[1, 2], d[0, 2] - d[2, 0], d[1, 0] - d[0, 1]]) / 2.0)
+
+
+@pytest.fixture(scope="module")
+def lsk_path():
+    return shared_or_packaged("naif0012.tls")
+
+
+def test_utc_to_tdb_matches_spice(spice, lsk_path):
+    spice.kclear()
+    spice.furnsh(str(lsk_path))
+    lsk = load_leap_seconds(lsk_path)
+    for utc in UTC_CASES:
+        ours = utc_to_tdb_s(utc, lsk)
+        assert abs(ours - spice.str2et(utc)) < 1e-6, utc
+        assert tdb_s_to_utc(ours, lsk) == spice.et2utc(ours, "ISOC", 3), utc
+    spice.kclear()
+
+
+def test_leap_second_count_is_37_after_2017(lsk_path):
+    lsk = load_leap_seconds(lsk_path)
+    a = utc_to_tdb_s("2016-12-31T23:59:59", lsk)
+    b = utc_to_tdb_s("2017-01-01T00:00:00", lsk)
+    assert b - a == pytest.approx(2.0, abs=1e-6)  # 23:59:60 was inserted
+    assert lsk.delta_at_s((2020 - 2000) * 366) == 37.0
+
+
+@pytest.mark.parametrize("pck", ["pck00008.tpc", "pck00010.tpc", "pck00011.tpc"])
+@pytest.mark.parametrize("body_name, frame", [("mars", "IAU_MARS"), ("moon", "IAU_MOON")])
+def test_rotation_matches_spice_pxform(spice, pck, body_name, frame):
+    spice.kclear()
+    spice.furnsh(str(shared_or_packaged("naif0012.tls")))
+    spice.furnsh(str(shared_or_packaged(pck)))
+    body = get_body(body_name, shared_or_packaged(pck))
+    worst = 0.0
+    for et in ET_EPOCHS:
+        ours = body.rotation.mat_mj(et)
+        ref = np.array(spice.pxform("J2000", frame, et))
+        worst = max(worst, _rotation_angle_rad(ours, ref), float(np.abs(ours - ref).max()))
+    spice.kclear()
+    assert worst <= 1e-9, f"{body_name} {pck}: {worst:.3e} rad"
+
+
+@pytest.mark.parametrize("body_name, frame", [("mars", "IAU_MARS"), ("moon", "IAU_MOON")])
+def test_angular_velocity_matches_spice_sxform(spice, body_name, frame):
+    """omega of m relative to j from the analytic angle rates, against SPICE's state transform."""
+    spice.kclear()
+    spice.furnsh(str(shared_or_packaged("pck00008.tpc")))
+    body = get_body(body_name)
+    for et in ET_EPOCHS[::5]:
+        mat, omega_m = body.rotation.mat_mj_and_omega(et)
+        xf = np.array(spice.sxform("J2000", frame, et))
+        dmat = xf[3:, :3]  # d(mat_mj)/dt = -skew(omega_m) mat_mj
+        w = -dmat @ mat.T
+        omega_ref = np.array([w[2, 1], w[0, 2], w[1, 0]])
+        assert np.linalg.norm(omega_m - omega_ref) < 1e-15 + 1e-9 * np.linalg.norm(omega_ref)
+    spice.kclear()
+
+
+def test_moon_nutation_terms_are_about_ten_arcmin():
+    """The 13 E-terms of the IAU 2000 lunar model move the pole and W by ~10'."""
+    moon = get_body("moon")
+    rot = moon.rotation
+    assert len(rot.angles_deg) == 13
+    from dataclasses import replace
+    mean = replace(rot, nut_ra_deg=(), nut_dec_deg=(), nut_pm_deg=())
+    angles = [_rotation_angle_rad(rot.mat_mj(t), mean.mat_mj(t)) for t in ET_EPOCHS]
+    assert 5 * 60 * ARCSEC < max(angles) < 4 * 3600 * ARCSEC
+
+
+def test_mars_models_differ_by_tens_to_hundreds_of_metres():
+    """IAU 2000 (pck00008) against IAU 2015 (pck00011) for Mars.
+
+    The printed W0 differs by 0.58 deg (34 km of arc at the equator) and the
+    printed pole by 1.5 deg in declination, but pck00011's slow nutation term
+    (period ~7e4 years) nearly cancels both: the planet-fixed point moves in
+    inertial space by only 10-300 m over 1990-2050 (SPICE gives the same, as
+    the pxform test above shows for each model).  Every result therefore names
+    the model it used, but the model choice is a ~0.1 km effect, not 14 km.
+    """
+    b8 = get_body("mars", "pck00008.tpc")
+    b11 = get_body("mars", "pck00011.tpc")
+    assert b8.rotation.pm_deg[0] - b11.rotation.pm_deg[0] == pytest.approx(0.580137, abs=1e-6)
+    shifts = []
+    for lat in (0.0, 0.8, np.pi / 2):
+        r = geodetic_to_pf(b8, lat, 0.0, 0.0)
+        shifts += [np.linalg.norm(b8.rotation.mat_mj(t).T @ r - b11.rotation.mat_mj(t).T @ r) for t in ET_EPOCHS]
+    assert 1.0 < min(shifts) and max(shifts) < 300.0
+    assert b8.model != b11.model and "2000" in b8.model and "2015" in b11.model
+
+
+def test_radii_of_curvature_closed_form():
+    mars = get_body("mars")
+    a, b = mars.a_m, mars.b_m
+    r_m, r_p = radii_of_curvature(mars, 0.0)
+    assert r_p == pytest.approx(a, rel=1e-15)
+    assert r_m == pytest.approx(b * b / a, rel=1e-14)
+    r_m, r_p = radii_of_curvature(mars, np.pi / 2)
+    assert r_m == pytest.approx(a * a / b, rel=1e-14)
+    assert r_p == pytest.approx(a * a / b, rel=1e-14)
+    assert mars.e2 == pytest.approx((a * a - b * b) / (a * a), rel=1e-15)
+
+
+def test_radii_of_curvature_against_numerical_geometry():
+    """R_m is the meridian arc per radian of latitude; R_p cos(phi) is the parallel's radius."""
+    mars = get_body("mars")
+    lat, dlat = np.radians(37.0), 1e-6
+    p0 = geodetic_to_pf(mars, lat - dlat, 0.0, 0.0)
+    p1 = geodetic_to_pf(mars, lat + dlat, 0.0, 0.0)
+    r_m, r_p = radii_of_curvature(mars, lat)
+    assert np.linalg.norm(p1 - p0) / (2 * dlat) == pytest.approx(r_m, rel=1e-8)
+    assert np.hypot(*geodetic_to_pf(mars, lat, 0.0, 0.0)[:2]) == pytest.approx(r_p * np.cos(lat), rel=1e-14)
+
+
+def test_position_rate_eq13_by_finite_motion():
+    """Moving with ENU velocity v for dt changes (lat, lon, h) by eq. (13) * dt."""
+    mars = get_body("mars")
+    lat, lon, h = np.radians(-23.0), np.radians(140.0), 1200.0
+    v = np.array([3.0, -4.0, 0.5])
+    dt = 1e-2
+    r0 = geodetic_to_pf(mars, lat, lon, h)
+    r1 = r0 + mat_lm(lat, lon).T @ v * dt
+    lat1, lon1, h1 = pf_to_geodetic(mars, r1)
+    rate = position_rate(mars, lat, h, v)
+    np.testing.assert_allclose([(lat1 - lat) / dt, (lon1 - lon) / dt, (h1 - h) / dt], rate, rtol=1e-6)
+
+
+def test_r_l_eq19_is_the_position_in_enu():
+    mars = get_body("mars")
+    for lat_deg, h in [(0.0, 0.0), (30.0, 500.0), (-75.0, -3000.0)]:
+        lat = np.radians(lat_deg)
+        r = geodetic_to_pf(mars, lat, 0.7, h)
+        np.testing.assert_allclose(r_l(mars, lat, h), mat_lm(lat, 0.7) @ r, atol=1e-6)
+
+
+def test_transport_rate_eq18_rotates_the_frame():
+    """The ENU frame's rate relative to m from the finite change of mat_lm along the motion."""
+    mars = get_body("mars")
+    lat, lon, h = np.radians(12.0), np.radians(-60.0), 100.0
+    v = np.array([20.0, 15.0, 0.0])
+    dt = 1e-3
+    d = position_rate(mars, lat, h, v) * dt
+    c0, c1 = mat_lm(lat, lon), mat_lm(lat + d[0], lon + d[1])
+    w = (c1 @ c0.T - np.eye(3)) / dt  # = -skew(omega_ml_l)
+    np.testing.assert_allclose([-w[2, 1], -w[0, 2], -w[1, 0]], omega_ml_l(mars, lat, h, v), rtol=1e-5, atol=1e-12)
+    om = omega_im_l(mars, lat)
+    assert np.linalg.norm(om) == pytest.approx(mars.omega_radps)
+    np.testing.assert_allclose(mat_lm(lat, lon).T @ om, [0, 0, mars.omega_radps], atol=1e-18)
+
+
+def test_geodetic_round_trip():
+    mars = get_body("mars")
+    for lat_deg in (-89.999, -45.0, 0.0, 33.3, 89.999):
+        for h in (-8000.0, 0.0, 21000.0):
+            r = geodetic_to_pf(mars, np.radians(lat_deg), np.radians(77.0), h)
+            lat, lon, hh = pf_to_geodetic(mars, r)
+            assert abs(lat - np.radians(lat_deg)) < 1e-12
+            assert abs(lon - np.radians(77.0)) < 1e-12
+            assert abs(hh - h) < 1e-6
+
+
+@pytest.mark.parametrize("bad", ["2030-13-01T00:00:00", "yesterday", "2030-01-01T25:00:00", "", "2030-02-30"])
+def test_bad_utc_is_one_clear_line(bad):
+    with pytest.raises(SainsInputError) as exc:
+        utc_to_tdb_s(bad)
+    assert str(exc.value).startswith("utc=") and "\n" not in str(exc.value)
+
+
+def test_unknown_body_and_bad_kernels(tmp_path):
+    with pytest.raises(SainsInputError, match="^body='venus': allowed values are mars, moon$"):
+        get_body("venus")
+    with pytest.raises(SainsInputError, match="kernel file=.*does not exist"):
+        get_body("mars", tmp_path / "nope.tpc")
+    bad = tmp_path / "bad.tpc"
+    bad.write_text("\\begindata\nBODY499_POLE_RA = ( 317.68 -0.1061 \n")
+    with pytest.raises(SainsInputError, match="kernel file=.*malformed"):
+        get_body("mars", bad)
+    empty = tmp_path / "empty.tpc"
+    empty.write_text("just words\n")
+    with pytest.raises(SainsInputError, match="not a NAIF text kernel"):
+        get_body("mars", empty)
+    partial = tmp_path / "partial.tpc"
+    partial.write_text("\\begindata\nBODY499_RADII = ( 3396.19 3396.19 3376.20 )\n\\begintext\n")
+    with pytest.raises(SainsInputError, match="does not define BODY499_POLE_RA"):
+        get_body("mars", partial)
+    bad_lsk = tmp_path / "bad.tls"
+    bad_lsk.write_text("\\begindata\nDELTET/DELTA_T_A = 32.184\n\\begintext\n")
+    with pytest.raises(SainsInputError, match="leap-second kernel"):
+        load_leap_seconds(bad_lsk)
