@@ -60,7 +60,9 @@ def default_kernel_path() -> Path:
         import skyfield_data
     except ImportError:  # the path is then reported as missing by load_ephemeris
         return Path("de421.bsp")
-    return Path(skyfield_data.get_skyfield_data_path()) / "de421.bsp"
+    # the package's data folder, read directly: get_skyfield_data_path() also warns about
+    # the expiry of finals2000A.all (Earth orientation), which sains never uses
+    return Path(skyfield_data.__file__).resolve().parent / "data" / "de421.bsp"
 
 
 @dataclass(frozen=True)

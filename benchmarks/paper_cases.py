@@ -1,0 +1,35 @@
+"""The reproduction table: the paper's five cases at 1000 s, seed 1, against the floors.
+
+    python benchmarks/paper_cases.py
+
+Prints a Markdown table (runs two cases at a time on two cores).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+
+from orchestrator.run import run_scenario
+from orchestrator.scenario import load_scenario
+
+CASES = ["mars_mimu", "mars_ln100s", "moon_mimu", "moon_ln100s", "mars_ln100s_bias_div10"]
+
+
+def one(name: str) -> dict:
+    return run_scenario(load_scenario(name), None, write=False, plot=False).summary
+
+
+def main() -> None:
+    print("| scenario | paper | floor R*b/g | generalised floor | sains sigma_H | vs floor | sigma_up | error N / E |")
+    print("|---|---|---|---|---|---|---|---|")
+    with ProcessPoolExecutor(2) as ex:
+        for name, s in zip(CASES, ex.map(one, CASES)):
+            f, fl = s["final"], s["analytic_floor"]
+            print(f"| {name} | {s['paper']['sigma_horizontal_m']:g} m | {fl['sigma_horizontal_m']:.0f} m | "
+                  f"{fl['generalised_sigma_horizontal_m']:.0f} m | {f['sigma_horizontal_m']:.0f} m | "
+                  f"{100 * (f['sigma_horizontal_m'] / fl['sigma_horizontal_m'] - 1):+.1f}% | "
+                  f"{f['sigma_up_m']:.3f} m | {f['error_north_m']:.0f} / {f['error_east_m']:.0f} m |")
+
+
+if __name__ == "__main__":
+    main()
