@@ -1,0 +1,251 @@
+"""Fixed-step co-simulation master, shared by the in-process and FMU backends.
+
+The master runs a :class:`~orchestrator.ssp.SystemDescription`: it
+instantiates each component through a backend adapter, sets its parameters,
+initialises it, then steps all components with a fixed communication step,
+moving every connection's values between steps.
+
+* Gauss-Seidel (default): components step in the order of the system
+  (vehicle, sensors, filter); each one's inputs are set just before it steps,
+  from outputs that may already be at the end of the step.
+* Jacobi: every input is set from the outputs at the start of the step, then
+  all components step (what libcosim and ecos do).
+* Multi-rate: a component with ``step_multiple = m`` steps once every ``m``
+  communication steps, over ``m * dt``, at the end of its macro step.
+
+Adapters present one small interface (``get``/``set`` by value reference and
+kind, ``do_step``, ``get_state``/``set_state``); every call that can fail goes
+through the adapter, which raises :class:`ComponentError` naming the
+component and carrying its logged message.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sains.errors import SainsInputError
+
+from .ssp import SystemDescription
+
+__all__ = ["ComponentError", "InProcessComponent", "Master", "RunStatus"]
+
+
+class ComponentError(RuntimeError):
+    """A component failed during the run (its message is the component's own)."""
+
+    def __init__(self, component: str, message: str):
+        self.component = component
+        self.message = message
+        super().__init__(f"component {component}: {message}")
+
+
+class InProcessComponent:
+    """A sains block run directly in this process."""
+
+    backend = "inprocess"
+
+    def __init__(self, name: str, block_cls):
+        self.name = name
+        self.block = block_cls(name)
+        self.block_cls = block_cls
+
+    # value references are (kind, slot) resolved from the block layout
+    def ref(self, scalar_name: str) -> tuple[str, int]:
+        sc = self.block.layout().by_name.get(scalar_name)
+        if sc is None:
+            raise SainsInputError(f"{self.name} variable", scalar_name, "is not a variable of this component")
+        kind = "r" if sc.port.type == "Real" else "b" if sc.port.type == "Boolean" else "i" if sc.port.type == "Integer" else "s"
+        return kind, sc.slot
+
+    def variable_types(self) -> dict[str, str]:
+        return {s.name: s.port.type for s in self.block.scalars()}
+
+    def causalities(self) -> dict[str, str]:
+        return {s.name: s.port.causality for s in self.block.scalars()}
+
+    def set_parameter(self, name: str, value: Any) -> None:
+        self.block.set(name, value)
+
+    def initialize(self, t0_s: float) -> None:
+        try:
+            self.block.initialize(t0_s)
+        except SainsInputError:
+            raise
+        except Exception as exc:  # a model failure, reported as the component's error
+            raise ComponentError(self.name, f"{type(exc).__name__}: {exc}") from exc
+
+    def get(self, kind: str, refs: np.ndarray) -> np.ndarray:
+        if kind == "r":
+            return self.block.r[refs]
+        return self.block.i[refs]
+
+    def set(self, kind: str, refs: np.ndarray, values: np.ndarray) -> None:
+        if kind == "r":
+            self.block.r[refs] = values
+        else:
+            self.block.i[refs] = values
+
+    def do_step(self, t_s: float, dt_s: float) -> None:
+        try:
+            self.block.do_step(t_s, dt_s)
+        except Exception as exc:
+            raise ComponentError(self.name, f"{type(exc).__name__}: {exc}") from exc
+
+    def get_state(self) -> bytes:
+        import pickle
+        return pickle.dumps(self.block.get_state(), protocol=pickle.HIGHEST_PROTOCOL)
+
+    def set_state(self, blob: bytes) -> None:
+        import pickle
+        self.block.set_state(pickle.loads(blob))
+
+    def terminate(self) -> None:
+        pass
+
+
+@dataclass
+class _Link:
+    src: Any
+    dst: Any
+    kind: str
+    src_refs: np.ndarray
+    dst_refs: np.ndarray
+
+
+@dataclass
+class RunStatus:
+    steps_done: int = 0
+    t_s: float = 0.0
+    error: ComponentError | None = None
+    overruns: int = 0
+    worst_lag_s: float = 0.0
+    wall_s: float = 0.0
+    checkpoints: list = field(default_factory=list)
+
+
+class Master:
+    """Fixed-step master over adapters keyed by component name."""
+
+    def __init__(self, system: SystemDescription, adapters: dict[str, Any], step_size_s: float,
+                 coupling: str = "gauss-seidel"):
+        if coupling not in ("gauss-seidel", "jacobi"):
+            raise SainsInputError("coupling", coupling, "allowed values are gauss-seidel, jacobi")
+        if not (step_size_s > 0 and math.isfinite(step_size_s)):
+            raise SainsInputError("step_size_s", step_size_s, "must be a positive finite number")
+        self.system = system
+        self.adapters = adapters
+        self.order = [c.name for c in system.components]
+        self.multiple = {c.name: max(1, int(c.step_multiple)) for c in system.components}
+        self.dt = float(step_size_s)
+        self.coupling = coupling
+        self.links_into: dict[str, list[_Link]] = {n: [] for n in self.order}
+        groups: dict[tuple[str, str, str], tuple[list, list]] = {}
+        for a, pa, b, pb in system.connections:
+            ka, ra = adapters[a].ref(pa)
+            kb, rb = adapters[b].ref(pb)
+            if ka != kb:
+                raise SainsInputError("connection", f"{a}.{pa} -> {b}.{pb}",
+                                      f"connects a {ka} variable to a {kb} variable")
+            g = groups.setdefault((a, b, ka), ([], []))
+            g[0].append(ra)
+            g[1].append(rb)
+        for (a, b, k), (ra, rb) in groups.items():
+            ra_arr, rb_arr = np.array(ra), np.array(rb)
+            self.links_into[b].append(_Link(adapters[a], adapters[b], k, ra_arr, rb_arr))
+        self.step_index = 0
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def initialize(self, t0_s: float = 0.0) -> None:
+        for name in self.order:
+            ad = self.adapters[name]
+            for pname, value in self.system.component(name).parameters.items():
+                ad.set_parameter(pname, value)
+        # initialise in order, feeding each component its upstream initial outputs
+        for name in self.order:
+            self._transfer_into(name)
+            self.adapters[name].initialize(t0_s)
+        for name in self.order:
+            self._transfer_into(name)
+        self.t0_s = t0_s
+        self.step_index = 0
+
+    def _transfer_into(self, name: str) -> None:
+        for link in self.links_into[name]:
+            link.dst.set(link.kind, link.dst_refs, link.src.get(link.kind, link.src_refs))
+
+    def step(self) -> None:
+        """One communication step of the whole system."""
+        k = self.step_index
+        t = self.t0_s + k * self.dt
+        due = [n for n in self.order if (k + 1) % self.multiple[n] == 0]
+        if self.coupling == "gauss-seidel":
+            for name in due:
+                self._transfer_into(name)
+                m = self.multiple[name]
+                self.adapters[name].do_step(t + self.dt - m * self.dt, m * self.dt)
+        else:
+            staged = []
+            for name in due:
+                for link in self.links_into[name]:
+                    staged.append((link, link.src.get(link.kind, link.src_refs).copy()))
+            for link, vals in staged:
+                link.dst.set(link.kind, link.dst_refs, vals)
+            for name in due:
+                m = self.multiple[name]
+                self.adapters[name].do_step(t + self.dt - m * self.dt, m * self.dt)
+        self.step_index = k + 1
+
+    @property
+    def time_s(self) -> float:
+        return self.t0_s + self.step_index * self.dt
+
+    def run(self, n_steps: int, on_step: Callable[[int, float], None] | None = None,
+            realtime_factor: float | None = None, status: RunStatus | None = None) -> RunStatus:
+        """Run ``n_steps`` steps; stop at the first component error (recorded in the status)."""
+        st = status or RunStatus()
+        wall0 = time.perf_counter()
+        sim0 = self.time_s
+        for _ in range(n_steps):
+            try:
+                self.step()
+            except ComponentError as exc:
+                st.error = exc
+                break
+            st.steps_done += 1
+            st.t_s = self.time_s
+            if realtime_factor:
+                target = (self.time_s - sim0) / realtime_factor
+                lag = (time.perf_counter() - wall0) - target
+                if lag > 0.0:
+                    if lag > 1e-3:
+                        st.overruns += 1
+                        st.worst_lag_s = max(st.worst_lag_s, lag)
+                else:
+                    time.sleep(-lag)
+            if on_step is not None:
+                on_step(self.step_index, self.time_s)
+        st.wall_s += time.perf_counter() - wall0
+        return st
+
+    def get_state(self) -> dict:
+        return {"step_index": self.step_index, "t0_s": self.t0_s,
+                "components": {n: self.adapters[n].get_state() for n in self.order}}
+
+    def set_state(self, state: dict) -> None:
+        for n in self.order:
+            self.adapters[n].set_state(state["components"][n])
+        self.step_index = int(state["step_index"])
+        self.t0_s = float(state["t0_s"])
+
+    def terminate(self) -> None:
+        for n in self.order:
+            try:
+                self.adapters[n].terminate()
+            except Exception:  # noqa: BLE001 - terminating after a failure must not mask it
+                pass

@@ -1,0 +1,64 @@
+"""Altimeter: the paper's equation (10), ``y_h = h + u_h``.
+
+A barometric altimeter on Mars; on the airless Moon the same measurement
+stands for any height source (laser ranging to a known surface, a terrain
+model).  Samples at ``rate_hz`` with white noise ``sigma_m``; each sample is
+lost with probability ``dropout_probability`` (then ``h_valid`` is False but
+the sample still counts, as a real sensor's status word would).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..block import Block, rng_from_state, rng_state
+from ..errors import SainsInputError
+from .common import boolean, integer, real, seed_port
+from .periodic import SampleClock
+
+__all__ = ["Altimeter"]
+
+
+class Altimeter(Block):
+    NAME = "altimeter"
+    DESCRIPTION = "Altimeter y_h = h + u_h (SAINS eq. 10) with dropouts"
+    PORTS = (
+        real("sigma_m", "parameter", 1.0, "m", "white-noise 1-sigma", min=0.0, max=1e4),
+        real("bias_m", "parameter", 0.0, "m", "constant bias (not estimated by the filter)", min=-1e4, max=1e4),
+        real("rate_hz", "parameter", 1.0, "Hz", "sample rate", min=1e-3, max=1e3),
+        real("dropout_probability", "parameter", 0.0, "1", "probability that a sample is lost", min=0.0, max=1.0),
+        boolean("noise_enabled", "parameter", True, "add the white noise"),
+        seed_port("seed of the altimeter's random generator"),
+        real("h_true_m", "input", 0.0, "m", "true height above the ellipsoid"),
+        real("h_meas_m", "output", 0.0, "m", "measured height of the last sample", depends_on=("h_true_m",)),
+        boolean("h_valid", "output", False, "the last sample is valid", depends_on=()),
+        integer("h_count", "output", 0, "samples taken so far", depends_on=()),
+        real("h_time_s", "output", 0.0, "s", "simulation time of the last sample", depends_on=()),
+    )
+
+    def setup(self) -> None:
+        self.rng = np.random.Generator(np.random.PCG64(self.param("seed")))
+        self.clock = SampleClock(self.time_s, self.param("rate_hz"))
+
+    def step(self, t_s: float, dt_s: float) -> None:
+        t1 = t_s + dt_s
+        if not self.clock.due(t1):
+            return
+        h = self.value("h_true_m")
+        if not math.isfinite(h):
+            raise SainsInputError(f"{self.instance_name}.h_true_m", h, "must be finite")
+        noise = self.rng.standard_normal() * self.param("sigma_m")
+        lost = self.rng.random() < self.param("dropout_probability")
+        self.out("h_meas_m")[0] = h + self.param("bias_m") + (noise if self.param("noise_enabled") else 0.0)
+        self.out("h_valid")[0] = 0 if lost else 1
+        self.out("h_count")[0] += 1
+        self.out("h_time_s")[0] = t1
+
+    def _internal_state(self) -> dict:
+        return {"rng": rng_state(self.rng), "clock": self.clock.state()}
+
+    def _restore_internal_state(self, st: dict) -> None:
+        self.rng = rng_from_state(st["rng"])
+        self.clock = SampleClock.from_state(st["clock"])

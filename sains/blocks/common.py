@@ -1,0 +1,80 @@
+"""Ports and helpers shared by several blocks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..bodies import BODY_NAMES, get_body
+from ..block import Port, boolean, integer, real, string
+from ..errors import SainsInputError
+from ..timescales import utc_to_tdb_s
+
+DEFAULT_EPOCH_UTC = "2030-01-01T00:00:00"
+GRAVITY_FIELDS = ("default", "normal", "gmm3", "grgm1200l", "lp165p")
+SEED_MAX = 2**31 - 1
+
+
+def body_ports() -> tuple[Port, ...]:
+    return (
+        string("body", "parameter", "mars", "central body", choices=BODY_NAMES),
+        string("pck", "parameter", "pck00008.tpc",
+               "NAIF text PCK with the IAU rotation model (pck00008.tpc = IAU 2000, the paper's)"),
+        string("epoch_utc", "parameter", DEFAULT_EPOCH_UTC, "UTC of simulation time 0 (ISO 8601)"),
+    )
+
+
+def seed_port(description: str) -> Port:
+    return integer("seed", "parameter", 1, description, min=0, max=SEED_MAX)
+
+
+def gravity_ports(what: str) -> tuple[Port, ...]:
+    return (
+        string("gravity_field", "parameter", "default",
+               f"{what} gravity field: default (the body's), normal (Somigliana), gmm3, grgm1200l, lp165p",
+               choices=GRAVITY_FIELDS),
+        integer("gravity_degree", "parameter", 5, f"{what} spherical-harmonic degree and order", min=0, max=165),
+    )
+
+
+def resolve_body(block):
+    """(Body, epoch TDB seconds) from a block's body/pck/epoch_utc parameters."""
+    body = get_body(block.param("body"), block.param("pck"))
+    try:
+        epoch = utc_to_tdb_s(block.param("epoch_utc"))
+    except SainsInputError as exc:
+        raise SainsInputError(f"{block.instance_name}.epoch_utc", exc.value, exc.allowed) from None
+    return body, epoch
+
+
+def make_gravity(block, body):
+    """The gravity model named by a block's gravity_field/gravity_degree."""
+    from ..gravity import GravityModel
+
+    key = block.param("gravity_field")
+    if key == "default":
+        key = body.default_gravity
+    try:
+        return GravityModel(body, key, None if key == "normal" else block.param("gravity_degree"))
+    except SainsInputError as exc:
+        raise SainsInputError(f"{block.instance_name}.{exc.field}", exc.value, exc.allowed) from None
+
+
+def unit_quaternion(block, name: str) -> np.ndarray:
+    q = np.asarray(block.param(name), dtype=float)
+    n = float(np.linalg.norm(q))
+    if not abs(n - 1.0) < 1e-6:
+        raise SainsInputError(f"{block.instance_name}.{name}", q.tolist(), "must be a unit quaternion (norm 1)")
+    return q / n
+
+
+def triad_truth_ports(prefix: str, what: str, bias_unit: str, bias_suffix: str) -> tuple[Port, ...]:
+    return (
+        real(f"{prefix}_bias_true{bias_suffix}", "output", 0.0, bias_unit, f"true {what} bias", shape=(3,)),
+        real(f"{prefix}_scale_true", "output", 0.0, "1", f"true {what} scale-factor errors", shape=(3,)),
+        real(f"{prefix}_nonorth_true_rad", "output", 0.0, "rad",
+             f"true {what} non-orthogonality [xy, xz, yx, yz, zx, zy]", shape=(6,)),
+    )
+
+
+__all__ = ["body_ports", "seed_port", "gravity_ports", "resolve_body", "make_gravity", "unit_quaternion",
+           "triad_truth_ports", "real", "integer", "boolean", "string", "DEFAULT_EPOCH_UTC"]

@@ -1,0 +1,316 @@
+"""The SAINS extended Kalman filter as a block (see :mod:`sains.ekf` for the math).
+
+Inputs are what the sensors publish (IMU increments, star-camera slots, the
+altimeter and odometer samples with their counters); outputs are the
+estimates, their 1-sigma, the position covariance in metres, the innovations
+and filter-health counters.  A measurement is processed once, when its
+sensor's counter advances; its time tag (``frame_time_s``) sets the epoch of
+the almanac.
+
+Initial conditions follow eqs. (24) and (25): ``x_hat0 = x0 + sigma randn``
+for position, velocity and attitude, drawn from the block's own generator
+when ``init_perturb`` is set; the instrument-error estimates start at zero
+with their specification sigma.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..block import Block
+from ..constants import ARCSEC
+from ..ekf import IDX, FilterConfig, SainsEkf, inject
+from ..ins import NavState
+from ..instruments import IMU_GRADES
+from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, real, resolve_body, seed_port,
+                     string, unit_quaternion)
+from .star_sensor import N_SLOTS
+
+__all__ = ["SainsEkfBlock", "SENSOR_PORTS"]
+
+_MIMU = IMU_GRADES["mimu"]
+
+#: (state key, output port name, unit, size, description)
+SENSOR_PORTS = (
+    ("ba", "accel_bias_mps2", "m/s2", 3, "accelerometer bias"),
+    ("bg", "gyro_bias_radps", "rad/s", 3, "gyro bias"),
+    ("bs", "star_bias", "1", 3, "star-camera bias"),
+    ("xa", "accel_scale", "1", 3, "accelerometer scale-factor errors"),
+    ("xg", "gyro_scale", "1", 3, "gyro scale-factor errors"),
+    ("xs", "star_scale", "1", 3, "star-camera scale-factor errors"),
+    ("na", "accel_nonorth_rad", "rad", 6, "accelerometer non-orthogonality"),
+    ("ng", "gyro_nonorth_rad", "rad", 6, "gyro non-orthogonality"),
+    ("ns", "star_nonorth_rad", "rad", 6, "star-camera non-orthogonality"),
+)
+
+_COUNTERS = ("star_accepted", "star_rejected", "star_invalid", "alt_accepted", "alt_rejected",
+             "zupt_accepted", "zupt_rejected", "speed_accepted", "speed_rejected", "invalid_input")
+
+
+def _imu_sigma_ports():
+    g = _MIMU
+    return (
+        string("imu_grade", "parameter", "mimu",
+               "filter's IMU model: mimu, ln100s or custom (the sigma parameters)",
+               choices=("mimu", "ln100s", "custom")),
+        real("accel_bias_sigma_mps2", "parameter", g.accel_bias_sigma_mps2, "m/s2", "accelerometer bias 1-sigma",
+             min=0.0, max=1.0),
+        real("accel_scale_sigma", "parameter", g.accel_scale_sigma, "1", "accelerometer scale-factor 1-sigma",
+             min=0.0, max=0.1),
+        real("accel_nonorth_sigma_rad", "parameter", g.accel_nonorth_sigma_rad, "rad",
+             "accelerometer non-orthogonality 1-sigma", min=0.0, max=0.1),
+        real("accel_noise_mps2_per_rthz", "parameter", g.accel_noise_mps2_per_rthz, "m/(s2.Hz0.5)",
+             "accelerometer white-noise root PSD", min=0.0, max=1.0),
+        real("gyro_bias_sigma_radps", "parameter", g.gyro_bias_sigma_radps, "rad/s", "gyro bias 1-sigma",
+             min=0.0, max=0.1),
+        real("gyro_scale_sigma", "parameter", g.gyro_scale_sigma, "1", "gyro scale-factor 1-sigma", min=0.0, max=0.1),
+        real("gyro_nonorth_sigma_rad", "parameter", g.gyro_nonorth_sigma_rad, "rad", "gyro non-orthogonality 1-sigma",
+             min=0.0, max=0.1),
+        real("gyro_noise_rad_per_rts", "parameter", g.gyro_noise_rad_per_rts, "rad/s0.5", "gyro angle random walk",
+             min=0.0, max=0.1),
+    )
+
+
+class SainsEkfBlock(Block):
+    NAME = "ekf"
+    DESCRIPTION = "SAINS error-state extended Kalman filter (stars, altitude, speed / zero-velocity updates)"
+    PORTS = (
+        *body_ports(),
+        *gravity_ports("filter"),
+        real("lat0_rad", "parameter", 0.0, "rad", "nominal initial latitude x0", min=-np.pi / 2, max=np.pi / 2),
+        real("lon0_rad", "parameter", 0.0, "rad", "nominal initial longitude x0", min=-2 * np.pi, max=2 * np.pi),
+        real("h0_m", "parameter", 0.0, "m", "nominal initial height x0", min=-3e4, max=1e5),
+        real("v0_l_mps", "parameter", 0.0, "m/s", "nominal initial ENU velocity x0", shape=(3,), min=-1e3, max=1e3),
+        real("q_lc0", "parameter", [0.0, 0.0, 0.0, 1.0], "1", "nominal initial attitude quaternion x0", shape=(4,)),
+        boolean("init_perturb", "parameter", True, "initial estimate x0 + sigma randn (eq. 24)"),
+        seed_port("seed of the filter's initial-error draw"),
+        real("sigma_north0_m", "parameter", 1e4, "m", "initial north position 1-sigma", min=0.0, max=1e7),
+        real("sigma_east0_m", "parameter", 1e4, "m", "initial east position 1-sigma", min=0.0, max=1e7),
+        real("sigma_up0_m", "parameter", 100.0, "m", "initial height 1-sigma", min=0.0, max=1e6),
+        real("sigma_v0_mps", "parameter", 0.1, "m/s", "initial velocity 1-sigma per axis", min=0.0, max=1e3),
+        real("sigma_tilt0_rad", "parameter", 60 * ARCSEC, "rad",
+             "initial attitude 1-sigma about the horizontal axes, relative to the planet-fixed frame "
+             "(a star-camera fix)", min=0.0, max=0.1),
+        real("sigma_heading0_rad", "parameter", 60 * ARCSEC, "rad",
+             "initial attitude 1-sigma about the vertical, relative to the planet-fixed frame", min=0.0, max=0.1),
+        *_imu_sigma_ports(),
+        real("star_bias_sigma", "parameter", ARCSEC, "1", "star-camera bias 1-sigma", min=0.0, max=0.1),
+        real("star_scale_sigma", "parameter", 1e-5, "1", "star-camera scale-factor 1-sigma", min=0.0, max=0.1),
+        real("star_nonorth_sigma_rad", "parameter", ARCSEC, "rad", "star-camera non-orthogonality 1-sigma",
+             min=0.0, max=0.1),
+        real("star_noise_sigma_rad", "parameter", ARCSEC, "rad", "star measurement noise 1-sigma (R_s)",
+             min=1e-12, max=0.1),
+        real("almanac_sigma_rad", "parameter", 0.0, "rad", "almanac error 1-sigma per tangent axis",
+             min=0.0, max=0.01),
+        real("altimeter_sigma_m", "parameter", 1.0, "m", "altimeter noise 1-sigma (R_h)", min=1e-6, max=1e4),
+        real("speed_sigma_mps", "parameter", 0.01, "m/s", "odometer speed noise 1-sigma", min=1e-6, max=100.0),
+        real("zupt_sigma_mps", "parameter", 0.001, "m/s", "zero-velocity update 1-sigma per axis",
+             min=1e-6, max=100.0),
+        real("gate_probability", "parameter", 0.9999, "1", "chi-square gate: innovations beyond this quantile "
+             "are rejected", min=0.5, max=1.0 - 1e-12),
+        real("cov_dt_s", "parameter", 1.0, "s", "covariance propagation interval", min=1e-3, max=100.0),
+        real("instrument_q_fraction_per_s", "parameter", 1e-6, "1/s",
+             "instrument-error process noise, as a fraction of the prior variance per second", min=0.0, max=1.0),
+        boolean("use_stars", "parameter", True, "process star frames"),
+        boolean("use_altimeter", "parameter", True, "process altimeter samples"),
+        boolean("use_odometer", "parameter", True, "process odometer samples (speed and zero-velocity updates)"),
+        # inputs
+        real("dv_c_mps", "input", 0.0, "m/s", "IMU velocity increment, case frame", shape=(3,)),
+        real("dtheta_c_rad", "input", 0.0, "rad", "IMU angle increment, case frame", shape=(3,)),
+        real("dt_imu_s", "input", 0.0, "s", "interval of the IMU increments"),
+        integer("star_hip", "input", 0, "HIP number per star slot", shape=(N_SLOTS,)),
+        real("s_c", "input", 0.0, "1", "measured star unit vector per slot, case frame", shape=(N_SLOTS, 3)),
+        boolean("star_valid", "input", False, "star slot holds a measurement", shape=(N_SLOTS,)),
+        integer("frame_count", "input", 0, "star-camera frame counter"),
+        real("frame_time_s", "input", 0.0, "s", "simulation time of the star frame"),
+        real("h_meas_m", "input", 0.0, "m", "altimeter height"),
+        boolean("h_valid", "input", False, "altimeter sample valid"),
+        integer("h_count", "input", 0, "altimeter sample counter"),
+        real("speed_mps", "input", 0.0, "m/s", "odometer speed"),
+        boolean("speed_valid", "input", False, "odometer sample valid"),
+        boolean("wheels_still", "input", False, "odometer: wheels still (zero-velocity update)"),
+        integer("speed_count", "input", 0, "odometer sample counter"),
+        # outputs: estimates
+        real("lat_rad", "output", 0.0, "rad", "estimated latitude"),
+        real("lon_rad", "output", 0.0, "rad", "estimated longitude"),
+        real("h_m", "output", 0.0, "m", "estimated height"),
+        real("v_l_mps", "output", 0.0, "m/s", "estimated ENU velocity", shape=(3,)),
+        real("q_lc", "output", [0.0, 0.0, 0.0, 1.0], "1", "estimated attitude quaternion q_lc", shape=(4,)),
+        *(real(name, "output", 0.0, unit, f"estimated {what}", shape=(n,)) for _, name, unit, n, what in SENSOR_PORTS),
+        # outputs: 1-sigma
+        real("sigma_lat_rad", "output", 0.0, "rad", "1-sigma of the latitude"),
+        real("sigma_lon_rad", "output", 0.0, "rad", "1-sigma of the longitude"),
+        real("sigma_h_m", "output", 0.0, "m", "1-sigma of the height"),
+        real("sigma_v_l_mps", "output", 0.0, "m/s", "1-sigma of the ENU velocity", shape=(3,)),
+        real("sigma_att_l_rad", "output", 0.0, "rad", "1-sigma of the attitude error (ENU axes)", shape=(3,)),
+        *(real(f"sigma_{name}", "output", 0.0, unit, f"1-sigma of the {what}", shape=(n,))
+          for _, name, unit, n, what in SENSOR_PORTS),
+        real("sigma_north_m", "output", 0.0, "m", "1-sigma of the position error, north"),
+        real("sigma_east_m", "output", 0.0, "m", "1-sigma of the position error, east"),
+        real("sigma_up_m", "output", 0.0, "m", "1-sigma of the position error, up"),
+        real("cov_enu_m2", "output", 0.0, "m2", "position error covariance, east-north-up", shape=(3, 3)),
+        real("t_nav_s", "output", 0.0, "s", "time of the navigation solution (sum of IMU intervals)"),
+        # outputs: innovations and health
+        real("innov_s_c", "output", 0.0, "1", "star innovations of the last frame, per slot", shape=(N_SLOTS, 3)),
+        real("innov_h_m", "output", 0.0, "m", "altimeter innovation of the last sample"),
+        real("nis_star", "output", 0.0, "1", "mean normalised innovation squared of the last frame's stars"),
+        real("nis_alt", "output", 0.0, "1", "normalised innovation squared of the last altimeter sample"),
+        real("nis_zupt", "output", 0.0, "1", "normalised innovation squared of the last zero-velocity update"),
+        *(integer(f"n_{c}", "output", 0, f"count of {c.replace('_', ' ')} measurements") for c in _COUNTERS),
+        boolean("filter_ok", "output", True, "covariance finite, non-negative diagonal, state finite"),
+    )
+
+    # -- set-up -----------------------------------------------------------------------------
+    def _config(self) -> FilterConfig:
+        grade = self.param("imu_grade")
+        if grade == "custom":
+            imu = {k: self.param(k) for k in IMU_GRADES["mimu"].as_dict() if k != "name"}
+        else:
+            imu = {k: v for k, v in IMU_GRADES[grade].as_dict().items() if k != "name"}
+        return FilterConfig(
+            **imu,
+            star_bias_sigma=self.param("star_bias_sigma"),
+            star_scale_sigma=self.param("star_scale_sigma"),
+            star_nonorth_sigma_rad=self.param("star_nonorth_sigma_rad"),
+            sigma_north_m=self.param("sigma_north0_m"), sigma_east_m=self.param("sigma_east0_m"),
+            sigma_up_m=self.param("sigma_up0_m"), sigma_v_mps=self.param("sigma_v0_mps"),
+            sigma_tilt_rad=self.param("sigma_tilt0_rad"), sigma_heading_rad=self.param("sigma_heading0_rad"),
+            star_noise_sigma_rad=self.param("star_noise_sigma_rad"),
+            almanac_sigma_rad=self.param("almanac_sigma_rad"),
+            altimeter_sigma_m=self.param("altimeter_sigma_m"),
+            speed_sigma_mps=self.param("speed_sigma_mps"), zupt_sigma_mps=self.param("zupt_sigma_mps"),
+            gate_probability=self.param("gate_probability"), cov_dt_s=self.param("cov_dt_s"),
+            instrument_q_fraction_per_s=self.param("instrument_q_fraction_per_s"),
+        )
+
+    def setup(self) -> None:
+        from ..almanac import Almanac
+
+        self.body, self.epoch_tdb_s = resolve_body(self)
+        self.gravity = make_gravity(self, self.body)
+        self.almanac = Almanac(self.body, mag_max=6.0)
+        cfg = self._config()
+        self.filter = SainsEkf(self.body, self.gravity, cfg, self.almanac.star_directions_pf)
+        q0 = unit_quaternion(self, "q_lc0")
+        lat0, lon0, h0 = self.param("lat0_rad"), self.param("lon0_rad"), self.param("h0_m")
+        nav0 = NavState(lat0, lon0, h0, np.asarray(self.param("v0_l_mps"), dtype=float), q0)
+        P0 = self.filter.initial_covariance(lat0, h0)
+        rng = np.random.Generator(np.random.PCG64(self.param("seed")))
+        if self.param("init_perturb"):
+            z = np.zeros(45)
+            z[:9] = self.filter.initial_sigmas(lat0, h0)[:9] * rng.standard_normal(9)
+            d = self.filter.initial_transform(lat0) @ z
+            nav0, _ = inject(nav0, np.zeros(36), -d)  # estimate = truth + sigma randn (eq. 24)
+        self.filter.reset(nav0, P0, t_nav_s=self.time_s)
+        self.last = {"frame": int(self.value("frame_count")), "h": int(self.value("h_count")),
+                     "speed": int(self.value("speed_count"))}
+        self._lay = self._layout_slots()
+        self._p_written = -1
+        self._write()
+
+    # -- stepping ---------------------------------------------------------------------------
+    def step(self, t_s: float, dt_s: float) -> None:
+        f = self.filter
+        v = self.v
+        dt_imu = float(v["dt_imu_s"][0])
+        if dt_imu > 0.0 or not math.isfinite(dt_imu):
+            dv = v["dv_c_mps"].copy()
+            dth = v["dtheta_c_rad"].copy()
+            if math.isfinite(dt_imu + float(dv.sum()) + float(dth.sum())):
+                f.propagate(dv, dth, dt_imu)
+            else:
+                f.counts["invalid_input"] += 1
+        frame = int(v["frame_count"][0])
+        if frame != self.last["frame"]:
+            self.last["frame"] = frame
+            if self.param("use_stars"):
+                valid = np.asarray(self.inp("star_valid")) != 0
+                hips = np.asarray(self.inp("star_hip"))[valid]
+                s = np.asarray(self.inp("s_c"), dtype=float)[valid]
+                self.out("innov_s_c")[:] = 0.0
+                if len(hips):
+                    f.update_stars(self.epoch_tdb_s + self.value("frame_time_s"), hips, s)
+                    innov = f.last_star_innov.reshape(-1, 3)
+                    self.out("innov_s_c")[np.flatnonzero(valid)[:len(innov)]] = innov
+        hc = int(v["h_count"][0])
+        if hc != self.last["h"]:
+            self.last["h"] = hc
+            if self.param("use_altimeter") and self.value("h_valid"):
+                h_meas = self.value("h_meas_m")
+                self.out("innov_h_m")[0] = h_meas - f.nav.h_m
+                f.update_altitude(h_meas)
+        sc = int(v["speed_count"][0])
+        if sc != self.last["speed"]:
+            self.last["speed"] = sc
+            if self.param("use_odometer") and self.value("speed_valid"):
+                if self.value("wheels_still"):
+                    f.update_zupt()
+                else:
+                    f.update_speed(self.value("speed_mps"))
+        self._write()
+
+    def _write(self) -> None:
+        f = self.filter
+        nav = f.nav
+        r = self.r
+        lay = self._lay
+        r[lay["lat"]] = nav.lat_rad
+        r[lay["lon"]] = nav.lon_rad
+        r[lay["h"]] = nav.h_m
+        r[lay["v"]] = nav.v_l_mps
+        r[lay["q"]] = nav.q_lc
+        r[lay["sens"]] = f.sens
+        if f.p_version != self._p_written:  # sigmas change only when P does
+            sig = f.sigmas()
+            r[lay["sig_sens"]] = sig[9:]
+            r[lay["sig_pos"]] = sig[0:3]
+            r[lay["sig_v"]] = sig[3:6]
+            r[lay["sig_att"]] = sig[6:9]
+            cov = f.position_cov_enu_m2()
+            r[lay["cov"]] = cov.ravel()
+            d = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+            r[lay["sig_e"]], r[lay["sig_n"]], r[lay["sig_u"]] = d[0], d[1], d[2]
+            self.i[lay["ok"]] = 1 if f.healthy() else 0
+            self._p_written = f.p_version
+        r[lay["t_nav"]] = f.t_nav_s
+        for key, name in (("star", "nis_star"), ("alt", "nis_alt"), ("zupt", "nis_zupt")):
+            v = f.last_nis[key]
+            r[lay[name]] = v if math.isfinite(v) else 0.0
+        self.i[lay["counts"]] = [f.counts[c] for c in _COUNTERS]
+
+    def _layout_slots(self) -> dict:
+        """Store slots of the outputs written at every step (vectorised writes)."""
+        L = self.layout()
+
+        def rs(name):
+            kind, off = L.port_slot[name]
+            return slice(off, off + L.ports[name].size)
+
+        def one(name):
+            return L.port_slot[name][1]
+
+        first, last = SENSOR_PORTS[0][1], SENSOR_PORTS[-1][1]
+        sens = slice(rs(first).start, rs(last).stop)
+        sig_sens = slice(rs("sigma_" + first).start, rs("sigma_" + last).stop)
+        assert sens.stop - sens.start == 36 and sig_sens.stop - sig_sens.start == 36
+        sig_pos = slice(one("sigma_lat_rad"), one("sigma_h_m") + 1)
+        assert sig_pos.stop - sig_pos.start == 3
+        counts = [one(f"n_{c}") for c in _COUNTERS]
+        return {"lat": one("lat_rad"), "lon": one("lon_rad"), "h": one("h_m"), "v": rs("v_l_mps"), "q": rs("q_lc"),
+                "sens": sens, "sig_sens": sig_sens, "sig_pos": sig_pos, "sig_v": rs("sigma_v_l_mps"),
+                "sig_att": rs("sigma_att_l_rad"), "cov": rs("cov_enu_m2"), "sig_e": one("sigma_east_m"),
+                "sig_n": one("sigma_north_m"), "sig_u": one("sigma_up_m"), "t_nav": one("t_nav_s"),
+                "nis_star": one("nis_star"), "nis_alt": one("nis_alt"), "nis_zupt": one("nis_zupt"),
+                "counts": np.array(counts), "ok": one("filter_ok")}
+
+    # -- state ------------------------------------------------------------------------------
+    def _internal_state(self) -> dict:
+        return {"filter": self.filter.get_state(), "last": dict(self.last)}
+
+    def _restore_internal_state(self, st: dict) -> None:
+        self.filter.set_state(st["filter"])
+        self.last = dict(st["last"])
+        self._p_written = -1
+

@@ -1,0 +1,137 @@
+"""Strapdown IMU: the paper's equations (1)-(6) with Tables 1 and 2.
+
+True specific force and inertial rate (case frame) come in; like a real IMU,
+the block outputs the measured velocity and angle increments accumulated over
+each communication step.  Internally the triads are sampled at
+``sample_rate_hz`` (default 100 Hz); each sample is
+
+    a_m = (I + Y_a + Xi_a)(a + b_a + eps_a),   eps_a ~ N(0, V_a / dt_sample)
+
+(eqs. 1 and 4, the paper's "intensity covariance V/dt"), and the increments
+are the sums of the samples times the sample interval.  The errors are drawn
+once, at initialisation, from the block's own seeded generator, and published
+beside the measurements as truth outputs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..block import Block, rng_from_state, rng_state
+from ..errors import SainsInputError
+from ..instruments import IMU_GRADES, TriadErrors
+from .common import boolean, integer, real, seed_port, string, triad_truth_ports
+
+__all__ = ["Imu"]
+
+_MIMU = IMU_GRADES["mimu"]
+
+
+class Imu(Block):
+    NAME = "imu"
+    DESCRIPTION = "Strapdown IMU with bias, scale-factor, non-orthogonality and white-noise errors (SAINS eqs. 1-6)"
+    PORTS = (
+        string("grade", "parameter", "mimu",
+               "error specification: mimu (paper Table 1), ln100s (Table 2) or custom (the sigma parameters)",
+               choices=("mimu", "ln100s", "custom")),
+        real("accel_bias_sigma_mps2", "parameter", _MIMU.accel_bias_sigma_mps2, "m/s2",
+             "accelerometer bias 1-sigma (grade custom)", min=0.0, max=1.0),
+        real("accel_scale_sigma", "parameter", _MIMU.accel_scale_sigma, "1",
+             "accelerometer scale-factor 1-sigma (grade custom)", min=0.0, max=0.1),
+        real("accel_nonorth_sigma_rad", "parameter", _MIMU.accel_nonorth_sigma_rad, "rad",
+             "accelerometer non-orthogonality 1-sigma (grade custom)", min=0.0, max=0.1),
+        real("accel_noise_mps2_per_rthz", "parameter", _MIMU.accel_noise_mps2_per_rthz, "m/(s2.Hz0.5)",
+             "accelerometer white-noise root PSD (grade custom)", min=0.0, max=1.0),
+        real("gyro_bias_sigma_radps", "parameter", _MIMU.gyro_bias_sigma_radps, "rad/s",
+             "gyro bias 1-sigma (grade custom)", min=0.0, max=0.1),
+        real("gyro_scale_sigma", "parameter", _MIMU.gyro_scale_sigma, "1",
+             "gyro scale-factor 1-sigma (grade custom)", min=0.0, max=0.1),
+        real("gyro_nonorth_sigma_rad", "parameter", _MIMU.gyro_nonorth_sigma_rad, "rad",
+             "gyro non-orthogonality 1-sigma (grade custom)", min=0.0, max=0.1),
+        real("gyro_noise_rad_per_rts", "parameter", _MIMU.gyro_noise_rad_per_rts, "rad/s0.5",
+             "gyro angle random walk (grade custom)", min=0.0, max=0.1),
+        real("sample_rate_hz", "parameter", 100.0, "Hz", "internal sampling rate of the triads",
+             min=1.0, max=10000.0),
+        boolean("errors_enabled", "parameter", True, "draw the systematic errors (bias, scale, non-orthogonality)"),
+        boolean("noise_enabled", "parameter", True, "add white noise to every sample"),
+        seed_port("seed of the IMU's random generator"),
+        real("f_ic_c_mps2", "input", 0.0, "m/s2", "true specific force, case frame", shape=(3,)),
+        real("omega_ic_c_radps", "input", 0.0, "rad/s", "true inertial angular rate, case frame", shape=(3,)),
+        real("dv_c_mps", "output", 0.0, "m/s", "measured velocity increment over the last step, case frame",
+             shape=(3,), depends_on=("f_ic_c_mps2",)),
+        real("dtheta_c_rad", "output", 0.0, "rad", "measured angle increment over the last step, case frame",
+             shape=(3,), depends_on=("omega_ic_c_radps",)),
+        real("dt_imu_s", "output", 0.0, "s", "interval covered by the increments (samples / rate)", depends_on=()),
+        integer("imu_sample_count", "output", 0, "number of samples in the last increments", depends_on=()),
+        *triad_truth_ports("accel", "accelerometer", "m/s2", "_mps2"),
+        *triad_truth_ports("gyro", "gyro", "rad/s", "_radps"),
+    )
+
+    def spec(self) -> dict:
+        """The error specification in use (SI)."""
+        grade = self.param("grade")
+        if grade != "custom":
+            g = IMU_GRADES[grade]
+            return {k: v for k, v in g.as_dict().items() if k != "name"}
+        keys = [k for k in IMU_GRADES["mimu"].as_dict() if k != "name"]
+        return {k: self.param(k) for k in keys}
+
+    def setup(self) -> None:
+        sp = self.spec()
+        rng = np.random.Generator(np.random.PCG64(self.param("seed")))
+        if self.param("errors_enabled"):
+            self.acc_err = TriadErrors.draw(rng, sp["accel_bias_sigma_mps2"], sp["accel_scale_sigma"],
+                                            sp["accel_nonorth_sigma_rad"])
+            self.gyr_err = TriadErrors.draw(rng, sp["gyro_bias_sigma_radps"], sp["gyro_scale_sigma"],
+                                            sp["gyro_nonorth_sigma_rad"])
+        else:
+            self.acc_err, self.gyr_err = TriadErrors.zero(), TriadErrors.zero()
+        self.rng = rng
+        self.rate = self.param("sample_rate_hz")
+        self.acc_noise = sp["accel_noise_mps2_per_rthz"] if self.param("noise_enabled") else 0.0
+        self.gyr_noise = sp["gyro_noise_rad_per_rts"] if self.param("noise_enabled") else 0.0
+        self._m_acc = self.acc_err.matrix()
+        self._m_gyr = self.gyr_err.matrix()
+        self.samples_done = int(math.floor(self.time_s * self.rate + 1e-9))
+        for pre, err, suf in (("accel", self.acc_err, "_mps2"), ("gyro", self.gyr_err, "_radps")):
+            self.out(f"{pre}_bias_true{suf}")[:] = err.bias
+            self.out(f"{pre}_scale_true")[:] = err.scale
+            self.out(f"{pre}_nonorth_true_rad")[:] = err.nonorth
+
+    def step(self, t_s: float, dt_s: float) -> None:
+        f = self.v["f_ic_c_mps2"]
+        w = self.v["omega_ic_c_radps"]
+        if not math.isfinite(float(f.sum()) + float(w.sum())):
+            raise SainsInputError(f"{self.instance_name} input", "NaN", "true specific force and rate must be finite")
+        end = int(math.floor((t_s + dt_s) * self.rate + 1e-9))
+        n = end - self.samples_done
+        self.samples_done = end
+        ts = 1.0 / self.rate
+        if n <= 0:
+            self.out("dv_c_mps")[:] = 0.0
+            self.out("dtheta_c_rad")[:] = 0.0
+        else:
+            # sum over the n samples of (a + b + eps) * ts, then the misalignment/scale matrix
+            eps_a = self.rng.standard_normal((n, 3)).sum(axis=0) * (self.acc_noise * math.sqrt(self.rate) * ts)
+            eps_g = self.rng.standard_normal((n, 3)).sum(axis=0) * (self.gyr_noise * math.sqrt(self.rate) * ts)
+            self.out("dv_c_mps")[:] = self._m_acc @ ((f + self.acc_err.bias) * (n * ts) + eps_a)
+            self.out("dtheta_c_rad")[:] = self._m_gyr @ ((w + self.gyr_err.bias) * (n * ts) + eps_g)
+        self.out("dt_imu_s")[0] = max(n, 0) * ts
+        self.out("imu_sample_count")[0] = max(n, 0)
+
+    def _internal_state(self) -> dict:
+        return {"rng": rng_state(self.rng), "samples_done": self.samples_done,
+                "acc": self.acc_err.as_vector(), "gyr": self.gyr_err.as_vector()}
+
+    def _restore_internal_state(self, st: dict) -> None:
+        self.rng = rng_from_state(st["rng"])
+        self.samples_done = st["samples_done"]
+        a, g = np.asarray(st["acc"]), np.asarray(st["gyr"])
+        self.acc_err = TriadErrors(a[:3], a[3:6], a[6:])
+        self.gyr_err = TriadErrors(g[:3], g[3:6], g[6:])
+        self._m_acc, self._m_gyr = self.acc_err.matrix(), self.gyr_err.matrix()
+        self.rate = self.param("sample_rate_hz")
+        self.acc_noise = self.spec()["accel_noise_mps2_per_rthz"] if self.param("noise_enabled") else 0.0
+        self.gyr_noise = self.spec()["gyro_noise_rad_per_rts"] if self.param("noise_enabled") else 0.0

@@ -1,0 +1,69 @@
+"""Wheel odometer: scalar speed, the paper's equation (11).
+
+``y_v = |v| + u_v`` at ``rate_hz``.  When the wheels do not turn (true speed
+below ``still_threshold_mps``) the odometer also raises ``wheels_still``: the
+filter then applies a zero-velocity update, the natural form of eq. (11) at
+rest, where ``|v|`` has no derivative.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..block import Block, rng_from_state, rng_state
+from ..errors import SainsInputError
+from .common import boolean, integer, real, seed_port
+from .periodic import SampleClock
+
+__all__ = ["Odometer"]
+
+
+class Odometer(Block):
+    NAME = "odometer"
+    DESCRIPTION = "Wheel odometer y_v = |v| + u_v (SAINS eq. 11) with a wheels-still flag and dropouts"
+    PORTS = (
+        real("sigma_mps", "parameter", 0.01, "m/s", "white-noise 1-sigma of the speed", min=0.0, max=100.0),
+        real("rate_hz", "parameter", 1.0, "Hz", "sample rate", min=1e-3, max=1e3),
+        real("still_threshold_mps", "parameter", 1e-3, "m/s", "speed below which the wheels are still",
+             min=0.0, max=10.0),
+        real("dropout_probability", "parameter", 0.0, "1", "probability that a sample is lost", min=0.0, max=1.0),
+        boolean("noise_enabled", "parameter", True, "add the white noise"),
+        seed_port("seed of the odometer's random generator"),
+        real("v_true_l_mps", "input", 0.0, "m/s", "true ENU velocity", shape=(3,)),
+        real("speed_mps", "output", 0.0, "m/s", "measured speed of the last sample", depends_on=("v_true_l_mps",)),
+        boolean("speed_valid", "output", False, "the last sample is valid", depends_on=()),
+        boolean("wheels_still", "output", False, "the wheels did not turn at the last sample",
+                depends_on=("v_true_l_mps",)),
+        integer("speed_count", "output", 0, "samples taken so far", depends_on=()),
+        real("speed_time_s", "output", 0.0, "s", "simulation time of the last sample", depends_on=()),
+    )
+
+    def setup(self) -> None:
+        self.rng = np.random.Generator(np.random.PCG64(self.param("seed")))
+        self.clock = SampleClock(self.time_s, self.param("rate_hz"))
+
+    def step(self, t_s: float, dt_s: float) -> None:
+        t1 = t_s + dt_s
+        if not self.clock.due(t1):
+            return
+        v = np.asarray(self.inp("v_true_l_mps"), dtype=float)
+        if not np.all(np.isfinite(v)):
+            raise SainsInputError(f"{self.instance_name}.v_true_l_mps", v.tolist(), "must be finite")
+        speed = float(math.sqrt(v @ v))
+        noise = self.rng.standard_normal() * self.param("sigma_mps")
+        lost = self.rng.random() < self.param("dropout_probability")
+        still = speed < self.param("still_threshold_mps")
+        self.out("speed_mps")[0] = speed + (noise if self.param("noise_enabled") else 0.0)
+        self.out("speed_valid")[0] = 0 if lost else 1
+        self.out("wheels_still")[0] = 1 if still else 0
+        self.out("speed_count")[0] += 1
+        self.out("speed_time_s")[0] = t1
+
+    def _internal_state(self) -> dict:
+        return {"rng": rng_state(self.rng), "clock": self.clock.state()}
+
+    def _restore_internal_state(self, st: dict) -> None:
+        self.rng = rng_from_state(st["rng"])
+        self.clock = SampleClock.from_state(st["clock"])

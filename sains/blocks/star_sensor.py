@@ -1,0 +1,195 @@
+"""Star camera: the paper's equations (7)-(9).
+
+Every ``frame_interval_s`` the camera takes a frame.  A star is reported if it
+is brighter than ``mag_max`` (Hipparcos Hp), inside the field of view (a cone
+of half-angle ``fov_half_angle_rad`` about the boresight, given in the case
+frame; default zenith-pointing for a level case), above the elevation mask,
+and farther than ``sun_exclusion_rad`` from the Sun.  The brightest
+``max_stars`` go into fixed slots ``k = 1..N_SLOTS``: ``star_hip[k]``,
+``s_c[k,1..3]`` and ``star_valid[k]``.
+
+The measured unit vector is eq. (9):
+
+    y_s = (I + Y_s + Xi_s)(mat_lc^T mat_lm s_m + b_s) + u_s,  u_s ~ N(0, sigma^2 I)
+
+with ``s_m`` the true apparent direction of the star.  The truth almanac is
+the filter's almanac plus an optional almanac error (``almanac_error_sigma_rad``
+per tangent axis, white from frame to frame or constant per star), as in the
+paper's "1 as stochastic errors".
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..attitude import quat_to_mat
+from ..block import Block, rng_from_state, rng_state
+from ..constants import ARCSEC, DEG
+from ..errors import SainsInputError
+from ..geodesy import cross3, geodetic_to_pf, mat_lm
+from ..instruments import TriadErrors
+from .common import (body_ports, boolean, integer, real, resolve_body, seed_port, triad_truth_ports)
+
+__all__ = ["StarSensor", "N_SLOTS"]
+
+N_SLOTS = 10  #: star slots per frame (a structural constant of the interface)
+
+
+def _tangent_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors orthogonal to ``s`` and to each other."""
+    a = (1.0, 0.0, 0.0) if abs(s[0]) < 0.9 else (0.0, 1.0, 0.0)
+    e1 = cross3(s, a)
+    e1 /= math.sqrt(float(e1 @ e1))
+    return e1, cross3(s, e1)
+
+
+class StarSensor(Block):
+    NAME = "star_sensor"
+    DESCRIPTION = "Star camera with bias, scale-factor, non-orthogonality and white noise (SAINS eqs. 7-9)"
+    PORTS = (
+        *body_ports(),
+        real("frame_interval_s", "parameter", 2.0, "s", "time between frames", min=0.01, max=86400.0),
+        integer("max_stars", "parameter", N_SLOTS, f"stars reported per frame (at most {N_SLOTS})",
+                min=0, max=N_SLOTS),
+        real("boresight_c", "parameter", [0.0, 0.0, 1.0], "1", "camera boresight in the case frame", shape=(3,)),
+        real("fov_half_angle_rad", "parameter", 10.0 * DEG, "rad", "half-angle of the field of view",
+             min=0.0, max=np.pi / 2),
+        real("mag_max", "parameter", 5.5, "1", "faintest Hipparcos Hp magnitude detected", min=-2.0, max=12.0),
+        real("elevation_mask_rad", "parameter", 5.0 * DEG, "rad", "lowest elevation of a usable star",
+             min=-np.pi / 2, max=np.pi / 2),
+        real("sun_exclusion_rad", "parameter", 30.0 * DEG, "rad", "smallest angle between a star and the Sun",
+             min=0.0, max=np.pi),
+        real("noise_sigma_rad", "parameter", ARCSEC, "rad", "white noise u_s, 1-sigma per component",
+             min=0.0, max=0.1),
+        real("bias_sigma", "parameter", ARCSEC, "1", "bias b_s 1-sigma per component (unit-vector units)",
+             min=0.0, max=0.1),
+        real("scale_sigma", "parameter", 1e-5, "1", "scale-factor error 1-sigma", min=0.0, max=0.1),
+        real("nonorth_sigma_rad", "parameter", ARCSEC, "rad", "non-orthogonality 1-sigma", min=0.0, max=0.1),
+        real("almanac_error_sigma_rad", "parameter", 0.0, "rad",
+             "almanac error 1-sigma per tangent axis (truth minus almanac)", min=0.0, max=0.01),
+        boolean("almanac_error_per_star", "parameter", False,
+                "almanac error constant for each star (True) or white from frame to frame (False)"),
+        boolean("errors_enabled", "parameter", True, "draw the systematic errors"),
+        boolean("noise_enabled", "parameter", True, "add the white noise u_s"),
+        seed_port("seed of the star camera's random generator"),
+        real("lat_true_rad", "input", 0.0, "rad", "true latitude"),
+        real("lon_true_rad", "input", 0.0, "rad", "true longitude"),
+        real("h_true_m", "input", 0.0, "m", "true height"),
+        real("q_lc_true", "input", [0.0, 0.0, 0.0, 1.0], "1", "true attitude quaternion q_lc", shape=(4,)),
+        integer("star_hip", "output", 0, "HIP number of the star in each slot (0 = empty)", shape=(N_SLOTS,)),
+        real("s_c", "output", 0.0, "1", "measured unit vector of the star in each slot, case frame",
+             shape=(N_SLOTS, 3)),
+        boolean("star_valid", "output", False, "slot holds a measurement", shape=(N_SLOTS,)),
+        integer("n_stars", "output", 0, "number of stars in the last frame"),
+        integer("frame_count", "output", 0, "number of frames taken so far"),
+        real("frame_time_s", "output", 0.0, "s", "simulation time of the last frame"),
+        real("sun_elevation_rad", "output", 0.0, "rad", "elevation of the Sun at the last frame"),
+        *triad_truth_ports("star", "star camera", "1", ""),
+    )
+
+    def setup(self) -> None:
+        from ..almanac import Almanac
+
+        self.body, self.epoch_tdb_s = resolve_body(self)
+        b = np.asarray(self.param("boresight_c"), dtype=float)
+        nb = float(np.linalg.norm(b))
+        if not nb > 0.0:
+            raise SainsInputError(f"{self.instance_name}.boresight_c", b.tolist(), "must be a non-zero vector")
+        self.boresight = b / nb
+        self.almanac = Almanac(self.body, mag_max=self.param("mag_max"))
+        self.rng = np.random.Generator(np.random.PCG64(self.param("seed")))
+        if self.param("errors_enabled"):
+            self.err = TriadErrors.draw(self.rng, self.param("bias_sigma"), self.param("scale_sigma"),
+                                        self.param("nonorth_sigma_rad"))
+        else:
+            self.err = TriadErrors.zero()
+        self._m = self.err.matrix()
+        self.t0_s = self.time_s
+        self.next_k = 1  # frame k is taken at t0 + k * frame_interval_s
+        self.out("star_bias_true")[:] = self.err.bias
+        self.out("star_scale_true")[:] = self.err.scale
+        self.out("star_nonorth_true_rad")[:] = self.err.nonorth
+
+    def _almanac_error(self, hip: int, s: np.ndarray) -> np.ndarray:
+        sig = self.param("almanac_error_sigma_rad")
+        if sig == 0.0:
+            return s
+        if self.param("almanac_error_per_star"):
+            n = np.random.Generator(np.random.PCG64([self.param("seed"), int(hip)])).standard_normal(2)
+        else:
+            n = self.rng.standard_normal(2)
+        e1, e2 = _tangent_basis(s)
+        v = s + sig * (n[0] * e1 + n[1] * e2)
+        return v / np.linalg.norm(v)
+
+    def select(self, t_tdb_s: float, lat: float, lon: float, h: float, c_lc: np.ndarray):
+        """Stars visible to the camera: (hip, mag, s_m) sorted brightest first."""
+        c_lm = mat_lm(lat, lon)
+        c_cm = c_lc.T @ c_lm
+        fov = self.param("fov_half_angle_rad")
+        mask = math.sin(self.param("elevation_mask_rad"))
+        margin = 1e-3  # rad; the coarse places are good to ~25"
+        coarse = self.almanac.coarse_pf(t_tdb_s)
+        cos_b = coarse.s_m @ (c_cm.T @ self.boresight)
+        el = coarse.s_m @ c_lm[2]
+        cand = np.flatnonzero((cos_b >= math.cos(min(fov + margin, np.pi))) & (el >= mask - margin))
+        if cand.size == 0:
+            return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
+        hip = coarse.hip[cand]
+        site = geodetic_to_pf(self.body, lat, lon, h)
+        s_m = self.almanac.star_directions_pf(t_tdb_s, site, hip=hip)
+        sun = self.almanac.sun_pf(t_tdb_s, lat, lon, h)
+        self.out("sun_elevation_rad")[0] = sun.elevation_rad
+        ok = ((s_m @ (c_cm.T @ self.boresight) >= math.cos(fov)) & (s_m @ c_lm[2] >= mask)
+              & (s_m @ sun.s_m <= math.cos(self.param("sun_exclusion_rad"))))
+        order = np.argsort(coarse.mag[cand][ok], kind="stable")
+        return hip[ok][order], coarse.mag[cand][ok][order], s_m[ok][order]
+
+    def measure(self, s_c_true: np.ndarray) -> np.ndarray:
+        """Eq. (7) plus the white noise of eq. (9): ``(I + Y + Xi)(s_c + b) + u``."""
+        sigma = self.param("noise_sigma_rad") if self.param("noise_enabled") else 0.0
+        u = self.rng.standard_normal(3) * sigma
+        return self._m @ (np.asarray(s_c_true) + self.err.bias) + u
+
+    def take_frame(self, frame_time_s: float) -> None:
+        lat, lon, h = (self.value(n) for n in ("lat_true_rad", "lon_true_rad", "h_true_m"))
+        q = np.asarray(self.inp("q_lc_true"), dtype=float)
+        if not (np.all(np.isfinite(q)) and math.isfinite(lat) and math.isfinite(lon) and math.isfinite(h)):
+            raise SainsInputError(f"{self.instance_name} input", "NaN", "true position and attitude must be finite")
+        c_lc = quat_to_mat(q / np.linalg.norm(q))
+        t_tdb = self.epoch_tdb_s + frame_time_s
+        hip, _, s_m = self.select(t_tdb, lat, lon, h, c_lc)
+        n = min(len(hip), self.param("max_stars"))
+        c_cm = c_lc.T @ mat_lm(lat, lon)
+        slots_hip = self.out("star_hip")
+        slots_s = self.out("s_c")
+        slots_v = self.out("star_valid")
+        slots_hip[:] = 0
+        slots_s[:] = 0.0
+        slots_v[:] = 0
+        for k in range(n):
+            slots_s[k] = self.measure(c_cm @ self._almanac_error(hip[k], s_m[k]))
+            slots_hip[k] = hip[k]
+            slots_v[k] = 1
+        self.out("n_stars")[0] = n
+        self.out("frame_count")[0] += 1
+        self.out("frame_time_s")[0] = frame_time_s
+
+    def step(self, t_s: float, dt_s: float) -> None:
+        t1 = t_s + dt_s
+        interval = self.param("frame_interval_s")
+        if t1 >= self.t0_s + self.next_k * interval - 1e-9:
+            self.take_frame(t1)
+            self.next_k = int(math.floor((t1 - self.t0_s) / interval + 1e-9)) + 1
+
+    def _internal_state(self) -> dict:
+        return {"rng": rng_state(self.rng), "t0_s": self.t0_s, "next_k": self.next_k, "err": self.err.as_vector()}
+
+    def _restore_internal_state(self, st: dict) -> None:
+        self.rng = rng_from_state(st["rng"])
+        self.t0_s, self.next_k = st["t0_s"], st["next_k"]
+        e = np.asarray(st["err"])
+        self.err = TriadErrors(e[:3], e[3:6], e[6:])
+        self._m = self.err.matrix()

@@ -1,0 +1,166 @@
+"""Vehicle and environment truth: a vehicle on the surface of Mars or the Moon.
+
+The vehicle stands at a site (planetodetic latitude, longitude, height) with a
+case attitude ``q_lc``.  Its attitude may follow a profile (``static``, or
+``rotate`` at a constant rate about a case axis, for IMU indexing); subclasses
+can override :meth:`Vehicle.attitude_profile` and :meth:`Vehicle.site_at` for
+other motions.  It outputs what an ideal IMU would sense, the specific force
+and the inertial angular rate of the case, in the case frame, averaged over
+the last communication step (Simpson's rule), beside the true position,
+velocity, attitude and time.
+
+The truth gravity model and its degree are parameters.  The planet's rotation
+is either the full IAU model (``rotation = iau``: the angular velocity of the
+planet-fixed frame from the rotation model, including precession and, for the
+Moon, the physical librations of the periodic terms) or a uniform rotation at
+the mean sidereal rate about the pole (``uniform``: the filter's own model, for
+closed-loop tests).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
+from ..geodesy import cross3, mat_lm, r_l
+from ..block import Block
+from ..errors import SainsInputError
+from .common import body_ports, gravity_ports, make_gravity, real, resolve_body, string, unit_quaternion
+
+__all__ = ["Vehicle"]
+
+
+class Vehicle(Block):
+    NAME = "vehicle"
+    DESCRIPTION = "SAINS vehicle and planetary environment truth (stationary or attitude profile)"
+    PORTS = (
+        *body_ports(),
+        real("lat_rad", "parameter", 0.0, "rad", "planetodetic latitude of the site", min=-np.pi / 2, max=np.pi / 2),
+        real("lon_rad", "parameter", 0.0, "rad", "east longitude of the site", min=-2 * np.pi, max=2 * np.pi),
+        real("h_m", "parameter", 0.0, "m", "height of the site above the reference ellipsoid",
+             min=-3.0e4, max=1.0e5),
+        real("q_lc", "parameter", [0.0, 0.0, 0.0, 1.0], "1",
+             "case attitude quaternion q_lc (scalar last; mat_lc maps case to ENU)", shape=(4,)),
+        *gravity_ports("truth"),
+        string("rotation", "parameter", "iau", "planet rotation truth: iau (full model) or uniform (mean rate)",
+               choices=("iau", "uniform")),
+        string("attitude_profile", "parameter", "static", "attitude profile: static or rotate",
+               choices=("static", "rotate")),
+        real("profile_axis_c", "parameter", [0.0, 0.0, 1.0], "1", "rotation axis of the rotate profile (case frame)",
+             shape=(3,)),
+        real("profile_rate_radps", "parameter", 0.0, "rad/s", "rate of the rotate profile", min=-10.0, max=10.0),
+        # outputs
+        real("f_ic_c_mps2", "output", 0.0, "m/s2", "true specific force of the case, case frame (step mean)",
+             shape=(3,)),
+        real("omega_ic_c_radps", "output", 0.0, "rad/s",
+             "true angular rate of the case relative to inertial space, case frame (step mean)", shape=(3,)),
+        real("lat_true_rad", "output", 0.0, "rad", "true planetodetic latitude"),
+        real("lon_true_rad", "output", 0.0, "rad", "true east longitude"),
+        real("h_true_m", "output", 0.0, "m", "true height above the ellipsoid"),
+        real("v_true_l_mps", "output", 0.0, "m/s", "true ENU velocity", shape=(3,)),
+        real("speed_true_mps", "output", 0.0, "m/s", "true ground speed"),
+        real("q_lc_true", "output", [0.0, 0.0, 0.0, 1.0], "1", "true attitude quaternion q_lc (scalar last)",
+             shape=(4,)),
+        real("t_tdb_s", "output", 0.0, "s", "TDB seconds past J2000 of the current time"),
+    )
+
+    def setup(self) -> None:
+        self.body, self.epoch_tdb_s = resolve_body(self)
+        self.gravity = make_gravity(self, self.body)
+        self.q0 = unit_quaternion(self, "q_lc")
+        axis = np.asarray(self.param("profile_axis_c"), dtype=float)
+        if self.param("attitude_profile") == "rotate":
+            n = float(np.linalg.norm(axis))
+            if not n > 0.0:
+                raise SainsInputError(f"{self.instance_name}.profile_axis_c", axis.tolist(), "must be a non-zero vector")
+            axis = axis / n
+        self.axis = axis
+        self.lat, self.lon, self.h = self.param("lat_rad"), self.param("lon_rad"), self.param("h_m")
+        self._g_cache: tuple | None = None
+        self._w_nodes = None
+        self._static = self.param("attitude_profile") == "static" and type(self).site_at is Vehicle.site_at
+        f, w = self._sense(0.0)
+        self._write(0.0, f, w)
+
+    # -- motion hooks ----------------------------------------------------------------------
+    def attitude_profile(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_lc, omega_lc_c)`` at time ``t_s``: attitude and its rate relative to l."""
+        if self.param("attitude_profile") == "rotate":
+            rate = self.param("profile_rate_radps")
+            return quat_mult(self.q0, rotvec_to_quat(self.axis * rate * t_s)), self.axis * rate
+        return self.q0, np.zeros(3)
+
+    def site_at(self, t_s: float) -> tuple[float, float, float, np.ndarray]:
+        """``(lat, lon, h, v_l)`` at ``t_s``; the stationary vehicle stays put."""
+        return self.lat, self.lon, self.h, np.zeros(3)
+
+    # -- physics ---------------------------------------------------------------------------
+    def _gravitation_l(self, lat: float, lon: float, h: float) -> np.ndarray:
+        key = (lat, lon, h)
+        if self._g_cache is None or self._g_cache[0] != key:
+            self._g_cache = (key, np.asarray(self.gravity.gravitation_l(lat, lon, h), dtype=float))
+        return self._g_cache[1]
+
+    def _omega_m(self, t_s: float) -> np.ndarray:
+        """The planet's inertial angular velocity in m, linear between 1-s nodes.
+
+        The IAU rate varies over days (the Moon's librations: 1e-3 of the spin
+        over a month), so linear interpolation on a 1 s grid is exact to ~1e-15
+        rad/s and saves the rotation model at every step.
+        """
+        k = math.floor(t_s)
+        if self._w_nodes is None or self._w_nodes[0] != k:
+            _, w0 = self.body.rotation.mat_mj_and_omega(self.epoch_tdb_s + k)
+            _, w1 = self.body.rotation.mat_mj_and_omega(self.epoch_tdb_s + k + 1.0)
+            self._w_nodes = (k, w0, w1)
+        _, w0, w1 = self._w_nodes
+        return w0 + (t_s - k) * (w1 - w0)
+
+    def _omega_mj_l(self, t_s: float, lat: float, lon: float) -> np.ndarray:
+        if self.param("rotation") == "iau":
+            return mat_lm(lat, lon) @ self._omega_m(t_s)
+        w = self.body.omega_radps
+        return np.array([0.0, w * np.cos(lat), w * np.sin(lat)])
+
+    def _sense(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Instantaneous true specific force and inertial rate of the case, case frame."""
+        lat, lon, h, _ = self.site_at(t_s)
+        q, w_lc_c = self.attitude_profile(t_s)
+        c_lc = quat_to_mat(q)
+        w_il = self._omega_mj_l(t_s, lat, lon)
+        cen = -cross3(w_il, cross3(w_il, r_l(self.body, lat, h)))
+        f_l = -self._gravitation_l(lat, lon, h) - cen
+        return c_lc.T @ f_l, c_lc.T @ w_il + w_lc_c
+
+    def _write(self, t_s: float, f_c: np.ndarray, w_c: np.ndarray) -> None:
+        lat, lon, h, v = self.site_at(t_s)
+        q, _ = self.attitude_profile(t_s)
+        self.out("f_ic_c_mps2")[:] = f_c
+        self.out("omega_ic_c_radps")[:] = w_c
+        self.out("v_true_l_mps")[:] = v
+        self.out("q_lc_true")[:] = quat_normalize(q)
+        for name, val in (("lat_true_rad", lat), ("lon_true_rad", lon), ("h_true_m", h),
+                          ("speed_true_mps", float(np.linalg.norm(v))), ("t_tdb_s", self.epoch_tdb_s + t_s)):
+            self.out(name)[0] = val
+
+    def step(self, t_s: float, dt_s: float) -> None:
+        t1 = t_s + dt_s
+        if self._static:
+            # only the planet's rotation varies (over days): the mid-step value is the mean
+            f, w = self._sense(t_s + 0.5 * dt_s)
+        else:  # Simpson mean over the step
+            f0, w0 = self._sense(t_s)
+            fm, wm = self._sense(t_s + 0.5 * dt_s)
+            f1, w1 = self._sense(t1)
+            f, w = (f0 + 4 * fm + f1) / 6.0, (w0 + 4 * wm + w1) / 6.0
+        self._write(t1, f, w)
+
+    def _internal_state(self) -> dict:
+        return {}
+
+    def _restore_internal_state(self, state: dict) -> None:
+        self._g_cache = None
+        self._w_nodes = None
+        self._static = self.param("attitude_profile") == "static" and type(self).site_at is Vehicle.site_at

@@ -1,0 +1,515 @@
+"""The SAINS extended Kalman filter, error-state (multiplicative quaternion) form.
+
+State (the paper's eq. 12).  The nominal state is the navigation state
+(lat, lon, h, ENU velocity, ``q_lc``) and 36 instrument parameters; the
+filter's error state has 45 components, in this order:
+
+====  ==========  ===================================================
+idx   name        meaning (true minus estimate)
+====  ==========  ===================================================
+0-2   pos         d lat (rad), d lon (rad), d h (m)
+3-5   vel         ENU velocity error (m/s)
+6-8   att         attitude error dtheta (rad), ``mat_lc_true = (I + [dtheta x]) mat_lc``
+9-11  ba          accelerometer bias (m/s^2)
+12-14 bg          gyro bias (rad/s)
+15-17 bs          star-camera bias (unit-vector components)
+18-20 xa          accelerometer scale-factor errors
+21-23 xg          gyro scale-factor errors
+24-26 xs          star-camera scale-factor errors
+27-32 na          accelerometer non-orthogonality [xy, xz, yx, yz, zx, zy] (rad)
+33-38 ng          gyro non-orthogonality (rad)
+39-44 ns          star-camera non-orthogonality (rad)
+====  ==========  ===================================================
+
+Propagation integrates eqs. (13)-(22) with :class:`~sains.ins.Mechanization`
+and propagates the covariance with the linearised error dynamics
+``d(dx)/dt = F dx + w`` (:func:`error_jacobian`), ``Phi = I + F dt + (F dt)^2/2``,
+at ``cov_dt_s`` (default 1 s; see ``tests/test_ekf.py`` for the test that this
+equals 0.1 s propagation) and always up to each measurement.  The instrument
+errors are random constants (eq. 23) with a small process noise that only keeps
+their gains from vanishing.  Updates: stars through eq. (9) with the almanac's
+``s_m``; altitude (eq. 10); speed (eq. 11) when moving and a zero-velocity
+update when the odometer reports the wheels still.  Each update is Joseph-form,
+the covariance is kept symmetric, and every measurement passes a chi-square
+innovation gate; rejections are counted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.stats import chi2
+
+from .attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
+from .bodies import Body
+from .geodesy import geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature
+from .ins import Mechanization, NavState, centrifugal_l
+from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
+
+__all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_prediction",
+           "mat_lm_partials", "inject", "SENSOR_NAMES"]
+
+N_ERR = 45
+IDX = {
+    "pos": slice(0, 3), "vel": slice(3, 6), "att": slice(6, 9),
+    "ba": slice(9, 12), "bg": slice(12, 15), "bs": slice(15, 18),
+    "xa": slice(18, 21), "xg": slice(21, 24), "xs": slice(24, 27),
+    "na": slice(27, 33), "ng": slice(33, 39), "ns": slice(39, 45),
+}
+#: the 36 instrument parameters, in error-state order (indices 9..44)
+SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns")
+_S = {k: slice(IDX[k].start - 9, IDX[k].stop - 9) for k in SENSOR_NAMES}
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Noise, initial uncertainty and tuning of the filter (SI units)."""
+
+    # process noise (root PSD)
+    accel_noise_mps2_per_rthz: float
+    gyro_noise_rad_per_rts: float
+    # initial 1-sigma of the instrument errors (eq. 25)
+    accel_bias_sigma_mps2: float
+    accel_scale_sigma: float
+    accel_nonorth_sigma_rad: float
+    gyro_bias_sigma_radps: float
+    gyro_scale_sigma: float
+    gyro_nonorth_sigma_rad: float
+    star_bias_sigma: float
+    star_scale_sigma: float
+    star_nonorth_sigma_rad: float
+    # initial 1-sigma of the navigation state
+    sigma_north_m: float = 10_000.0
+    sigma_east_m: float = 10_000.0
+    sigma_up_m: float = 100.0
+    sigma_v_mps: float = 0.1
+    sigma_tilt_rad: float = 60.0 * math.pi / 648000.0
+    sigma_heading_rad: float = 60.0 * math.pi / 648000.0
+    # measurement noise
+    star_noise_sigma_rad: float = math.pi / 648000.0  # 1 arcsec
+    almanac_sigma_rad: float = 0.0
+    altimeter_sigma_m: float = 1.0
+    speed_sigma_mps: float = 0.01
+    zupt_sigma_mps: float = 0.001
+    # tuning
+    gate_probability: float = 0.9999
+    cov_dt_s: float = 1.0
+    instrument_q_fraction_per_s: float = 1e-6
+    speed_update_min_mps: float = 0.05
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def mat_lm_partials(lat_rad: float, lon_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """``d mat_lm / d lat`` and ``d mat_lm / d lon``."""
+    sl, cl = math.sin(lat_rad), math.cos(lat_rad)
+    so, co = math.sin(lon_rad), math.cos(lon_rad)
+    d_lat = np.array([[0.0, 0.0, 0.0], [-cl * co, -cl * so, -sl], [-sl * co, -sl * so, cl]])
+    d_lon = np.array([[-co, -so, 0.0], [sl * so, -sl * co, 0.0], [-cl * so, cl * co, 0.0]])
+    return d_lat, d_lon
+
+
+def inject(nav: NavState, sens: np.ndarray, dx: np.ndarray) -> tuple[NavState, np.ndarray]:
+    """The true state given an estimate and an error ``dx`` (true = estimate (+) dx)."""
+    q = quat_normalize(quat_mult(rotvec_to_quat(dx[6:9]), nav.q_lc))
+    out = NavState(nav.lat_rad + dx[0], nav.lon_rad + dx[1], nav.h_m + dx[2], nav.v_l_mps + dx[3:6], q)
+    return out, sens + dx[9:]
+
+
+def _total_gravity_l(body: Body, gravity, lat: float, lon: float, h: float) -> np.ndarray:
+    return np.asarray(gravity.gravitation_l(lat, lon, h)) + centrifugal_l(body, lat, h)
+
+
+def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, a_m: np.ndarray,
+                   w_m: np.ndarray) -> np.ndarray:
+    """``F = d(d dx/dt)/d dx`` (45 x 45) of the error dynamics.
+
+    ``a_m`` and ``w_m`` are the raw measured specific force and rate (case
+    frame) over the interval; ``sens`` the current instrument estimates.
+    Derivation: position from eq. (13); velocity from eq. (16) with
+    ``mat_lc_true a_true = mat_lc a + dtheta x f_l + mat_lc da``; attitude from
+    ``d dtheta/dt = -w_il x dtheta + mat_lc d omega_ic_c - d w_il``; the
+    gravity gradient by central differences of the filter's own model.
+    """
+    lat, lon, h = nav.lat_rad, nav.lon_rad, nav.h_m
+    ve, vn, vu = nav.v_l_mps
+    v = nav.v_l_mps
+    e2, a = body.e2, body.a_m
+    sl, cl = math.sin(lat), math.cos(lat)
+    tl = sl / cl
+    w2 = 1.0 - e2 * sl * sl
+    rm, rp = radii_of_curvature(body, lat)
+    rm_d = 3.0 * a * (1.0 - e2) * e2 * sl * cl / w2 ** 2.5
+    rp_d = a * e2 * sl * cl / w2 ** 1.5
+    RM, RN = rm + h, rp + h
+    om = body.omega_radps
+    c_lc = quat_to_mat(nav.q_lc)
+    ba, bg = sens[_S["ba"]], sens[_S["bg"]]
+    ups_a = nonorthogonality_matrix(sens[_S["na"]]) + np.diag(sens[_S["xa"]])
+    ups_g = nonorthogonality_matrix(sens[_S["ng"]]) + np.diag(sens[_S["xg"]])
+    a_c = a_m - ups_a @ a_m - ba
+    w_c = w_m - ups_g @ w_m - bg
+    f_l = c_lc @ a_c
+    w_im = omega_im_l(body, lat)
+    w_ml = omega_ml_l(body, lat, h, v)
+    w_il = w_im + w_ml
+
+    F = np.zeros((N_ERR, N_ERR))
+    # --- position (eq. 13)
+    F[0, 0] = -vn * rm_d / RM**2
+    F[0, 2] = -vn / RM**2
+    F[0, 4] = 1.0 / RM
+    F[1, 0] = ve / (RN * cl) * (tl - rp_d / RN)
+    F[1, 2] = -ve / (RN**2 * cl)
+    F[1, 3] = 1.0 / (RN * cl)
+    F[2, 5] = 1.0
+    # --- rates and their partials
+    dwim_dlat = np.array([0.0, -om * sl, om * cl])
+    dwml_dlat = np.array([vn * rm_d / RM**2, -ve * rp_d / RN**2, ve * (1.0 / (cl * cl) / RN - tl * rp_d / RN**2)])
+    dwml_dh = np.array([vn / RM**2, -ve / RN**2, -ve * tl / RN**2])
+    dwml_dv = np.array([[0.0, -1.0 / RM, 0.0], [1.0 / RN, 0.0, 0.0], [tl / RN, 0.0, 0.0]])
+    # --- velocity (eq. 16)
+    sv = np.array([[0.0, -vu, vn], [vu, 0.0, -ve], [-vn, ve, 0.0]])  # skew(v)
+    eps_lat, eps_lon, eps_h = 1e-7, 1e-7, 1.0
+    g_lat = (_total_gravity_l(body, gravity, lat + eps_lat, lon, h)
+             - _total_gravity_l(body, gravity, lat - eps_lat, lon, h)) / (2 * eps_lat)
+    g_lon = (_total_gravity_l(body, gravity, lat, lon + eps_lon, h)
+             - _total_gravity_l(body, gravity, lat, lon - eps_lon, h)) / (2 * eps_lon)
+    g_h = (_total_gravity_l(body, gravity, lat, lon, h + eps_h)
+           - _total_gravity_l(body, gravity, lat, lon, h - eps_h)) / (2 * eps_h)
+    F[3:6, 0] = g_lat + sv @ (dwml_dlat + 2.0 * dwim_dlat)
+    F[3:6, 1] = g_lon
+    F[3:6, 2] = g_h + sv @ dwml_dh
+    wsum = w_ml + 2.0 * w_im
+    F[3:6, 3:6] = -np.array([[0.0, -wsum[2], wsum[1]], [wsum[2], 0.0, -wsum[0]], [-wsum[1], wsum[0], 0.0]]) \
+        + sv @ dwml_dv
+    F[3:6, 6:9] = -np.array([[0.0, -f_l[2], f_l[1]], [f_l[2], 0.0, -f_l[0]], [-f_l[1], f_l[0], 0.0]])
+    F[3:6, IDX["ba"]] = -c_lc
+    F[3:6, IDX["xa"]] = -c_lc * a_m  # -c_lc @ diag(a_m)
+    F[3:6, IDX["na"]] = -c_lc @ nonorthogonality_jacobian(a_m)
+    # --- attitude (eq. 20)
+    F[6:9, 0] = -(dwim_dlat + dwml_dlat)
+    F[6:9, 2] = -dwml_dh
+    F[6:9, 3:6] = -dwml_dv
+    F[6:9, 6:9] = -np.array([[0.0, -w_il[2], w_il[1]], [w_il[2], 0.0, -w_il[0]], [-w_il[1], w_il[0], 0.0]])
+    F[6:9, IDX["bg"]] = -c_lc
+    F[6:9, IDX["xg"]] = -c_lc * w_m
+    F[6:9, IDX["ng"]] = -c_lc @ nonorthogonality_jacobian(w_m)
+    del w_c
+    return F
+
+
+def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted star measurement (eq. 9, without noise) and its Jacobian (3 x 45)."""
+    c_lc = quat_to_mat(nav.q_lc)
+    c_lm = mat_lm(nav.lat_rad, nav.lon_rad)
+    s_l = c_lm @ s_m
+    s_c = c_lc.T @ s_l
+    b_s = sens[_S["bs"]]
+    m_s = np.eye(3) + nonorthogonality_matrix(sens[_S["ns"]]) + np.diag(sens[_S["xs"]])
+    u = s_c + b_s
+    y = m_s @ u
+    d_lat, d_lon = mat_lm_partials(nav.lat_rad, nav.lon_rad)
+    H = np.zeros((3, N_ERR))
+    mct = m_s @ c_lc.T
+    H[:, 0] = mct @ (d_lat @ s_m)
+    H[:, 1] = mct @ (d_lon @ s_m)
+    H[:, 6:9] = mct @ np.array([[0.0, -s_l[2], s_l[1]], [s_l[2], 0.0, -s_l[0]], [-s_l[1], s_l[0], 0.0]])
+    H[:, IDX["bs"]] = m_s
+    H[:, IDX["xs"]] = np.diag(u)
+    H[:, IDX["ns"]] = nonorthogonality_jacobian(u)
+    return y, H
+
+
+class SainsEkf:
+    """The filter: propagation from IMU increments and the measurement updates."""
+
+    def __init__(self, body: Body, gravity, config: FilterConfig, star_directions_pf=None):
+        """``star_directions_pf(t_tdb_s, site_r_m, hips) -> (n, 3)`` gives almanac ``s_m``."""
+        self.body = body
+        self.gravity = gravity
+        self.cfg = config
+        self.mech = Mechanization(body, gravity)
+        self.star_directions_pf = star_directions_pf
+        self.nav = NavState(0.0, 0.0, 0.0)
+        self.sens = np.zeros(36)
+        self.P = np.zeros((N_ERR, N_ERR))
+        self.t_nav_s = 0.0
+        self._acc_dt = 0.0
+        self._acc_dv = np.zeros(3)
+        self._acc_dth = np.zeros(3)
+        self._last_a_m = np.zeros(3)
+        self._last_w_m = np.zeros(3)
+        self.counts = {k: 0 for k in ("star_accepted", "star_rejected", "star_invalid", "alt_accepted",
+                                      "alt_rejected", "zupt_accepted", "zupt_rejected", "speed_accepted",
+                                      "speed_rejected", "invalid_input")}
+        self.last_nis = {"star": float("nan"), "alt": float("nan"), "zupt": float("nan"), "speed": float("nan")}
+        self.last_star_innov = np.zeros(0)
+        self.gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 3)}
+        self.p_version = 0  # incremented whenever P changes
+        self._corr: tuple | None = None  # cached (I - Y - Xi) of the accelerometers and gyros
+        self._qc_diag = self._process_noise_diag()
+
+    # -- set-up --------------------------------------------------------------------
+    def initial_transform(self, lat_rad: float) -> np.ndarray:
+        """``T`` with ``dx = T dz``: the initial errors from independent ones.
+
+        The initial attitude is a star-camera fix: known to ``sigma_tilt_rad``
+        / ``sigma_heading_rad`` relative to the planet-fixed frame, while the
+        position is uncertain by ``sigma_north_m``/``sigma_east_m``.  In the
+        filter's error state (attitude relative to the locally level frame of
+        the estimated position) this gives ``dtheta = dtheta_m - eps(dr)``,
+        where ``eps = (-dlat, dlon cos(lat), dlon sin(lat))`` is the rotation
+        of the locally level frame by the position error (the integral of
+        eq. 18's transport rate).  Without this correlation an attitude prior
+        would act as a tilt prior and so as position information the filter
+        does not have.
+        """
+        T = np.eye(N_ERR)
+        T[6, 0] = 1.0
+        T[7, 1] = -math.cos(lat_rad)
+        T[8, 1] = -math.sin(lat_rad)
+        return T
+
+    def initial_covariance(self, lat_rad: float, h_m: float) -> np.ndarray:
+        """``P0`` of eq. (25): ``T diag(sigma^2) T^T`` (diagonal but for the attitude-position terms)."""
+        D = self.initial_sigmas(lat_rad, h_m) ** 2
+        T = self.initial_transform(lat_rad)
+        return (T * D) @ T.T
+
+    def initial_sigmas(self, lat_rad: float, h_m: float) -> np.ndarray:
+        """1-sigma of the independent initial errors ``dz`` (see :meth:`initial_transform`)."""
+        c = self.cfg
+        rm, rp = radii_of_curvature(self.body, lat_rad)
+        sig = np.zeros(N_ERR)
+        sig[0] = c.sigma_north_m / (rm + h_m)
+        sig[1] = c.sigma_east_m / ((rp + h_m) * math.cos(lat_rad))
+        sig[2] = c.sigma_up_m
+        sig[3:6] = c.sigma_v_mps
+        sig[6:8] = c.sigma_tilt_rad
+        sig[8] = c.sigma_heading_rad
+        sig[IDX["ba"]] = c.accel_bias_sigma_mps2
+        sig[IDX["bg"]] = c.gyro_bias_sigma_radps
+        sig[IDX["bs"]] = c.star_bias_sigma
+        sig[IDX["xa"]] = c.accel_scale_sigma
+        sig[IDX["xg"]] = c.gyro_scale_sigma
+        sig[IDX["xs"]] = c.star_scale_sigma
+        sig[IDX["na"]] = c.accel_nonorth_sigma_rad
+        sig[IDX["ng"]] = c.gyro_nonorth_sigma_rad
+        sig[IDX["ns"]] = c.star_nonorth_sigma_rad
+        return sig
+
+    def reset(self, nav: NavState, P0: np.ndarray, sens0: np.ndarray | None = None, t_nav_s: float = 0.0):
+        self.nav = nav.copy()
+        self.sens = np.zeros(36) if sens0 is None else np.asarray(sens0, dtype=float).copy()
+        self.P = np.array(P0, dtype=float)
+        self.p_version += 1
+        self._corr = None
+        self.t_nav_s = t_nav_s
+        self._acc_dt = 0.0
+        self._acc_dv[:] = 0.0
+        self._acc_dth[:] = 0.0
+
+    def _process_noise_diag(self) -> np.ndarray:
+        c = self.cfg
+        q = np.zeros(N_ERR)
+        q[3:6] = c.accel_noise_mps2_per_rthz**2
+        q[6:9] = c.gyro_noise_rad_per_rts**2
+        f = c.instrument_q_fraction_per_s
+        q[IDX["ba"]] = f * c.accel_bias_sigma_mps2**2
+        q[IDX["bg"]] = f * c.gyro_bias_sigma_radps**2
+        q[IDX["bs"]] = f * c.star_bias_sigma**2
+        q[IDX["xa"]] = f * c.accel_scale_sigma**2
+        q[IDX["xg"]] = f * c.gyro_scale_sigma**2
+        q[IDX["xs"]] = f * c.star_scale_sigma**2
+        q[IDX["na"]] = f * c.accel_nonorth_sigma_rad**2
+        q[IDX["ng"]] = f * c.gyro_nonorth_sigma_rad**2
+        q[IDX["ns"]] = f * c.star_nonorth_sigma_rad**2
+        return q
+
+    # -- propagation ---------------------------------------------------------------
+    def correct_increments(self, dv_m: np.ndarray, dth_m: np.ndarray, dt_s: float):
+        """Eqs. (3) and (6) applied to increments: ``(I - Y - Xi) d - b dt``."""
+        s = self.sens
+        if self._corr is None:
+            ma = np.eye(3) - nonorthogonality_matrix(s[_S["na"]]) - np.diag(s[_S["xa"]])
+            mg = np.eye(3) - nonorthogonality_matrix(s[_S["ng"]]) - np.diag(s[_S["xg"]])
+            self._corr = (ma, mg)
+        ma, mg = self._corr
+        return ma @ dv_m - s[_S["ba"]] * dt_s, mg @ dth_m - s[_S["bg"]] * dt_s
+
+    def propagate(self, dv_m: np.ndarray, dth_m: np.ndarray, dt_s: float) -> None:
+        """Mechanize one IMU interval; propagate P when ``cov_dt_s`` has accumulated."""
+        dv_c, dth_c = self.correct_increments(dv_m, dth_m, dt_s)
+        self.nav = self.mech.step(self.nav, dv_c, dth_c, dt_s)
+        self.t_nav_s += dt_s
+        self._acc_dt += dt_s
+        self._acc_dv += dv_m
+        self._acc_dth += dth_m
+        if self._acc_dt >= self.cfg.cov_dt_s - 1e-9:
+            self.propagate_covariance()
+
+    def propagate_covariance(self) -> None:
+        dt = self._acc_dt
+        if dt <= 0.0:
+            return
+        a_m = self._acc_dv / dt
+        w_m = self._acc_dth / dt
+        self._last_a_m, self._last_w_m = a_m, w_m
+        F = error_jacobian(self.body, self.gravity, self.nav, self.sens, a_m, w_m)
+        Fdt = F * dt
+        phi = np.eye(N_ERR) + Fdt + 0.5 * (Fdt @ Fdt)
+        phi_q = phi * self._qc_diag  # phi @ diag(q)
+        Qd = 0.5 * (phi_q @ phi.T + np.diag(self._qc_diag)) * dt
+        P = phi @ self.P @ phi.T + Qd
+        self.P = 0.5 * (P + P.T)
+        self.p_version += 1
+        self._acc_dt = 0.0
+        self._acc_dv[:] = 0.0
+        self._acc_dth[:] = 0.0
+
+    # -- updates ---------------------------------------------------------------------
+    def _apply(self, innov: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float):
+        """Gate, then Joseph-form update and injection.  Returns (accepted, nis)."""
+        PHt = self.P @ H.T
+        S = H @ PHt + R
+        try:
+            Sinv = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            return False, float("nan")
+        nis = float(innov @ Sinv @ innov)
+        if not math.isfinite(nis) or nis > gate:
+            return False, nis
+        K = PHt @ Sinv
+        dx = K @ innov
+        IKH = np.eye(N_ERR) - K @ H
+        P = IKH @ self.P @ IKH.T + K @ R @ K.T
+        self.P = 0.5 * (P + P.T)
+        self.p_version += 1
+        self.nav, self.sens = inject(self.nav, self.sens, dx)
+        self._corr = None
+        return True, nis
+
+    def update_stars(self, t_tdb_s: float, hips, s_meas: np.ndarray) -> tuple[int, int]:
+        """Sequential star updates (eq. 9).  Returns (accepted, rejected)."""
+        self.propagate_covariance()
+        hips = [int(h) for h in hips]
+        s_meas = np.asarray(s_meas, dtype=float).reshape(-1, 3)
+        good = [k for k in range(len(hips)) if np.all(np.isfinite(s_meas[k])) and hips[k] > 0]
+        n_bad = len(hips) - len(good)
+        self.counts["star_invalid"] += n_bad
+        self.counts["star_rejected"] += n_bad
+        if not good:
+            return 0, n_bad
+        site = geodetic_to_pf(self.body, self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)
+        s_m_all = np.atleast_2d(self.star_directions_pf(t_tdb_s, site, [hips[k] for k in good]))
+        c = self.cfg
+        acc = rej = 0
+        innovs = []
+        nis_sum = 0.0
+        for j, k in enumerate(good):
+            y, H = star_prediction(self.nav, self.sens, s_m_all[j])
+            r = s_meas[k] - y
+            u = y / np.linalg.norm(y)
+            R = c.star_noise_sigma_rad**2 * np.eye(3) + c.almanac_sigma_rad**2 * (np.eye(3) - np.outer(u, u))
+            ok, nis = self._apply(r, H, R, self.gate[3])
+            innovs.append(r)
+            if ok:
+                acc += 1
+                nis_sum += nis
+            else:
+                rej += 1
+        self.counts["star_accepted"] += acc
+        self.counts["star_rejected"] += rej
+        self.last_nis["star"] = nis_sum / acc if acc else float("nan")
+        self.last_star_innov = np.concatenate(innovs)
+        return acc, rej + n_bad
+
+    def update_altitude(self, h_meas_m: float) -> bool:
+        self.propagate_covariance()
+        if not math.isfinite(h_meas_m):
+            self.counts["alt_rejected"] += 1
+            self.counts["invalid_input"] += 1
+            return False
+        H = np.zeros((1, N_ERR))
+        H[0, 2] = 1.0
+        ok, nis = self._apply(np.array([h_meas_m - self.nav.h_m]), H,
+                              np.array([[self.cfg.altimeter_sigma_m**2]]), self.gate[1])
+        self.counts["alt_accepted" if ok else "alt_rejected"] += 1
+        self.last_nis["alt"] = nis
+        return ok
+
+    def update_zupt(self) -> bool:
+        """Zero-velocity update: the odometer reports the wheels still."""
+        self.propagate_covariance()
+        H = np.zeros((3, N_ERR))
+        H[:, 3:6] = np.eye(3)
+        ok, nis = self._apply(-self.nav.v_l_mps, H, self.cfg.zupt_sigma_mps**2 * np.eye(3), self.gate[3])
+        self.counts["zupt_accepted" if ok else "zupt_rejected"] += 1
+        self.last_nis["zupt"] = nis
+        return ok
+
+    def update_speed(self, speed_mps: float) -> bool:
+        """Scalar speed update (eq. 11), used when the vehicle moves."""
+        self.propagate_covariance()
+        v = self.nav.v_l_mps
+        sp = float(np.linalg.norm(v))
+        if not math.isfinite(speed_mps):
+            self.counts["speed_rejected"] += 1
+            self.counts["invalid_input"] += 1
+            return False
+        if sp < self.cfg.speed_update_min_mps:
+            return False  # |v| is not differentiable at rest; the ZUPT covers that case
+        H = np.zeros((1, N_ERR))
+        H[0, 3:6] = v / sp
+        ok, nis = self._apply(np.array([speed_mps - sp]), H, np.array([[self.cfg.speed_sigma_mps**2]]),
+                              self.gate[1])
+        self.counts["speed_accepted" if ok else "speed_rejected"] += 1
+        self.last_nis["speed"] = nis
+        return ok
+
+    # -- outputs ----------------------------------------------------------------------
+    def position_cov_enu_m2(self) -> np.ndarray:
+        rm, rp = radii_of_curvature(self.body, self.nav.lat_rad)
+        h = self.nav.h_m
+        J = np.array([[0.0, (rp + h) * math.cos(self.nav.lat_rad), 0.0], [rm + h, 0.0, 0.0], [0.0, 0.0, 1.0]])
+        return J @ self.P[:3, :3] @ J.T
+
+    def sigmas(self) -> np.ndarray:
+        return np.sqrt(np.clip(np.diag(self.P), 0.0, None))
+
+    def healthy(self) -> bool:
+        d = np.diag(self.P)
+        return bool(np.all(np.isfinite(self.P)) and np.all(d >= 0.0) and np.all(np.isfinite(self.nav.as_vector()))
+                    and np.all(np.isfinite(self.sens)))
+
+    # -- state --------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        return {
+            "nav": self.nav.as_vector(), "sens": self.sens.copy(), "P": self.P.copy(), "t_nav_s": self.t_nav_s,
+            "acc": (self._acc_dt, self._acc_dv.copy(), self._acc_dth.copy()),
+            "last_am_wm": (self._last_a_m.copy(), self._last_w_m.copy()),
+            "counts": dict(self.counts), "last_nis": dict(self.last_nis),
+            "last_star_innov": self.last_star_innov.copy(),
+            "gcache": (self.mech._g.key, self.mech._g.g0.copy(), self.mech._g.grad_up),
+        }
+
+    def set_state(self, st: dict) -> None:
+        self.nav = NavState.from_vector(st["nav"])
+        self.sens = np.array(st["sens"], dtype=float)
+        self.P = np.array(st["P"], dtype=float)
+        self.p_version += 1
+        self._corr = None
+        self.t_nav_s = float(st["t_nav_s"])
+        self._acc_dt, dv, dth = st["acc"]
+        self._acc_dv, self._acc_dth = np.array(dv), np.array(dth)
+        a, w = st["last_am_wm"]
+        self._last_a_m, self._last_w_m = np.array(a), np.array(w)
+        self.counts = dict(st["counts"])
+        self.last_nis = dict(st["last_nis"])
+        self.last_star_innov = np.array(st["last_star_innov"])
+        key, g0, grad = st["gcache"]
+        self.mech._g.key, self.mech._g.g0, self.mech._g.grad_up = key, np.array(g0), grad

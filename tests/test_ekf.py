@@ -1,0 +1,211 @@
+"""The filter's equations against consistency laws.
+
+* The error-state transition ``expm(F dt)`` equals finite differences of the
+  full nonlinear mechanization (two trajectories, the second perturbed along
+  each of the 45 error directions in turn).
+* The star measurement Jacobian equals finite differences of eq. (9).
+* Covariance propagation at 1 s equals propagation at 0.1 s.
+* The Joseph-form update keeps P symmetric and positive definite; the gate
+  rejects a NaN and a 1-arcminute outlier and counts them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from sains.attitude import quat_conj, quat_mult, quat_to_mat, quat_to_rotvec, rotvec_to_quat
+from sains.bodies import get_body
+from sains.constants import ARCMIN, ARCSEC
+from sains.ekf import IDX, N_ERR, FilterConfig, SainsEkf, error_jacobian, inject, star_prediction
+from sains.geodesy import mat_lm
+from sains.gravity import GravityModel
+from sains.ins import Mechanization, NavState
+from sains.instruments import IMU_GRADES, nonorthogonality_matrix
+
+
+@pytest.fixture(scope="module")
+def mars():
+    body = get_body("mars")
+    return body, GravityModel(body, "gmm3", 5)
+
+
+def _nominal(rng):
+    nav = NavState(math.radians(30.0), math.radians(40.0), 1500.0, np.array([5.0, -3.0, 0.2]),
+                   rotvec_to_quat(np.array([0.1, -0.2, 0.7])))
+    sens = rng.standard_normal(36) * 1e-4
+    return nav, sens
+
+
+def _correct(sens, dv, dth, dt):
+    ma = np.eye(3) - nonorthogonality_matrix(sens[18:24]) - np.diag(sens[9:12])
+    mg = np.eye(3) - nonorthogonality_matrix(sens[24:30]) - np.diag(sens[12:15])
+    return ma @ dv - sens[0:3] * dt, mg @ dth - sens[3:6] * dt
+
+
+def _propagate(body, grav, nav, sens, a_m, w_m, t_s, n):
+    mech = Mechanization(body, grav)
+    dt = t_s / n
+    for _ in range(n):
+        dv, dth = _correct(sens, a_m * dt, w_m * dt, dt)
+        nav = mech.step(nav, dv, dth, dt)
+    return nav
+
+
+def _minus(nt, st, ne, se):
+    d = np.zeros(N_ERR)
+    d[0], d[1], d[2] = nt.lat_rad - ne.lat_rad, nt.lon_rad - ne.lon_rad, nt.h_m - ne.h_m
+    d[3:6] = nt.v_l_mps - ne.v_l_mps
+    d[6:9] = quat_to_rotvec(quat_mult(nt.q_lc, quat_conj(ne.q_lc)))
+    d[9:] = st - se
+    return d
+
+
+def test_transition_matrix_matches_nonlinear_mechanization(mars):
+    """Every column of expm(F dt) against a perturbed trajectory, to 1% of the column's change."""
+    body, grav = mars
+    rng = np.random.default_rng(3)
+    nav, sens = _nominal(rng)
+    a_m = np.array([0.3, -0.2, 3.7])
+    w_m = np.array([1e-3, -2e-3, 5e-3])
+    t_s = 0.1
+    phi = expm(error_jacobian(body, grav, nav, sens, a_m, w_m) * t_s)
+    ref = _propagate(body, grav, nav, sens, a_m, w_m, t_s, 10)
+    scale = np.full(N_ERR, 1e-6)
+    scale[2], scale[3:6] = 1.0, 1e-3
+    scale[9:12], scale[12:15], scale[18:27], scale[27:45] = 1e-4, 1e-7, 1e-4, 1e-5
+    checked = 0
+    for k in range(N_ERR):
+        d0 = np.zeros(N_ERR)
+        d0[k] = scale[k]
+        nt0, st0 = inject(nav, sens, d0)
+        d = _minus(_propagate(body, grav, nt0, st0, a_m, w_m, t_s, 10), st0, ref, sens)
+        change_pred = phi @ d0 - d0
+        change_true = d - d0
+        size = np.abs(change_pred).max()
+        if size < 1e-12 * scale[k] / 1e-6:  # states that do not drive the dynamics (star camera)
+            assert np.abs(change_true).max() < 1e-9 * scale[k] / 1e-6 + 1e-15, k
+            continue
+        checked += 1
+        assert np.abs(change_true - change_pred).max() <= 1e-2 * size, (k, change_true, change_pred)
+    assert checked >= 30
+
+
+def test_star_measurement_jacobian_matches_finite_differences(mars):
+    rng = np.random.default_rng(5)
+    nav, sens = _nominal(rng)
+    s_m = np.array([0.3, -0.5, 0.8])
+    s_m /= np.linalg.norm(s_m)
+    y0, H = star_prediction(nav, sens, s_m)
+    for k in list(range(9)) + list(range(15, 18)) + list(range(24, 27)) + list(range(39, 45)):
+        eps = 1e-7
+        d = np.zeros(N_ERR)
+        d[k] = eps
+        yp, _ = star_prediction(*inject(nav, sens, d), s_m)
+        d[k] = -eps
+        ym, _ = star_prediction(*inject(nav, sens, d), s_m)
+        np.testing.assert_allclose((yp - ym) / (2 * eps), H[:, k], atol=1e-7, err_msg=f"column {k}")
+    for k in list(range(9, 15)) + list(range(18, 24)) + list(range(27, 39)):
+        assert np.all(H[:, k] == 0.0)  # IMU errors do not enter the star measurement
+
+
+def test_star_model_without_errors_is_the_paper_rotation(mars):
+    """Eq. (9) with zero sensor errors is exactly mat_lc^T mat_lm s_m."""
+    rng = np.random.default_rng(7)
+    nav, _ = _nominal(rng)
+    for _ in range(20):
+        s_m = rng.standard_normal(3)
+        s_m /= np.linalg.norm(s_m)
+        y, _ = star_prediction(nav, np.zeros(36), s_m)
+        np.testing.assert_array_equal(y, quat_to_mat(nav.q_lc).T @ (mat_lm(nav.lat_rad, nav.lon_rad) @ s_m))
+
+
+def _config(**kw):
+    g = IMU_GRADES["ln100s"].as_dict()
+    g.pop("name")
+    return FilterConfig(**g, star_bias_sigma=ARCSEC, star_scale_sigma=1e-5, star_nonorth_sigma_rad=ARCSEC, **kw)
+
+
+def _stationary_filter(body, grav, cov_dt_s):
+    ekf = SainsEkf(body, grav, _config(cov_dt_s=cov_dt_s), lambda t, r, hips: np.tile([0.0, 0.0, 1.0], (len(hips), 1)))
+    nav = NavState(0.1, 0.2, 0.0)
+    ekf.reset(nav, ekf.initial_covariance(0.1, 0.0))
+    return ekf
+
+
+def test_covariance_at_one_second_equals_tenth_of_a_second(mars):
+    """Propagating P every 1 s (the default) matches every 0.1 s to 1e-4 relative over 600 s."""
+    body, grav = mars
+    from sains.ins import specific_force_l_stationary
+    results = []
+    for cov_dt in (0.1, 1.0):
+        ekf = _stationary_filter(body, grav, cov_dt)
+        f_l = specific_force_l_stationary(body, grav.gravitation_l(0.1, 0.2, 0.0), 0.1, 0.0)
+        w_l = np.array([0.0, body.omega_radps * math.cos(0.1), body.omega_radps * math.sin(0.1)])
+        for k in range(6000):
+            ekf.propagate(f_l * 0.1, w_l * 0.1, 0.1)
+            if (k + 1) % 20 == 0:  # a zero-velocity update every 2 s keeps the covariance bounded
+                ekf.update_zupt()
+        ekf.propagate_covariance()
+        results.append(np.sqrt(np.diag(ekf.P)))
+    np.testing.assert_allclose(results[1], results[0], rtol=1e-4)
+
+
+def test_joseph_update_keeps_covariance_symmetric_positive(mars):
+    body, grav = mars
+    ekf = _stationary_filter(body, grav, 1.0)
+    for _ in range(50):
+        ekf.update_zupt()
+        ekf.update_altitude(0.0)
+    assert np.array_equal(ekf.P, ekf.P.T)
+    assert np.linalg.eigvalsh(ekf.P).min() > 0.0
+    assert ekf.healthy()
+
+
+def _converged_filter(mars):
+    """A filter that has seen a few error-free star frames (sigma well below an arcminute)."""
+    body, grav = mars
+    stars = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 0.995], [0.0, -0.12, 0.99], [-0.08, 0.07, 0.994]])
+    stars /= np.linalg.norm(stars, axis=1)[:, None]
+    ekf = SainsEkf(body, grav, _config(), lambda t, r, hips: stars[np.asarray(hips) - 1])
+    nav = NavState(0.0, 0.0, 0.0)
+    ekf.reset(nav, ekf.initial_covariance(0.0, 0.0))
+    hips = [1, 2, 3, 4]
+    for _ in range(10):
+        ekf.update_stars(0.0, hips, [star_prediction(ekf.nav, ekf.sens, s)[0] for s in stars])
+    return ekf, stars, hips
+
+
+def test_gate_rejects_nan_and_one_arcminute_outlier_and_counts(mars):
+    ekf, stars, hips = _converged_filter(mars)
+    base = dict(ekf.counts)
+    y = np.array([star_prediction(ekf.nav, ekf.sens, s)[0] for s in stars])
+    y_bad = y.copy()
+    y_bad[1, 0] += ARCMIN  # a 1' outlier in star 2
+    y_bad[2, 1] = np.nan  # a NaN in star 3
+    nav_before = ekf.nav.as_vector()
+    acc, rej = ekf.update_stars(0.0, hips, y_bad)
+    assert (acc, rej) == (2, 2)
+    assert ekf.counts["star_rejected"] - base["star_rejected"] == 2
+    assert ekf.counts["star_invalid"] - base["star_invalid"] == 1
+    # the two good stars agree with the state: the estimate barely moves
+    assert np.abs(ekf.nav.as_vector() - nav_before)[:2].max() < 1e-9
+    assert ekf.healthy()
+    # and the filter goes on
+    acc, rej = ekf.update_stars(0.0, hips, y)
+    assert (acc, rej) == (4, 0)
+
+
+def test_initial_attitude_is_correlated_with_position(mars):
+    """The attitude prior is a star fix relative to m: it must not act as a tilt prior."""
+    body, grav = mars
+    ekf = _stationary_filter(body, grav, 1.0)
+    P0 = ekf.initial_covariance(0.1, 0.0)
+    # the attitude about east follows the latitude error one for one
+    assert P0[6, 0] == pytest.approx(P0[0, 0])
+    assert math.sqrt(P0[6, 6]) > 0.9 * math.sqrt(P0[0, 0])
+    assert np.linalg.eigvalsh(P0).min() > 0.0
+    assert P0.shape == (N_ERR, N_ERR) and IDX["ns"].stop == N_ERR
