@@ -110,15 +110,6 @@ class InProcessComponent:
 
 
 @dataclass
-class _Link:
-    src: Any
-    dst: Any
-    kind: str
-    src_refs: np.ndarray
-    dst_refs: np.ndarray
-
-
-@dataclass
 class RunStatus:
     steps_done: int = 0
     t_s: float = 0.0
@@ -144,20 +135,33 @@ class Master:
         self.multiple = {c.name: max(1, int(c.step_multiple)) for c in system.components}
         self.dt = float(step_size_s)
         self.coupling = coupling
-        self.links_into: dict[str, list[_Link]] = {n: [] for n in self.order}
-        groups: dict[tuple[str, str, str], tuple[list, list]] = {}
+        # per source: the connected outputs of each kind, fetched once after the source steps;
+        # per destination: one set per kind, gathered from the sources' fetched values
+        outs: dict[str, dict[str, list]] = {n: {} for n in self.order}
+        ins: dict[str, dict[str, list]] = {n: {} for n in self.order}
         for a, pa, b, pb in system.connections:
             ka, ra = adapters[a].ref(pa)
             kb, rb = adapters[b].ref(pb)
             if ka != kb:
                 raise SainsInputError("connection", f"{a}.{pa} -> {b}.{pb}",
                                       f"connects a {ka} variable to a {kb} variable")
-            g = groups.setdefault((a, b, ka), ([], []))
-            g[0].append(ra)
-            g[1].append(rb)
-        for (a, b, k), (ra, rb) in groups.items():
-            ra_arr, rb_arr = np.array(ra), np.array(rb)
-            self.links_into[b].append(_Link(adapters[a], adapters[b], k, ra_arr, rb_arr))
+            if ra not in outs[a].setdefault(ka, []):
+                outs[a][ka].append(ra)
+            ins[b].setdefault(kb, []).append((rb, a, ra))
+        self.out_refs = {n: {k: np.array(v) for k, v in d.items()} for n, d in outs.items()}
+        self.out_vals: dict[str, dict[str, np.ndarray]] = {n: {} for n in self.order}
+        # one transfer per (destination, source, kind); sent only when the source has new values
+        self.in_plan: dict[str, list] = {}
+        for b, kinds in ins.items():
+            plan = []
+            for k, items in kinds.items():
+                for a in dict.fromkeys(src for _, src, _ in items):
+                    pos_src = {r: j for j, r in enumerate(outs[a][k])}
+                    sel = [(rb, pos_src[ra]) for rb, src, ra in items if src == a]
+                    plan.append((a, k, np.array([rb for rb, _ in sel]), np.array([p for _, p in sel])))
+            self.in_plan[b] = plan
+        self.fetch_count = {n: 0 for n in self.order}
+        self.sent: dict[tuple, int] = {}
         self.step_index = 0
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -168,16 +172,33 @@ class Master:
                 ad.set_parameter(pname, value)
         # initialise in order, feeding each component its upstream initial outputs
         for name in self.order:
-            self._transfer_into(name)
+            self._transfer_into(name, partial=True)
             self.adapters[name].initialize(t0_s)
+            self._fetch(name)
         for name in self.order:
-            self._transfer_into(name)
+            self._transfer_into(name, force=True)
         self.t0_s = t0_s
         self.step_index = 0
 
-    def _transfer_into(self, name: str) -> None:
-        for link in self.links_into[name]:
-            link.dst.set(link.kind, link.dst_refs, link.src.get(link.kind, link.src_refs))
+    def _fetch(self, name: str) -> None:
+        ad = self.adapters[name]
+        vals = self.out_vals[name]
+        for k, refs in self.out_refs[name].items():
+            vals[k] = ad.get(k, refs)
+        self.fetch_count[name] += 1
+
+    def _transfer_into(self, name: str, partial: bool = False, force: bool = False) -> None:
+        ad = self.adapters[name]
+        for a, k, dst, pos_src in self.in_plan[name]:
+            if k not in self.out_vals[a]:
+                if partial:
+                    continue  # upstream not initialised yet (initialisation order)
+                raise RuntimeError(f"{a} has no outputs yet")
+            key = (name, a, k)
+            if not force and self.sent.get(key) == self.fetch_count[a]:
+                continue  # unchanged since the last transfer
+            ad.set(k, dst, self.out_vals[a][k][pos_src])
+            self.sent[key] = self.fetch_count[a]
 
     def step(self) -> None:
         """One communication step of the whole system."""
@@ -189,16 +210,15 @@ class Master:
                 self._transfer_into(name)
                 m = self.multiple[name]
                 self.adapters[name].do_step(t + self.dt - m * self.dt, m * self.dt)
+                self._fetch(name)
         else:
-            staged = []
             for name in due:
-                for link in self.links_into[name]:
-                    staged.append((link, link.src.get(link.kind, link.src_refs).copy()))
-            for link, vals in staged:
-                link.dst.set(link.kind, link.dst_refs, vals)
+                self._transfer_into(name)
             for name in due:
                 m = self.multiple[name]
                 self.adapters[name].do_step(t + self.dt - m * self.dt, m * self.dt)
+            for name in due:
+                self._fetch(name)
         self.step_index = k + 1
 
     @property
@@ -242,6 +262,11 @@ class Master:
             self.adapters[n].set_state(state["components"][n])
         self.step_index = int(state["step_index"])
         self.t0_s = float(state["t0_s"])
+        for n in self.order:
+            self._fetch(n)
+        self.sent.clear()
+        for n in self.order:
+            self._transfer_into(n, force=True)
 
     def terminate(self) -> None:
         for n in self.order:

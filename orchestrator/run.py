@@ -15,7 +15,7 @@ from sains.errors import SainsInputError
 from .master import ComponentError, InProcessComponent, Master, RunStatus
 from .results import (Recorder, analytic_floor, derive, plot_position_errors, versions, write_json,
                       write_timeseries)
-from .scenario import COMPONENTS, Scenario, imu_spec, resolve
+from .scenario import COMPONENTS, Scenario, imu_spec, resolve, step_multiples
 from .ssp import read_ssd, standard_system, write_ssd
 
 __all__ = ["RunResult", "run_scenario", "prepare_out_dir", "build_system"]
@@ -52,9 +52,77 @@ def prepare_out_dir(out: Path | None, scenario_name: str, results_root: Path = P
     return out
 
 
+def make_adapters(system, backend: str) -> dict:
+    """One adapter per component of the system, for the chosen backend."""
+    if backend == "inprocess":
+        from sains.blocks import BLOCKS
+        return {c.name: InProcessComponent(c.name, BLOCKS[c.name]) for c in system.components}
+    if backend == "fmu":
+        from .fmu_backend import FmuComponent
+        base = system.path.parent if system.path is not None else Path.cwd()
+        adapters = {}
+        try:
+            for c in system.components:
+                src = Path(c.source)
+                adapters[c.name] = FmuComponent(c.name, src if src.is_absolute() else base / src)
+        except BaseException:
+            for a in adapters.values():
+                a.terminate()
+            raise
+        return adapters
+    raise SainsInputError("backend", backend, "allowed values are fmu, inprocess")
+
+
+def required_interface(component: str) -> dict[str, tuple[str, str]]:
+    """The variables a component slot must offer: those its connections use."""
+    from sains.blocks import BLOCKS
+
+    from .ssp import STANDARD_CONNECTIONS, expand_connections
+
+    types = {s.name: s.port.type for s in BLOCKS[component].scalars()}
+    need: dict[str, tuple[str, str]] = {}
+    for a, pa, b, pb in expand_connections(BLOCKS, STANDARD_CONNECTIONS):
+        if a == component:
+            need[pa] = (types[pa], "output")
+        if b == component:
+            need[pb] = (types[pb], "input")
+    return need
+
+
+def fmu_sources(scn: Scenario, build_dir: Path | None = None) -> dict[str, str]:
+    """Absolute FMU path of every component: built (if out of date) or the scenario's swap.
+
+    A swapped FMU is checked before the run: it must exist, be a safe FMI 2.0
+    co-simulation FMU, and offer every variable the slot's connections use.
+    """
+    import os
+
+    from fmus.build import DEFAULT_BUILD_DIR, build_fmu
+
+    from .fmu_backend import check_interface, open_fmu
+
+    build_dir = Path(build_dir or os.environ.get("SAINS_BUILD_DIR") or DEFAULT_BUILD_DIR)
+    base = Path(scn.source).parent if scn.source != "built-in" else Path.cwd()
+    out = {}
+    for comp in COMPONENTS:
+        swap = scn["components"].get(comp)
+        if swap is None:
+            out[comp] = str(build_fmu(comp, build_dir).resolve())
+            continue
+        p = Path(swap)
+        p = p if p.is_absolute() else (base / p)
+        try:
+            md = open_fmu(p)
+        except SainsInputError as exc:
+            raise SainsInputError(f"scenario components.{comp}", swap, exc.allowed) from None
+        check_interface(comp, md, required_interface(comp))
+        out[comp] = str(p.resolve())
+    return out
+
+
 def build_system(scn: Scenario, sources: dict[str, str] | None = None, interfaces=None):
     params = resolve(scn)
-    mult = {c: scn["step_multiple"].get(c, 1) for c in COMPONENTS}
+    mult = step_multiples(scn)
     return standard_system(scn.name, params, mult, sources=sources, interfaces=interfaces)
 
 
@@ -130,17 +198,19 @@ def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess"
     if abs(n_steps * dt - s["duration_s"]) > 1e-9 * max(1.0, s["duration_s"]):
         raise SainsInputError("scenario scenario.duration_s", s["duration_s"],
                               f"must be a whole number of steps of {dt:g} s")
-    system = build_system(scn)
+    sources = fmu_sources(scn) if backend == "fmu" and adapters_factory is None else None
+    if backend == "inprocess" and scn["components"]:
+        name = next(iter(scn["components"]))
+        raise SainsInputError(f"scenario components.{name}", scn["components"][name],
+                              "swapping a component for another FMU needs --backend fmu")
+    system = build_system(scn, sources=sources)
     ssd_path = None
     if write and out_dir is not None:
         ssd_path = write_ssd(system, out_dir / "SystemStructure.ssd", 0.0, s["duration_s"], dt)
         system = read_ssd(ssd_path)  # the run goes through the written description
         (out_dir / "scenario.toml").write_text(scn.text or "")
     if adapters_factory is None:
-        if backend != "inprocess":
-            raise SainsInputError("backend", backend, "allowed values are inprocess, fmu")
-        from sains.blocks import BLOCKS
-        adapters = {c.name: InProcessComponent(c.name, BLOCKS[c.name]) for c in system.components}
+        adapters = make_adapters(system, backend)
     else:
         adapters = adapters_factory(system)
     master = Master(system, adapters, dt, s["coupling"])

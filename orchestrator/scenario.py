@@ -28,7 +28,7 @@ from sains.units import (arcsec_to_rad, deg_per_h_to_radps, deg_per_rth_to_rad_p
                          ppm_to_ratio, ug_per_rthz_to_mps2_per_rthz)
 
 __all__ = ["Scenario", "load_scenario", "list_scenarios", "resolve", "SCENARIO_DIR", "COMPONENTS",
-           "component_seeds"]
+           "component_seeds", "step_multiples"]
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 COMPONENTS = ("vehicle", "imu", "star_sensor", "altimeter", "odometer", "ekf")
@@ -134,8 +134,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     },
     # component swaps: name = "path/to/other.fmu"
     "components": {c: (str, None, None) for c in COMPONENTS},
-    # per-component communication-step multiples (multi-rate), e.g. star_sensor = 20
-    "step_multiple": {c: (int, 1, (1, 100000)) for c in COMPONENTS},
+    # per-component communication-step multiples (multi-rate), e.g. star_sensor = 20; by default
+    # each sensor steps at its own sampling interval when that is a whole number of steps
+    "step_multiple": {c: (int, None, (1, 100000)) for c in COMPONENTS},
 }
 
 _IMU_OVERRIDES = {
@@ -272,6 +273,28 @@ def component_seeds(seed: int) -> dict[str, int]:
     """One independent seed per component, from ``SeedSequence(seed).spawn``."""
     children = np.random.SeedSequence(seed).spawn(len(COMPONENTS))
     return {c: int(ch.generate_state(1, dtype=np.uint32)[0] & 0x7FFFFFFF) for c, ch in zip(COMPONENTS, children)}
+
+
+def step_multiples(scn: Scenario) -> dict[str, int]:
+    """Communication-step multiple of each component (multi-rate master).
+
+    A periodic sensor only changes its outputs at its own samples, so stepping it
+    once per sample interval (when that is a whole number of steps) gives the same
+    results as stepping it every step, with fewer calls.  ``[step_multiple]``
+    overrides.
+    """
+    dt = scn["scenario"]["step_size_s"]
+
+    def whole(interval_s: float) -> int:
+        m = round(interval_s / dt)
+        return m if m >= 1 and abs(m * dt - interval_s) < 1e-9 * max(interval_s, 1.0) else 1
+
+    auto = {c: 1 for c in COMPONENTS}
+    auto["star_sensor"] = whole(scn["star_sensor"]["frame_interval_s"])
+    auto["altimeter"] = whole(1.0 / scn["altimeter"]["rate_hz"])
+    auto["odometer"] = whole(1.0 / scn["odometer"]["rate_hz"])
+    auto.update(scn["step_multiple"])
+    return auto
 
 
 def _case_quaternion(site: dict) -> list[float]:

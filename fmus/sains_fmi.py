@@ -1,0 +1,264 @@
+"""The FMI 2.0 co-simulation shell around a sains block (pythonfmu).
+
+Every FMU in ``fmus/`` is a subclass of :class:`SainsSlave` that names its
+block class; everything else is derived from the block's declared ports:
+
+* one ScalarVariable per scalar, with its description, causality,
+  variability (parameters ``fixed``/``tunable``; Integer/Boolean outputs
+  ``discrete``), start value and unit (``UnitDefinitions`` written by
+  :meth:`SainsSlave.to_xml`, which pythonfmu cannot do itself);
+* a complete ``ModelStructure``: ``Outputs`` (no direct feedthrough: outputs
+  change only in ``doStep``) and ``InitialUnknowns``;
+* vectorised ``get_*``/``set_*`` over the block's stores (pythonfmu's
+  per-variable getters are a third of its call overhead);
+* the whole block state (stores, random generators, covariance) in
+  ``fmi2GetFMUstate``/``fmi2SerializeFMUstate``.
+
+Errors: a bad parameter or a model failure is logged with
+``Fmi2Status.error`` and a message naming the variable, then raised.  pythonfmu
+0.7 turns any Python exception into fmi2Fatal; the FMU's exported functions
+are a small C shim (``fmus/shim``) in front of pythonfmu's library that
+reports it as fmi2Error instead, so a host can free the instance and go on.
+
+This module is bundled into each FMU's ``resources`` beside the ``sains``
+package; it is not part of ``sains`` itself (the science core has no FMI code).
+"""
+
+from __future__ import annotations
+
+import pickle
+import traceback
+import xml.etree.ElementTree as ET
+
+import numpy as np
+from pythonfmu import Boolean, Fmi2Slave, Integer, Real, String
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+
+import sains
+from sains.errors import SainsInputError
+
+__all__ = ["SainsSlave", "UNIT_BASE"]
+
+# pythonfmu 0.7's fmi2Instantiate evaluates its class finder in the slave module's
+# globals and then releases one reference to that dict it does not own (measured:
+# the refcount of the module's __dict__ falls by exactly one per instantiation).  A
+# slave module without functions of its own holds a single reference, so the second
+# instance in a process crashed the host (segfault in _PyEval_BuiltinsFromGlobals).
+# Compensate: a few references when the slave class is created, and one more per
+# instantiation (taken in __init__, after pythonfmu's release).
+_GLOBALS_REFS: list = []
+
+#: unit name -> SI base-unit exponents (FMI allows integer exponents only)
+UNIT_BASE = {
+    "1": {},
+    "m": {"m": 1},
+    "m2": {"m": 2},
+    "s": {"s": 1},
+    "rad": {"rad": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad/s": {"rad": 1, "s": -1},
+    "Hz": {"s": -1},
+    "1/s": {"s": -1},
+    "m/(s2.Hz0.5)": None,  # m s^-1.5: not expressible with integer exponents
+    "rad/s0.5": None,  # rad s^-0.5: idem
+}
+
+_VAR = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+_CAUS = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input, "output": Fmi2Causality.output}
+_VARI = {"fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunable,
+         "continuous": Fmi2Variability.continuous, "discrete": Fmi2Variability.discrete}
+
+
+class SainsSlave(Fmi2Slave):
+    """FMI shell of one sains block; subclasses set ``block_class``."""
+
+    block_class = None
+    author = "sains developers"
+    license = "MIT"
+    version = sains.__version__
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        import sys
+        module = sys.modules.get(cls.__module__)
+        if module is not None:
+            _GLOBALS_REFS.extend([module.__dict__] * 4)
+
+    def __init__(self, **kwargs):
+        import sys
+        module = sys.modules.get(type(self).__module__)
+        if module is not None:
+            _GLOBALS_REFS.append(module.__dict__)  # see _GLOBALS_REFS
+        super().__init__(**kwargs)
+        cls = type(self).block_class
+        self.block = cls(self.instance_name)
+        self.description = cls.DESCRIPTION
+        self.start_time_s = 0.0
+        self.failed: str | None = None
+        scalars = cls.scalars()
+        n = len(scalars)
+        self._slot = np.zeros(n, dtype=np.int64)
+        self._kind = np.zeros(n, dtype="<U1")
+        self._fixed = np.zeros(n, dtype=bool)
+        self._scalars = scalars
+        self._vr_cache: dict = {}
+        for vr, sc in enumerate(scalars):
+            p = sc.port
+            store = self.block.r if sc.kind == "r" else self.block.i if sc.kind == "i" else None
+            if sc.kind == "s":
+                getter = (lambda s=sc.slot: self.block.s[s])
+                setter = (lambda v, s=sc.slot: self.block.s.__setitem__(s, v))
+            elif p.type == "Boolean":
+                getter = (lambda st=store, s=sc.slot: bool(st[s]))
+                setter = (lambda v, st=store, s=sc.slot: st.__setitem__(s, int(bool(v))))
+            else:
+                getter = (lambda st=store, s=sc.slot: st[s])
+                setter = (lambda v, st=store, s=sc.slot: st.__setitem__(s, v))
+            kw = dict(causality=_CAUS[p.causality], variability=_VARI[p.fmi_variability],
+                      description=p.description, getter=getter, setter=setter)
+            if p.causality == "parameter":
+                kw["initial"] = Fmi2Initial.exact
+            var = _VAR[p.type](sc.name, **kw)
+            self.register_variable(var, nested=False)
+            assert var.value_reference == vr
+            self._slot[vr] = sc.slot
+            self._kind[vr] = "b" if p.type == "Boolean" else sc.kind
+            self._fixed[vr] = p.causality == "parameter" and p.fmi_variability == "fixed"
+
+    # -- errors -----------------------------------------------------------------------------
+    def _fail(self, where: str, exc: BaseException) -> None:
+        if isinstance(exc, SainsInputError):
+            msg = str(exc)
+        else:
+            msg = f"{type(exc).__name__}: {exc} ({traceback.format_exc(limit=3).splitlines()[-2].strip()})"
+        self.failed = f"{self.instance_name}: {where}: {msg}"
+        self.log(self.failed, Fmi2Status.error)
+
+    def _check_vrs(self, vrs, kind: str) -> np.ndarray:
+        """Value references -> indices, checked once per distinct request (cached)."""
+        key = (kind, tuple(vrs))
+        idx = self._vr_cache.get(key)
+        if idx is not None:
+            return idx
+        idx = np.asarray(vrs, dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= len(self._slot) or np.any(self._kind[idx] != kind)):
+            bad = [int(v) for v in idx if v < 0 or v >= len(self._slot) or self._kind[v] != kind]
+            raise TypeError(f"value references {bad} are not {kind}-type variables of {self.instance_name}")
+        if len(self._vr_cache) < 1024:
+            self._vr_cache[key] = idx
+        return idx
+
+    def _guard_set(self, idx: np.ndarray) -> None:
+        if self.block.initialized and self._fixed[idx].any():
+            name = self._scalars[int(idx[np.flatnonzero(self._fixed[idx])[0]])].name
+            exc = SainsInputError(f"{self.instance_name}.{name}", "(set after initialisation)",
+                                  "is a fixed parameter: set it before initialisation")
+            self._fail("set", exc)
+            raise exc
+
+    # -- vectorised access ------------------------------------------------------------------
+    def get_real(self, vrs):
+        return self.block.r[self._slot[self._check_vrs(vrs, "r")]].tolist()
+
+    def set_real(self, vrs, values):
+        idx = self._check_vrs(vrs, "r")
+        self._guard_set(idx)
+        self.block.r[self._slot[idx]] = values
+
+    def get_integer(self, vrs):
+        return self.block.i[self._slot[self._check_vrs(vrs, "i")]].tolist()
+
+    def set_integer(self, vrs, values):
+        idx = self._check_vrs(vrs, "i")
+        self._guard_set(idx)
+        self.block.i[self._slot[idx]] = values
+
+    def get_boolean(self, vrs):
+        return [bool(x) for x in self.block.i[self._slot[self._check_vrs(vrs, "b")]]]
+
+    def set_boolean(self, vrs, values):
+        idx = self._check_vrs(vrs, "b")
+        self._guard_set(idx)
+        self.block.i[self._slot[idx]] = [1 if v else 0 for v in values]
+
+    def get_string(self, vrs):
+        return [self.block.s[int(s)] for s in self._slot[self._check_vrs(vrs, "s")]]
+
+    def set_string(self, vrs, values):
+        idx = self._check_vrs(vrs, "s")
+        self._guard_set(idx)
+        for s, v in zip(self._slot[idx], values):
+            self.block.s[int(s)] = str(v)
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.start_time_s = float(start_time or 0.0)
+
+    def exit_initialization_mode(self):
+        try:
+            self.block.initialize(self.start_time_s)
+        except Exception as exc:  # reported as fmi2Error by the shim
+            self._fail("initialisation", exc)
+            raise
+
+    def do_step(self, current_time, step_size):
+        if self.failed:
+            raise RuntimeError(self.failed)
+        try:
+            self.block.do_step(float(current_time), float(step_size))
+        except Exception as exc:
+            self._fail(f"doStep at t={current_time:g} s", exc)
+            raise
+        return True
+
+    # -- state ------------------------------------------------------------------------------
+    def _get_fmu_state(self):
+        return {"block": self.block.get_state(), "start_time_s": self.start_time_s, "failed": self.failed}
+
+    def _set_fmu_state(self, state):
+        self.block.set_state(state["block"])
+        self.start_time_s = state["start_time_s"]
+        self.failed = state["failed"]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return pickle.loads(data)
+
+    # -- model description ------------------------------------------------------------------
+    def to_xml(self, model_options=dict()):
+        root = super().to_xml(model_options)
+        units = sorted({sc.port.unit for sc in self._scalars if sc.port.type == "Real" and sc.port.unit})
+        unknown = [u for u in units if u not in UNIT_BASE]
+        if unknown:
+            raise ValueError(f"{type(self).__name__}: undeclared units {unknown}")
+        ud = ET.Element("UnitDefinitions")
+        for u in units:
+            ue = ET.SubElement(ud, "Unit", {"name": u})
+            base = UNIT_BASE[u]
+            if base is not None:
+                ET.SubElement(ue, "BaseUnit", {k: str(v) for k, v in base.items()})
+        # schema order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ...
+        pos = list(root).index(root.find("CoSimulation")) + 1
+        root.insert(pos, ud)
+        mv = root.find("ModelVariables")
+        for sv, sc in zip(mv, self._scalars):
+            if sc.port.type == "Real" and sc.port.unit:
+                sv.find("Real").set("unit", sc.port.unit)
+        ms = root.find("ModelStructure")
+        for child in list(ms):
+            ms.remove(child)
+        outs = [k + 1 for k, sc in enumerate(self._scalars) if sc.port.causality == "output"]
+        if outs:
+            o = ET.SubElement(ms, "Outputs")
+            for i in outs:
+                # co-simulation outputs change only in doStep: no direct feedthrough
+                ET.SubElement(o, "Unknown", {"index": str(i), "dependencies": ""})
+            iu = ET.SubElement(ms, "InitialUnknowns")
+            for i in outs:
+                ET.SubElement(iu, "Unknown", {"index": str(i)})
+        return root

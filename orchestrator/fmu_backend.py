@@ -1,0 +1,260 @@
+"""The FMU backend: each component an FMI 2.0 co-simulation FMU run through fmpy.
+
+:class:`FmuComponent` is the master's adapter for one FMU.  Every FMI call
+goes through :meth:`FmuComponent._call`, the one place that checks statuses:
+a status worse than fmi2Warning raises :class:`~orchestrator.master.ComponentError`
+carrying the messages the FMU logged.  Values move through preallocated ctypes
+arrays and fmpy's raw ``fmi2GetReal``/``fmi2SetReal`` function pointers (the
+fast path: no per-call array allocation).
+
+:func:`open_fmu` checks an FMU before any run: that the path exists, that it is
+a zip without path-traversal entries, that its model description parses and
+that it is an FMI 2.0 co-simulation FMU.  :func:`check_interface` compares an
+FMU's variables with the interface a system slot needs and names what is
+missing or mistyped.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import shutil
+import zipfile
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import numpy as np
+
+from sains.errors import SainsInputError
+
+from .master import ComponentError
+
+__all__ = ["FmuComponent", "open_fmu", "check_interface", "extract_fmu", "UNZIP_ROOT"]
+
+UNZIP_ROOT = Path("build") / "unzipped"
+
+
+def open_fmu(path: Path):
+    """Read and check an FMU file; returns fmpy's ModelDescription."""
+    from fmpy import read_model_description
+
+    path = Path(path)
+    if not path.exists():
+        raise SainsInputError("fmu", str(path), "does not exist")
+    if not zipfile.is_zipfile(path):
+        raise SainsInputError("fmu", str(path), "is not an FMU (not a zip archive)")
+    with zipfile.ZipFile(path) as z:
+        for n in z.namelist():
+            pp = PurePosixPath(n.replace("\\", "/"))
+            if pp.is_absolute() or ".." in pp.parts or (len(n) > 1 and n[1] == ":"):
+                raise SainsInputError("fmu", str(path), f"has an unsafe entry {n!r} (path traversal)")
+        if "modelDescription.xml" not in z.namelist():
+            raise SainsInputError("fmu", str(path), "is not an FMU (no modelDescription.xml)")
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as exc:  # noqa: BLE001 - any parse failure is the file's fault
+        raise SainsInputError("fmu", str(path), f"has an unreadable modelDescription.xml ({exc})") from None
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise SainsInputError("fmu", str(path), "must be an FMI 2.0 co-simulation FMU")
+    return md
+
+
+def extract_fmu(path: Path, root: Path = UNZIP_ROOT) -> Path:
+    """Unzip an FMU once per content (keyed by its sha256); returns the directory."""
+    path = Path(path)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    target = Path(root).resolve() / f"{path.stem}-{digest}"
+    if not (target / "modelDescription.xml").exists():
+        tmp = target.with_name(target.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        with zipfile.ZipFile(path) as z:
+            z.extractall(tmp)
+        try:
+            tmp.rename(target)
+        except OSError:  # another process got there first
+            shutil.rmtree(tmp, ignore_errors=True)
+    return target
+
+
+def check_interface(component: str, md, required: dict[str, tuple[str, str]]) -> None:
+    """Reject an FMU that lacks a required variable or has it with another type or causality."""
+    have = {v.name: v for v in md.modelVariables}
+    problems = []
+    for name, (typ, causality) in required.items():
+        v = have.get(name)
+        if v is None:
+            problems.append(f"missing {causality} {name}")
+        elif v.type != typ:
+            problems.append(f"{name} is {v.type}, needs {typ}")
+        elif v.causality != causality:
+            problems.append(f"{name} is {v.causality}, needs {causality}")
+    if problems:
+        shown = "; ".join(problems[:6]) + (f"; and {len(problems) - 6} more" if len(problems) > 6 else "")
+        raise SainsInputError(f"components.{component}", md.modelName, f"interface mismatch: {shown}")
+
+
+_TYPES = {"r": (ctypes.c_double, "fmi2GetReal", "fmi2SetReal"),
+          "i": (ctypes.c_int, "fmi2GetInteger", "fmi2SetInteger"),
+          "b": (ctypes.c_int, "fmi2GetBoolean", "fmi2SetBoolean")}
+
+
+class FmuComponent:
+    """One FMU instance driven by the master."""
+
+    backend = "fmu"
+
+    def __init__(self, name: str, fmu_path: Path, unzip_root: Path = UNZIP_ROOT):
+        from fmpy.fmi2 import FMU2Slave
+
+        self.name = name
+        self.path = Path(fmu_path)
+        self.md = open_fmu(self.path)
+        self.messages: list[tuple[int, str]] = []
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        unzip = extract_fmu(self.path, unzip_root)
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(unzip),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self._cache: dict[tuple, tuple] = {}
+        self._instantiate()
+        self._raw = self._raw_functions()
+
+    def _raw_functions(self) -> dict:
+        """The FMU's own fmi2Get*/Set*/DoStep entry points (no fmpy wrapper: the status is checked in _call)."""
+        dll = self.fmu.dll
+        out = {}
+        for name, ctype in (("fmi2GetReal", ctypes.c_double), ("fmi2SetReal", ctypes.c_double),
+                            ("fmi2GetInteger", ctypes.c_int), ("fmi2SetInteger", ctypes.c_int),
+                            ("fmi2GetBoolean", ctypes.c_int), ("fmi2SetBoolean", ctypes.c_int)):
+            fn = getattr(dll, name)
+            fn.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t, ctypes.POINTER(ctype)]
+            fn.restype = ctypes.c_int
+            out[name] = fn
+        fn = dll.fmi2DoStep
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+        fn.restype = ctypes.c_int
+        out["fmi2DoStep"] = fn
+        return out
+
+    def _instantiate(self) -> None:
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
+            fmi2CallbackFreeMemoryTYPE, calloc, free
+
+        def logger(env, instance, status, category, message):
+            text = message.decode(errors="replace") if message else ""
+            self.messages.append((int(status), text))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks = cb  # keep the ctypes callbacks alive
+        try:
+            self.fmu.instantiate(loggingOn=True, callbacks=cb)
+        except Exception as exc:  # noqa: BLE001
+            raise ComponentError(self.name, f"cannot instantiate {self.path}: {exc}") from None
+
+    # -- the one place that checks FMI statuses ------------------------------------------------
+    def _call(self, what: str, fn, *args):
+        n0 = len(self.messages)
+        try:
+            status = fn(*args)
+        except Exception as exc:  # fmpy raises FMICallException on status > warning
+            status = getattr(exc, "status", 3)
+        return self._check(what, status, n0)
+
+    def _check(self, what: str, status, n0: int):
+        """Raise ComponentError, with the FMU's own message, for any status worse than fmi2Warning."""
+        if isinstance(status, int) and status > 1:
+            logged = [m for s, m in self.messages[n0:] if s >= 2] or [m for _, m in self.messages[n0:]]
+            names = {2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
+            text = logged[-1] if logged else f"{what} returned {names.get(status, status)}"
+            raise ComponentError(self.name, text)
+        return status
+
+    # -- adapter interface ---------------------------------------------------------------------
+    def ref(self, scalar_name: str) -> tuple[str, int]:
+        v = self.vars.get(scalar_name)
+        if v is None:
+            raise SainsInputError(f"{self.name} variable", scalar_name, f"is not a variable of {self.path.name}")
+        kind = {"Real": "r", "Integer": "i", "Boolean": "b", "String": "s"}.get(v.type, "?")
+        return kind, v.valueReference
+
+    def set_parameter(self, name: str, value: Any) -> None:
+        kind, vr = self.ref(name)
+        if kind == "s":
+            self._call(f"fmi2SetString {name}", self.fmu.fmi2SetString, self.fmu.component,
+                       (ctypes.c_uint * 1)(vr), 1, (ctypes.c_char_p * 1)(str(value).encode()))
+        else:
+            self.set(kind, np.array([vr]), np.array([value]))
+
+    def initialize(self, t0_s: float) -> None:
+        f = self.fmu
+        self._call("fmi2SetupExperiment", f.fmi2SetupExperiment, f.component, 0, 0.0, t0_s, 0, 0.0)
+        self._call("fmi2EnterInitializationMode", f.fmi2EnterInitializationMode, f.component)
+        self._call("fmi2ExitInitializationMode", f.fmi2ExitInitializationMode, f.component)
+
+    def _arrays(self, kind: str, refs: np.ndarray):
+        key = (kind, refs.tobytes())
+        hit = self._cache.get(key)
+        if hit is None:
+            ctype, getter, setter = _TYPES[kind]
+            n = len(refs)
+            vr = (ctypes.c_uint * n)(*[int(r) for r in refs])
+            buf = (ctype * n)()
+            hit = (vr, buf, n, self._raw[getter], self._raw[setter],
+                   np.frombuffer(buf, dtype=np.float64 if kind == "r" else np.int32))
+            self._cache[key] = hit
+        return hit
+
+    def get(self, kind: str, refs: np.ndarray) -> np.ndarray:
+        vr, buf, n, getter, _, view = self._arrays(kind, refs)
+        n0 = len(self.messages)
+        status = getter(self.fmu.component, vr, n, buf)
+        if status > 1:
+            self._check("fmi2Get", status, n0)
+        return view.copy()
+
+    def set(self, kind: str, refs: np.ndarray, values: np.ndarray) -> None:
+        vr, buf, n, _, setter, view = self._arrays(kind, refs)
+        view[:] = values
+        n0 = len(self.messages)
+        status = setter(self.fmu.component, vr, n, buf)
+        if status > 1:
+            self._check("fmi2Set", status, n0)
+
+    def do_step(self, t_s: float, dt_s: float) -> None:
+        n0 = len(self.messages)
+        status = self._raw["fmi2DoStep"](self.fmu.component, t_s, dt_s, 1)
+        if status > 1:
+            self._check(f"fmi2DoStep at t={t_s:g}", status, n0)
+
+    def get_state(self) -> bytes:
+        f = self.fmu
+        state = ctypes.c_void_p()
+        self._call("fmi2GetFMUstate", f.fmi2GetFMUstate, f.component, ctypes.byref(state))
+        size = ctypes.c_size_t()
+        self._call("fmi2SerializedFMUstateSize", f.fmi2SerializedFMUstateSize, f.component, state,
+                   ctypes.byref(size))
+        buf = (ctypes.c_char * size.value)()
+        self._call("fmi2SerializeFMUstate", f.fmi2SerializeFMUstate, f.component, state, buf, size)
+        self._call("fmi2FreeFMUstate", f.fmi2FreeFMUstate, f.component, ctypes.byref(state))
+        return bytes(buf)
+
+    def set_state(self, blob: bytes) -> None:
+        f = self.fmu
+        state = ctypes.c_void_p()
+        buf = (ctypes.c_char * len(blob)).from_buffer_copy(blob)
+        self._call("fmi2DeSerializeFMUstate", f.fmi2DeSerializeFMUstate, f.component, buf, len(blob),
+                   ctypes.byref(state))
+        self._call("fmi2SetFMUstate", f.fmi2SetFMUstate, f.component, state)
+        self._call("fmi2FreeFMUstate", f.fmi2FreeFMUstate, f.component, ctypes.byref(state))
+
+    def terminate(self) -> None:
+        try:
+            self.fmu.fmi2Terminate(self.fmu.component)
+        except Exception:  # noqa: BLE001 - an instance in error may refuse to terminate
+            pass
+        try:
+            self.fmu.freeInstance()
+        except Exception:  # noqa: BLE001
+            pass
