@@ -1,7 +1,12 @@
 """The ``orchestrate`` command: run the paper's scenarios and studies.
 
-User errors (an unknown scenario, a bad field, an unwritable directory) print
-one line and exit with status 2, without a traceback.
+    orchestrate SCENARIO [options]        run one scenario (FMU backend by default)
+    orchestrate build [--out DIR]         build every FMU
+    orchestrate export SCENARIO --out DIR write DIR/SCENARIO.ssp and DIR/experiment.json
+    orchestrate resume DIR                continue a checkpointed run
+
+User errors (an unknown scenario, a bad field, an unwritable directory, a bad
+FMU) print one line and exit with status 2, without a traceback.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from sains.errors import SainsInputError
 from .scenario import list_scenarios, load_scenario
 
 EXIT_USAGE = 2
+SUBCOMMANDS = ("build", "export", "resume")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -47,7 +53,9 @@ def _seed(text: str) -> int:
 def _run_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="orchestrate", description=(
         "Run a SAINS co-simulation scenario: the vehicle, IMU, star camera, altimeter, odometer and EKF "
-        "stepped together. SCENARIO is a built-in name (see --list) or a path to a scenario TOML file."))
+        "stepped together. SCENARIO is a built-in name (see --list) or a path to a scenario TOML file. "
+        "Other commands: 'orchestrate build', 'orchestrate export SCENARIO --out DIR', "
+        "'orchestrate resume DIR' (each with --help)."))
     p.add_argument("scenario", nargs="?", help="scenario name or TOML file")
     p.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
     p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None,
@@ -55,10 +63,19 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=None, help="scenario seed (default: the scenario's)")
     p.add_argument("--out", type=Path, default=None,
                    help="output directory (default results/<scenario>-<UTC timestamp>)")
-    p.add_argument("--backend", choices=("inprocess",), default="inprocess",
-                   help="inprocess: the blocks run directly in this process")
+    p.add_argument("--backend", choices=("fmu", "inprocess"), default="fmu",
+                   help="fmu (default): every block an FMI 2.0 FMU stepped through fmpy, built automatically "
+                        "when its sources change; inprocess: the same blocks called directly")
     p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default=None,
                    help="master coupling order (default: the scenario's, gauss-seidel)")
+    p.add_argument("--realtime", nargs="?", type=_positive_float("realtime"), const=1.0, default=None,
+                   metavar="FACTOR", help="pace the master to the wall clock (FACTOR times real time, default 1); "
+                                          "overruns are reported in summary.json")
+    p.add_argument("--checkpoint-every-s", type=_positive_float("checkpoint-every-s"), default=None,
+                   help="save every component's serialized state every N simulated seconds "
+                        "(DIR/checkpoints; continue with 'orchestrate resume DIR')")
+    p.add_argument("--record-sensors", action="store_true",
+                   help="write DIR/sensor_log.csv: every step's sensor outputs, for replay into the filter")
     p.add_argument("--no-plot", action="store_true", help="skip position_errors.png")
     return p
 
@@ -67,6 +84,31 @@ def _print_list() -> None:
     for name in list_scenarios():
         scn = load_scenario(name)
         print(f"{name:26s} {scn['scenario'].get('description', '')}")
+
+
+def _report(res, out: Path, plot: bool) -> int:
+    s = res.summary
+    f = s["final"]
+    if s["error"]:
+        print(f"orchestrate: run stopped at t = {s['duration_s']:g} s: component {s['error']['component']}: "
+              f"{s['error']['message']}", file=sys.stderr)
+        print(f"orchestrate: results up to that point are in {out}", file=sys.stderr)
+        return 1
+    print(f"{s['scenario']}: {s['duration_s']:g} s simulated in {s['wall_s']:.2f} s "
+          f"(real-time factor {s['real_time_factor']:.0f}), seed {s['seed']}, backend {s['backend']}")
+    print(f"  final 1-sigma: north {f['sigma_north_m']:.1f} m, east {f['sigma_east_m']:.1f} m, "
+          f"up {f['sigma_up_m']:.3f} m, horizontal {f['sigma_horizontal_m']:.1f} m")
+    print(f"  final error:   north {f['error_north_m']:.1f} m, east {f['error_east_m']:.1f} m, "
+          f"up {f['error_up_m']:.3f} m")
+    fl = s["analytic_floor"]
+    paper = s["paper"]["sigma_horizontal_m"]
+    print(f"  analytic floor R*b/g: {fl['sigma_horizontal_m']:.1f} m horizontal"
+          + (f"; paper: {paper:g} m" if paper else ""))
+    if "realtime" in s:
+        r = s["realtime"]
+        print(f"  real-time pacing x{r['factor']:g}: {r['overruns']} overruns, worst lag {r['worst_lag_s']:.4f} s")
+    print(f"  outputs: {out}/timeseries.csv, summary.json" + ("" if not plot else ", position_errors.png"))
+    return 0
 
 
 def cmd_run(argv: list[str]) -> int:
@@ -80,32 +122,67 @@ def cmd_run(argv: list[str]) -> int:
 
     scn = load_scenario(args.scenario)
     scn = scn.with_overrides(seed=args.seed, duration_s=args.duration_s, coupling=args.coupling)
+    if args.backend == "fmu":  # build or check every FMU before anything is written
+        from .run import fmu_sources
+        fmu_sources(scn)
     out = prepare_out_dir(args.out, scn.name)
-    res = run_scenario(scn, out, backend=args.backend, progress=True, plot=not args.no_plot)
-    s = res.summary
-    f = s["final"]
-    if s["error"]:
-        print(f"orchestrate: run stopped at t = {s['duration_s']:g} s: component {s['error']['component']}: "
-              f"{s['error']['message']}", file=sys.stderr)
-        print(f"results up to that point are in {out}", file=sys.stderr)
-        return 1
-    print(f"{scn.name}: {s['duration_s']:g} s simulated in {s['wall_s']:.2f} s "
-          f"(real-time factor {s['real_time_factor']:.0f}), seed {s['seed']}, backend {s['backend']}")
-    print(f"  final 1-sigma: north {f['sigma_north_m']:.1f} m, east {f['sigma_east_m']:.1f} m, "
-          f"up {f['sigma_up_m']:.3f} m, horizontal {f['sigma_horizontal_m']:.1f} m")
-    print(f"  final error:   north {f['error_north_m']:.1f} m, east {f['error_east_m']:.1f} m, "
-          f"up {f['error_up_m']:.3f} m")
-    fl = s["analytic_floor"]
-    paper = s["paper"]["sigma_horizontal_m"]
-    print(f"  analytic floor R*b/g: {fl['sigma_horizontal_m']:.1f} m horizontal"
-          + (f"; paper: {paper:g} m" if paper else ""))
-    print(f"  outputs: {out}/timeseries.csv, summary.json" + ("" if args.no_plot else ", position_errors.png"))
+    res = run_scenario(scn, out, backend=args.backend, progress=True, plot=not args.no_plot,
+                       realtime_factor=args.realtime, checkpoint_every_s=args.checkpoint_every_s,
+                       record_sensors=args.record_sensors)
+    return _report(res, out, not args.no_plot)
+
+
+def cmd_build(argv: list[str]) -> int:
+    p = _Parser(prog="orchestrate build", description="Build every sains FMU (skipped when up to date).")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default build/fmus)")
+    p.add_argument("--force", action="store_true", help="rebuild even if the sources did not change")
+    args = p.parse_args(argv)
+    from fmus.build import DEFAULT_BUILD_DIR, FMU_SCRIPTS, build_fmu
+
+    out = args.out or DEFAULT_BUILD_DIR
+    for name in FMU_SCRIPTS:
+        if not FMU_SCRIPTS[name].exists():
+            continue
+        path = build_fmu(name, out, force=args.force)
+        print(f"{name:16s} {path}")
     return 0
+
+
+def cmd_export(argv: list[str]) -> int:
+    p = _Parser(prog="orchestrate export", description=(
+        "Export a scenario as an SSP 1.0 package: DIR/<scenario>.ssp (SystemStructure.ssd with the scenario's "
+        "parameter set, and resources/*.fmu) and DIR/experiment.json (step_size_s, stop_time_s, seed)."))
+    p.add_argument("scenario", help="scenario name or TOML file")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None)
+    p.add_argument("--seed", type=_seed, default=None)
+    args = p.parse_args(argv)
+    from .export import export_ssp
+
+    scn = load_scenario(args.scenario).with_overrides(seed=args.seed, duration_s=args.duration_s)
+    ssp, exp = export_ssp(scn, args.out)
+    print(f"{ssp}\n{exp}")
+    return 0
+
+
+def cmd_resume(argv: list[str]) -> int:
+    p = _Parser(prog="orchestrate resume", description=(
+        "Continue a run from its last checkpoint (written with --checkpoint-every-s) to its duration, "
+        "or to --duration-s."))
+    p.add_argument("dir", type=Path, help="the run's output directory")
+    p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None)
+    args = p.parse_args(argv)
+    from .run import resume_run
+
+    res = resume_run(args.dir, args.duration_s, progress=True)
+    return _report(res, args.dir, True)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv and argv[0] in SUBCOMMANDS:
+            return {"build": cmd_build, "export": cmd_export, "resume": cmd_resume}[argv[0]](argv[1:])
         return cmd_run(argv)
     except SainsInputError as exc:
         print(f"orchestrate: error: {exc}", file=sys.stderr)

@@ -138,6 +138,7 @@ class Master:
         # per source: the connected outputs of each kind, fetched once after the source steps;
         # per destination: one set per kind, gathered from the sources' fetched values
         outs: dict[str, dict[str, list]] = {n: {} for n in self.order}
+        out_names: dict[str, dict[str, list[str]]] = {n: {} for n in self.order}
         ins: dict[str, dict[str, list]] = {n: {} for n in self.order}
         for a, pa, b, pb in system.connections:
             ka, ra = adapters[a].ref(pa)
@@ -147,8 +148,11 @@ class Master:
                                       f"connects a {ka} variable to a {kb} variable")
             if ra not in outs[a].setdefault(ka, []):
                 outs[a][ka].append(ra)
+                out_names[a].setdefault(ka, []).append(pa)
             ins[b].setdefault(kb, []).append((rb, a, ra))
         self.out_refs = {n: {k: np.array(v) for k, v in d.items()} for n, d in outs.items()}
+        #: scalar names of the connected outputs, in the order of out_refs
+        self.out_names = out_names
         self.out_vals: dict[str, dict[str, np.ndarray]] = {n: {} for n in self.order}
         # one transfer per (destination, source, kind); sent only when the source has new values
         self.in_plan: dict[str, list] = {}

@@ -132,8 +132,9 @@ FIRST = ["time_s", "error_north_m", "error_east_m", "error_up_m", "sigma_north_m
          "error_horizontal_m", "sigma_horizontal_m", "nees_pos"]
 
 
-def write_timeseries(path: Path, table: dict[str, np.ndarray]) -> None:
-    cols = [c for c in FIRST if c in table] + [c for c in table if c not in FIRST]
+def write_timeseries(path: Path, table: dict[str, np.ndarray], order: bool = True) -> None:
+    """CSV with full float precision (repr), written atomically."""
+    cols = ([c for c in FIRST if c in table] + [c for c in table if c not in FIRST]) if order else list(table)
     tmp = Path(str(path) + ".tmp")
     with open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)

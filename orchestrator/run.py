@@ -18,7 +18,7 @@ from .results import (Recorder, analytic_floor, derive, plot_position_errors, ve
 from .scenario import COMPONENTS, Scenario, imu_spec, resolve, step_multiples
 from .ssp import read_ssd, standard_system, write_ssd
 
-__all__ = ["RunResult", "run_scenario", "prepare_out_dir", "build_system"]
+__all__ = ["RunResult", "run_scenario", "resume_run", "ScenarioRun", "prepare_out_dir", "build_system", "SensorLog"]
 
 
 @dataclass
@@ -188,71 +188,248 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
     return out
 
 
-def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
+class SensorLog:
+    """Every communication step, the sensors' connected outputs: what the filter received.
+
+    Read from the master's fetched values (no extra FMI calls).  Written as
+    ``sensor_log.csv`` with columns ``time_s`` and ``<component>.<variable>``; a
+    replay FMU (``fmus/replay_*``) feeds it back to the filter.
+    """
+
+    COMPONENTS = ("imu", "star_sensor", "altimeter", "odometer")
+
+    def __init__(self, master: Master):
+        self.master = master
+        self.items = []
+        self.columns = ["time_s"]
+        for comp in self.COMPONENTS:
+            if comp not in master.out_names:
+                continue
+            for kind, names in master.out_names[comp].items():
+                self.items.append((comp, kind))
+                self.columns += [f"{comp}.{n}" for n in names]
+        self.rows: list[np.ndarray] = []
+
+    def record(self, t_s: float) -> None:
+        vals = self.master.out_vals
+        self.rows.append(np.concatenate([[t_s]] + [np.asarray(vals[c][k], dtype=float) for c, k in self.items]))
+
+    def write(self, path: Path) -> None:
+        write_timeseries(path, {c: (np.array(self.rows)[:, j] if self.rows else np.zeros(0))
+                                for j, c in enumerate(self.columns)}, order=False)
+
+
+def _make_master(system, backend: str, coupling: str, dt: float, adapters_factory=None):
+    adapters = adapters_factory(system) if adapters_factory is not None else make_adapters(system, backend)
+    return Master(system, adapters, dt, coupling), adapters
+
+
+class ScenarioRun:
+    """One scenario run: start (or resume), advance with checkpoints, finish with outputs."""
+
+    def __init__(self, scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
                  adapters_factory=None, realtime_factor: float | None = None, plot: bool = True,
-                 write: bool = True, checkpoint_every_s: float | None = None) -> RunResult:
-    """Run a scenario end to end and (if ``write``) store its outputs in ``out_dir``."""
-    s = scn["scenario"]
-    dt = s["step_size_s"]
-    n_steps = int(round(s["duration_s"] / dt))
-    if abs(n_steps * dt - s["duration_s"]) > 1e-9 * max(1.0, s["duration_s"]):
-        raise SainsInputError("scenario scenario.duration_s", s["duration_s"],
-                              f"must be a whole number of steps of {dt:g} s")
-    sources = fmu_sources(scn) if backend == "fmu" and adapters_factory is None else None
-    if backend == "inprocess" and scn["components"]:
-        name = next(iter(scn["components"]))
-        raise SainsInputError(f"scenario components.{name}", scn["components"][name],
-                              "swapping a component for another FMU needs --backend fmu")
-    system = build_system(scn, sources=sources)
-    ssd_path = None
-    if write and out_dir is not None:
-        ssd_path = write_ssd(system, out_dir / "SystemStructure.ssd", 0.0, s["duration_s"], dt)
-        system = read_ssd(ssd_path)  # the run goes through the written description
-        (out_dir / "scenario.toml").write_text(scn.text or "")
-    if adapters_factory is None:
-        adapters = make_adapters(system, backend)
-    else:
-        adapters = adapters_factory(system)
-    master = Master(system, adapters, dt, s["coupling"])
-    rec = Recorder(adapters)
-    status = RunStatus()
-    t0 = time.perf_counter()
-    try:
-        master.initialize(0.0)
-    except ComponentError as exc:
-        status.error = exc
-    rec_every = max(1, int(round(s["record_interval_s"] / dt)))
-    if status.error is None:
-        rec.record(0.0)
+                 write: bool = True, checkpoint_every_s: float | None = None, record_sensors: bool = False):
+        self.scn = scn
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.backend = backend
+        self.progress = progress
+        self.adapters_factory = adapters_factory
+        self.realtime_factor = realtime_factor
+        self.plot = plot
+        self.write = write and self.out_dir is not None
+        self.checkpoint_every_s = checkpoint_every_s
+        self.record_sensors = record_sensors
+        s = scn["scenario"]
+        self.dt = s["step_size_s"]
+        self.n_total = int(round(s["duration_s"] / self.dt))
+        if abs(self.n_total * self.dt - s["duration_s"]) > 1e-9 * max(1.0, s["duration_s"]):
+            raise SainsInputError("scenario scenario.duration_s", s["duration_s"],
+                                  f"must be a whole number of steps of {self.dt:g} s")
+        if checkpoint_every_s is not None:
+            every = round(checkpoint_every_s / self.dt)
+            if every < 1 or abs(every * self.dt - checkpoint_every_s) > 1e-9 * max(1.0, checkpoint_every_s):
+                raise SainsInputError("checkpoint-every-s", checkpoint_every_s,
+                                      f"must be a positive whole number of steps of {self.dt:g} s")
+            self.ckpt_every = every
+        else:
+            self.ckpt_every = None
+        self.rec_every = max(1, int(round(s["record_interval_s"] / self.dt)))
+        self.status = RunStatus()
+        self.ssd_path: Path | None = None
+        self._t_created = time.perf_counter()
+
+    # -- set-up -------------------------------------------------------------------------------
+    def _build(self, resume_ssd: Path | None = None) -> None:
+        s = self.scn["scenario"]
+        if resume_ssd is not None:
+            system = read_ssd(resume_ssd)
+            self.ssd_path = resume_ssd
+        else:
+            sources = (fmu_sources(self.scn) if self.backend == "fmu" and self.adapters_factory is None else None)
+            if self.backend == "inprocess" and self.scn["components"]:
+                name = next(iter(self.scn["components"]))
+                raise SainsInputError(f"scenario components.{name}", self.scn["components"][name],
+                                      "swapping a component for another FMU needs --backend fmu")
+            system = build_system(self.scn, sources=sources)
+            if self.write:
+                self.ssd_path = write_ssd(system, self.out_dir / "SystemStructure.ssd", 0.0, s["duration_s"], self.dt)
+                system = read_ssd(self.ssd_path)  # the run goes through the written description
+                (self.out_dir / "scenario.toml").write_text(self.scn.text or "")
+                write_json(self.out_dir / "run.json", {
+                    "scenario": self.scn.name, "scenario_source": self.scn.source,
+                    "scenario_values": self.scn.as_dict(), "backend": self.backend,
+                    "record_sensors": self.record_sensors, "checkpoint_every_s": self.checkpoint_every_s,
+                    "realtime_factor": self.realtime_factor})
+        self.system = system
+        self.master, self.adapters = _make_master(system, self.backend, s["coupling"], self.dt,
+                                                  self.adapters_factory)
+        self.rec = Recorder(self.adapters)
+        self.sensor_log = SensorLog(self.master) if self.record_sensors else None
+
+    def start(self) -> "ScenarioRun":
+        self._build()
+        try:
+            self.master.initialize(0.0)
+        except ComponentError as exc:
+            self.status.error = exc
+            return self
+        self.rec.record(0.0)
+        if self.sensor_log is not None:
+            self.sensor_log.record(0.0)
+        return self
+
+    def resume(self, ckpt: dict) -> "ScenarioRun":
+        """Continue from a checkpoint (taken by :meth:`checkpoint` of an identical run)."""
+        self._build(resume_ssd=self.out_dir / "SystemStructure.ssd")
+        self.master.initialize(0.0)
+        self.master.set_state(ckpt["master"])
+        self.rec.rows = [np.array(r) for r in ckpt["record_rows"]]
+        if self.sensor_log is not None:
+            self.sensor_log.rows = [np.array(r) for r in ckpt.get("sensor_rows", [])]
+        self.status.steps_done = int(ckpt["master"]["step_index"])
+        self.status.t_s = self.master.time_s
+        self.status.wall_s = float(ckpt.get("wall_s", 0.0))
+        return self
+
+    # -- stepping -----------------------------------------------------------------------------
+    def checkpoint(self) -> Path:
+        """Save every component's serialized state and the records so far (atomically)."""
+        import pickle
+
+        ck_dir = self.out_dir / "checkpoints"
+        ck_dir.mkdir(exist_ok=True)
+        k = self.master.step_index
+        blob = {"master": self.master.get_state(), "record_rows": [r.tolist() for r in self.rec.rows],
+                "sensor_rows": [r.tolist() for r in self.sensor_log.rows] if self.sensor_log else [],
+                "wall_s": self.status.wall_s, "time_s": self.master.time_s}
+        path = ck_dir / f"step{k:09d}.pkl"
+        tmp = path.with_suffix(".tmp")
+        tmp.write_bytes(pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL))
+        tmp.replace(path)
+        self.status.checkpoints.append(str(path))
+        return path
+
+    def advance(self) -> "ScenarioRun":
+        if self.status.error is not None:
+            return self
+        remaining = self.n_total - self.master.step_index
         bar = None
-        if progress and sys.stderr.isatty():
+        if self.progress and sys.stderr.isatty() and remaining > 0:
             from tqdm import tqdm
-            bar = tqdm(total=n_steps, unit="step", desc=scn.name, mininterval=0.5, leave=False)
+            bar = tqdm(total=remaining, unit="step", desc=self.scn.name, mininterval=0.5, leave=False)
+        rec_every, ck_every = self.rec_every, self.ckpt_every
+        sensor_log = self.sensor_log
 
         def on_step(k: int, t: float) -> None:
             if k % rec_every == 0:
-                rec.record(t)
+                self.rec.record(t)
+            if sensor_log is not None:
+                sensor_log.record(t)
+            if ck_every is not None and k % ck_every == 0 and self.write:
+                self.checkpoint()
             if bar is not None and k % 100 == 0:
                 bar.update(100)
 
-        master.run(n_steps, on_step=on_step, realtime_factor=realtime_factor, status=status)
+        wall0 = self.status.wall_s
+        self.status.wall_s = 0.0
+        self.master.run(remaining, on_step=on_step, realtime_factor=self.realtime_factor, status=self.status)
+        self.status.wall_s += wall0
         if bar is not None:
             bar.close()
-        if status.error is not None and (not rec.rows or rec.rows[-1][0] != status.t_s):
-            rec.record(status.t_s)
-    status.wall_s = time.perf_counter() - t0
-    master.terminate()
-    table = derive(rec.table(), s["body"], s["pck"]) if rec.rows else {}
-    summary = _summary(scn, table, status, backend, ssd_path)
-    if realtime_factor:
-        summary["realtime"] = {"factor": realtime_factor, "overruns": status.overruns,
-                               "worst_lag_s": status.worst_lag_s}
-    if write and out_dir is not None:
-        if table:
-            write_timeseries(out_dir / "timeseries.csv", table)
-            if plot:
-                plot_position_errors(out_dir / "position_errors.png", table,
-                                     f"{scn.name}: {summary['description']}")
-        write_json(out_dir / "summary.json", summary)
-    return RunResult(out_dir, summary, table, status)
+        if self.status.error is not None and (not self.rec.rows or self.rec.rows[-1][0] != self.master.time_s):
+            self.rec.record(self.master.time_s)
+        return self
 
+    # -- outputs ------------------------------------------------------------------------------
+    def finish(self) -> RunResult:
+        self.master.terminate()
+        s = self.scn["scenario"]
+        table = derive(self.rec.table(), s["body"], s["pck"]) if self.rec.rows else {}
+        summary = _summary(self.scn, table, self.status, self.backend, self.ssd_path)
+        if self.realtime_factor:
+            summary["realtime"] = {"factor": self.realtime_factor, "overruns": self.status.overruns,
+                                   "worst_lag_s": self.status.worst_lag_s}
+        if self.status.checkpoints:
+            summary["checkpoints"] = self.status.checkpoints
+        summary["wall_total_s"] = time.perf_counter() - self._t_created
+        if self.write:
+            if table:
+                write_timeseries(self.out_dir / "timeseries.csv", table)
+                if self.plot:
+                    plot_position_errors(self.out_dir / "position_errors.png", table,
+                                         f"{self.scn.name}: {summary['description']}")
+            if self.sensor_log is not None:
+                self.sensor_log.write(self.out_dir / "sensor_log.csv")
+            write_json(self.out_dir / "summary.json", summary)
+        return RunResult(self.out_dir, summary, table, self.status)
+
+
+def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
+                 adapters_factory=None, realtime_factor: float | None = None, plot: bool = True,
+                 write: bool = True, checkpoint_every_s: float | None = None,
+                 record_sensors: bool = False) -> RunResult:
+    """Run a scenario end to end and (if ``write``) store its outputs in ``out_dir``."""
+    run = ScenarioRun(scn, out_dir, backend, progress, adapters_factory, realtime_factor, plot, write,
+                      checkpoint_every_s, record_sensors)
+    try:
+        run.start().advance()
+    except BaseException:
+        if hasattr(run, "master"):
+            run.master.terminate()
+        raise
+    return run.finish()
+
+
+def resume_run(out_dir: Path, duration_s: float | None = None, progress: bool = False) -> RunResult:
+    """Continue the run in ``out_dir`` from its last checkpoint (to its duration, or ``duration_s``)."""
+    import json
+    import pickle
+
+    from .scenario import parse_scenario
+
+    out_dir = Path(out_dir)
+    meta_path = out_dir / "run.json"
+    if not meta_path.is_file():
+        raise SainsInputError("resume", str(out_dir), "holds no run (run.json is missing)")
+    ckpts = sorted((out_dir / "checkpoints").glob("step*.pkl")) if (out_dir / "checkpoints").is_dir() else []
+    if not ckpts:
+        raise SainsInputError("resume", str(out_dir), "holds no checkpoint (run with --checkpoint-every-s)")
+    meta = json.loads(meta_path.read_text())
+    scn = parse_scenario(meta["scenario_values"], meta["scenario"], meta["scenario_source"],
+                         (out_dir / "scenario.toml").read_text() if (out_dir / "scenario.toml").exists() else "")
+    if duration_s is not None:
+        scn = scn.with_overrides(duration_s=duration_s)
+    ckpt = pickle.loads(ckpts[-1].read_bytes())
+    run = ScenarioRun(scn, out_dir, meta["backend"], progress, realtime_factor=meta.get("realtime_factor"),
+                      checkpoint_every_s=meta.get("checkpoint_every_s"), record_sensors=meta.get("record_sensors"))
+    if run.n_total < ckpt["master"]["step_index"]:
+        raise SainsInputError("duration-s", scn["scenario"]["duration_s"],
+                              f"must be at least the checkpoint's time ({ckpt['time_s']:g} s)")
+    try:
+        run.resume(ckpt).advance()
+    except BaseException:
+        if hasattr(run, "master"):
+            run.master.terminate()
+        raise
+    return run.finish()

@@ -41,7 +41,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "name": (str, None, None),
         "description": (str, "", None),
         "paper_figure": (str, "", None),
-        "paper_sigma_horizontal_m": (_NUM, float("nan"), (0.0, 1e7)),
+        "paper_sigma_horizontal_m": (_NUM, None, (0.0, 1e7)),
         "body": (str, "mars", ("mars", "moon")),
         "pck": (str, "pck00008.tpc", None),
         "epoch_utc": (str, "2030-01-01T00:00:00", None),
