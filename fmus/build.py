@@ -65,7 +65,8 @@ def source_hash(name: str) -> str:
     script = FMU_SCRIPTS[name]
     extra = [p for p in _files(script.parent) if p != script]
     for p in [script, SHELL, SHIM_C, *extra, *_files(SAINS_DIR)]:
-        h.update(str(p.relative_to(REPO_DIR)).encode())
+        rel = p.relative_to(REPO_DIR) if p.is_relative_to(REPO_DIR) else p.relative_to(script.parent.parent)
+        h.update(str(rel).encode())
         h.update(hashlib.sha256(p.read_bytes()).digest())
     h.update(md.version("pythonfmu").encode())
     h.update(sys.version.split()[0].encode())

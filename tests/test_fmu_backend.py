@@ -1,0 +1,102 @@
+"""The FMU backend against the in-process one; checkpoints, resume, pacing and the build cache."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fmus import build as fbuild
+from orchestrator.results import read_timeseries
+from orchestrator.run import run_scenario
+from orchestrator.scenario import load_scenario
+
+DURATION_S = 60.0
+
+
+def orchestrate(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], capture_output=True, text=True,
+                          timeout=900)
+
+
+@pytest.fixture(scope="module")
+def both():
+    scn = load_scenario("mars_ln100s").with_overrides(duration_s=DURATION_S, seed=5)
+    return (run_scenario(scn, None, backend="inprocess", write=False, plot=False),
+            run_scenario(scn, None, backend="fmu", write=False, plot=False))
+
+
+def test_fmu_and_inprocess_give_the_same_estimates(both):
+    a, b = both
+    assert a.summary["error"] is None and b.summary["error"] is None
+    assert set(a.table) == set(b.table)
+    for col, x in a.table.items():
+        y = b.table[col]
+        scale = np.maximum(np.abs(x), 1e-300)
+        ok = (np.abs(x - y) <= 1e-12 * scale) | (x == y) | (np.isnan(x) & np.isnan(y))
+        assert ok.all(), col
+    assert a.summary["final"]["n_star_accepted"] > 100
+
+
+def test_checkpoint_and_resume_equal_an_uninterrupted_run(tmp_path):
+    """Checkpointed at 30 s, resumed to 60 s: bit for bit the uninterrupted 60 s run (FMU backend)."""
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    r = orchestrate("moon_mimu", "--duration-s", "60", "--out", str(whole), "--no-plot")
+    assert r.returncode == 0, r.stderr
+    r = orchestrate("moon_mimu", "--duration-s", "30", "--checkpoint-every-s", "30", "--out", str(part),
+                    "--no-plot")
+    assert r.returncode == 0, r.stderr
+    assert (part / "checkpoints").is_dir() and list((part / "checkpoints").glob("step*.pkl"))
+    r = orchestrate("resume", str(part), "--duration-s", "60")
+    assert r.returncode == 0, r.stderr
+    assert (whole / "timeseries.csv").read_bytes() == (part / "timeseries.csv").read_bytes()
+    s = json.loads((part / "summary.json").read_text())
+    assert s["final"]["time_s"] == 60.0 and s["backend"] == "fmu"
+
+
+def test_resume_without_checkpoint_is_a_one_line_error(tmp_path):
+    r = orchestrate("resume", str(tmp_path))
+    assert r.returncode == 2 and "run.json is missing" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_realtime_pacing_reports_overruns():
+    scn = load_scenario("mars_mimu").with_overrides(duration_s=2.0)
+    t0 = time.perf_counter()
+    res = run_scenario(scn, None, backend="inprocess", write=False, plot=False, realtime_factor=1.0)
+    wall = time.perf_counter() - t0
+    assert wall >= 1.9  # paced to the wall clock
+    rt = res.summary["realtime"]
+    assert rt["factor"] == 1.0 and rt["overruns"] >= 0 and rt["worst_lag_s"] >= 0.0
+    # far faster than the machine can go: every step overruns, and the lag is reported
+    fast = run_scenario(scn.with_overrides(duration_s=20.0), None, backend="inprocess", write=False, plot=False,
+                        realtime_factor=1e6)
+    assert fast.summary["realtime"]["overruns"] > 100 and fast.summary["realtime"]["worst_lag_s"] > 0.0
+
+
+def test_build_skips_unchanged_and_rebuilds_changed(tmp_path, monkeypatch):
+    out = tmp_path / "fmus"
+    p1 = fbuild.build_fmu("altimeter", out)
+    m1 = p1.stat().st_mtime_ns
+    assert fbuild.build_fmu("altimeter", out).stat().st_mtime_ns == m1  # up to date: not rebuilt
+    # a changed source changes the content hash, and the next build replaces the FMU
+    script = tmp_path / "altimeter_fmu" / "altimeter_fmu.py"
+    script.parent.mkdir()
+    script.write_text(fbuild.FMU_SCRIPTS["altimeter"].read_text())
+    monkeypatch.setitem(fbuild.FMU_SCRIPTS, "altimeter", script)
+    h1 = fbuild.source_hash("altimeter")
+    script.write_text(script.read_text() + "\n# changed\n")
+    assert fbuild.source_hash("altimeter") != h1
+    p2 = fbuild.build_fmu("altimeter", out)
+    assert p2.stat().st_mtime_ns != m1
+    assert (out / "altimeter.fmu.sha256").read_text().strip() == fbuild.source_hash("altimeter")
+
+
+def test_orchestrate_build_lists_every_fmu(tmp_path):
+    r = orchestrate("build", "--out", str(tmp_path / "b"))
+    assert r.returncode == 0, r.stderr
+    for name in ("vehicle", "imu", "star_sensor", "altimeter", "odometer", "ekf"):
+        assert (tmp_path / "b" / f"{name}.fmu").exists()
