@@ -77,7 +77,27 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--record-sensors", action="store_true",
                    help="write DIR/sensor_log.csv: every step's sensor outputs, for replay into the filter")
     p.add_argument("--no-plot", action="store_true", help="skip position_errors.png")
+    mc = p.add_argument_group("Monte Carlo (Dask distributed)")
+    mc.add_argument("--monte-carlo", type=_count("monte-carlo"), default=None, metavar="N",
+                    help="run N seeded co-simulations (seeds from SeedSequence(seed).spawn(N)); an interrupted "
+                         "study started again with the same --out resumes")
+    mc.add_argument("--workers", type=_count("workers"), default=None, metavar="W",
+                    help="worker processes of the local Dask cluster (default 2)")
+    mc.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                    help="use an existing Dask cluster instead of a local one")
     return p
+
+
+def _count(name: str):
+    def conv(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive integer") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive integer")
+        return v
+    return conv
 
 
 def _print_list() -> None:
@@ -89,6 +109,10 @@ def _print_list() -> None:
 def _report(res, out: Path, plot: bool) -> int:
     s = res.summary
     f = s["final"]
+    if s["error"] and s["error"].get("phase") == "initialisation":  # rejected before any step: a user error
+        msg = " ".join(s["error"]["message"].splitlines())
+        print(f"orchestrate: error: component {s['error']['component']}: {msg}", file=sys.stderr)
+        return EXIT_USAGE
     if s["error"]:
         print(f"orchestrate: run stopped at t = {s['duration_s']:g} s: component {s['error']['component']}: "
               f"{s['error']['message']}", file=sys.stderr)
@@ -122,14 +146,39 @@ def cmd_run(argv: list[str]) -> int:
 
     scn = load_scenario(args.scenario)
     scn = scn.with_overrides(seed=args.seed, duration_s=args.duration_s, coupling=args.coupling)
-    if args.backend == "fmu":  # build or check every FMU before anything is written
-        from .run import fmu_sources
-        fmu_sources(scn)
+    if args.monte_carlo is not None:
+        return _monte_carlo(scn, args)
+    if args.workers or args.scheduler:
+        _run_parser().error("--workers and --scheduler need --monte-carlo N")
+    if args.backend == "fmu":  # build or check every FMU, and the swaps' parameters, before anything is written
+        from .run import build_system, fmu_sources
+        build_system(scn, fmu_sources(scn))
     out = prepare_out_dir(args.out, scn.name)
     res = run_scenario(scn, out, backend=args.backend, progress=True, plot=not args.no_plot,
                        realtime_factor=args.realtime, checkpoint_every_s=args.checkpoint_every_s,
                        record_sensors=args.record_sensors)
     return _report(res, out, not args.no_plot)
+
+
+def _monte_carlo(scn, args) -> int:
+    import time as _time
+
+    from .montecarlo import run_study
+
+    if args.workers and args.scheduler:
+        _run_parser().error("give --workers (local cluster) or --scheduler (existing cluster), not both")
+    out = args.out or Path("results") / f"{scn.name}-mc{args.monte_carlo}-{_time.strftime('%Y%m%dT%H%M%SZ', _time.gmtime())}"
+    mc = run_study(scn, args.monte_carlo, out, workers=args.workers, scheduler=args.scheduler, progress=True,
+                   backend=args.backend)
+    print(f"{scn.name}: {mc['runs']} runs ({mc['runs_computed_now']} computed now) in {mc['wall_s']:.1f} s, "
+          f"seed {mc['seed']}")
+    for a, f in mc["final"].items():
+        print(f"  {a:5s}: mean error {f['mean_error_m']:9.3f} m, sample std {f['sample_std_m']:9.3f} m, "
+              f"mean filter sigma {f['mean_sigma_m']:9.3f} m (std/sigma {f['sample_std_over_mean_sigma']:.3f})")
+    print(f"  ANEES {mc['anees']:.3f}, 95% band [{mc['anees_95_lower']:.3f}, {mc['anees_95_upper']:.3f}], "
+          f"inside the band {100 * mc['anees_inside_band_fraction_of_time']:.1f}% of the time")
+    print(f"  outputs: {out}/montecarlo.json, montecarlo_timeseries.csv, ensemble_errors.png, anees.png, runs/")
+    return 0
 
 
 def cmd_build(argv: list[str]) -> int:

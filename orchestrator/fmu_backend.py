@@ -31,7 +31,12 @@ from .master import ComponentError
 
 __all__ = ["FmuComponent", "open_fmu", "check_interface", "extract_fmu", "UNZIP_ROOT"]
 
-UNZIP_ROOT = Path("build") / "unzipped"
+UNZIP_ROOT = Path("build") / "unzipped"  #: default; SAINS_UNZIP_DIR overrides
+
+
+def _unzip_root() -> Path:
+    import os
+    return Path(os.environ.get("SAINS_UNZIP_DIR") or UNZIP_ROOT)
 
 
 def open_fmu(path: Path):
@@ -59,19 +64,20 @@ def open_fmu(path: Path):
     return md
 
 
-def extract_fmu(path: Path, root: Path = UNZIP_ROOT) -> Path:
+def extract_fmu(path: Path, root: Path | None = None) -> Path:
     """Unzip an FMU once per content (keyed by its sha256); returns the directory."""
     path = Path(path)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    target = Path(root).resolve() / f"{path.stem}-{digest}"
+    target = Path(root or _unzip_root()).resolve() / f"{path.stem}-{digest}"
     if not (target / "modelDescription.xml").exists():
-        tmp = target.with_name(target.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
+        import tempfile
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=target.name + ".", dir=target.parent))  # private to this process
         with zipfile.ZipFile(path) as z:
             z.extractall(tmp)
         try:
             tmp.rename(target)
-        except OSError:  # another process got there first
+        except OSError:  # another process got there first: use its copy
             shutil.rmtree(tmp, ignore_errors=True)
     return target
 
@@ -103,7 +109,7 @@ class FmuComponent:
 
     backend = "fmu"
 
-    def __init__(self, name: str, fmu_path: Path, unzip_root: Path = UNZIP_ROOT):
+    def __init__(self, name: str, fmu_path: Path, unzip_root: Path | None = None):
         from fmpy.fmi2 import FMU2Slave
 
         self.name = name
@@ -167,7 +173,8 @@ class FmuComponent:
         if isinstance(status, int) and status > 1:
             logged = [m for s, m in self.messages[n0:] if s >= 2] or [m for _, m in self.messages[n0:]]
             names = {2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
-            text = logged[-1] if logged else f"{what} returned {names.get(status, status)}"
+            # the first error logged is the cause (pythonfmu adds its own "Fatal py exception" line after it)
+            text = logged[0] if logged else f"{what} returned {names.get(status, status)}"
             raise ComponentError(self.name, text)
         return status
 

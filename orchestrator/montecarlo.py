@@ -1,0 +1,275 @@
+"""Monte Carlo studies on Dask distributed: the paper's consistency check.
+
+``orchestrate SCENARIO --monte-carlo N [--workers W | --scheduler tcp://HOST:PORT] [--out DIR]``
+
+* N co-simulations with the FMU backend, run ``k`` seeded with the ``k``-th child of
+  ``numpy.random.SeedSequence(scenario_seed).spawn(N)`` (so run ``k`` does not depend on N);
+* on a Dask ``LocalCluster`` of W single-threaded worker processes, or on an existing
+  cluster given by its scheduler address;
+* each run's time series and summary are written by the client the moment the run
+  finishes (``DIR/runs/NNNN.csv``, ``DIR/runs/NNNN.json``, atomically), so a study that
+  is interrupted and started again with the same DIR skips the finished runs; a task whose
+  worker dies is re-run by Dask on another worker, and its result is written once;
+* ``DIR/montecarlo.json`` and ``DIR/montecarlo_timeseries.csv``: per axis the mean error,
+  the sample standard deviation and the mean filter sigma, and the average NEES with its
+  95% chi-square band, at the final time and over time; ``DIR/ensemble_errors.png`` and
+  ``DIR/anees.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sains.errors import SainsInputError
+
+from .ensemble import AXES, consistency, ensemble_seeds
+from .results import read_timeseries, versions, write_json, write_timeseries
+from .scenario import Scenario, load_scenario, parse_scenario
+
+__all__ = ["run_study", "RUN_COLUMNS", "connect"]
+
+RUN_COLUMNS = ["time_s", "nees_pos", "error_horizontal_m", "sigma_horizontal_m",
+               *[f"error_{a}_m" for a in AXES], *[f"sigma_{a}_m" for a in AXES],
+               "lat_rad", "lon_rad", "h_m", "lat_true_rad", "lon_true_rad", "h_true_m"]
+
+
+def _task(values: dict, name: str, source: str, seed: int, index: int, build_dir: str, unzip_dir: str,
+          backend: str) -> dict:
+    """One run, on a worker: returns its reduced time series and summary."""
+    os.environ["SAINS_BUILD_DIR"] = build_dir
+    os.environ["SAINS_UNZIP_DIR"] = unzip_dir
+    from .run import run_scenario
+
+    scn = parse_scenario(values, name, source).with_overrides(seed=seed)
+    res = run_scenario(scn, None, backend=backend, write=False, plot=False)
+    table = {c: res.table[c] for c in RUN_COLUMNS if c in res.table}
+    s = res.summary
+    summary = {"index": index, "seed": seed, "scenario": name, "final": s["final"], "error": s["error"],
+               "wall_s": s["wall_s"], "completed": s["completed"], "worker_pid": os.getpid()}
+    return {"index": index, "table": table, "summary": summary}
+
+
+def _run_paths(out_dir: Path, index: int) -> tuple[Path, Path]:
+    return out_dir / "runs" / f"{index:04d}.csv", out_dir / "runs" / f"{index:04d}.json"
+
+
+def _is_done(out_dir: Path, index: int, seed: int) -> bool:
+    csv, js = _run_paths(out_dir, index)
+    if not (csv.exists() and js.exists()):
+        return False
+    try:
+        return json.loads(js.read_text())["seed"] == seed
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+def _prepare_dir(out_dir: Path, scn: Scenario, n_runs: int) -> None:
+    study = {"scenario": scn.name, "seed": scn.seed, "duration_s": scn["scenario"]["duration_s"],
+             "scenario_values": scn.as_dict()}
+    meta = out_dir / "study.json"
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SainsInputError("out", str(out_dir), "is not a directory")
+    if meta.exists():
+        try:
+            old = json.loads(meta.read_text())
+        except (OSError, ValueError):
+            raise SainsInputError("out", str(out_dir), "holds an unreadable study.json") from None
+        if old.get("scenario") != scn.name or old.get("scenario_values") != study["scenario_values"]:
+            raise SainsInputError("out", str(out_dir), f"holds a study of another scenario "
+                                  f"({old.get('scenario')}, seed {old.get('seed')}, "
+                                  f"{old.get('duration_s')} s); choose another directory")
+    elif out_dir.exists() and any(out_dir.iterdir()):
+        raise SainsInputError("out", str(out_dir), "already exists and holds no study; choose a new directory")
+    try:
+        (out_dir / "runs").mkdir(parents=True, exist_ok=True)
+        probe = out_dir / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise SainsInputError("out", str(out_dir), f"is not writable ({exc.strerror})") from None
+    if not meta.exists():
+        write_json(meta, {**study, "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+
+
+def _probe(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast, naming the address, when nothing listens there."""
+    import socket
+    from urllib.parse import urlparse
+
+    u = urlparse(address if "://" in address else f"tcp://{address}")
+    if u.scheme not in ("tcp", "tls") or not u.hostname or not u.port:
+        raise SainsInputError("scheduler", address, "must be a Dask scheduler address such as tcp://HOST:PORT")
+    try:
+        with socket.create_connection((u.hostname, u.port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise SainsInputError("scheduler", address,
+                              f"unreachable ({exc.strerror or type(exc).__name__}); is a Dask scheduler running there?") from None
+
+
+def connect(scheduler: str | None, workers: int | None):
+    """A Dask client: an existing cluster by address (10 s timeout), or a LocalCluster."""
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        _probe(scheduler)
+        try:
+            return Client(scheduler, timeout="8s"), None
+        except Exception as exc:  # noqa: BLE001 - whatever answered there is not a usable scheduler
+            raise SainsInputError("scheduler", scheduler,
+                                  f"unreachable: no Dask scheduler answered within 8 s ({type(exc).__name__})") from None
+    n = workers or 2
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=40)
+    return Client(cluster), cluster
+
+
+def _write_run(out_dir: Path, result: dict) -> None:
+    csv, js = _run_paths(out_dir, result["index"])
+    write_timeseries(csv, result["table"], order=False)
+    write_json(js, result["summary"])  # written last: its presence marks the run done
+
+
+def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int | None = None,
+              scheduler: str | None = None, progress: bool = False, duration_s: float | None = None,
+              backend: str = "fmu", on_result=None) -> dict:
+    """Run (or resume) a Monte Carlo study; returns the montecarlo.json content."""
+    if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
+        raise SainsInputError("monte-carlo", n_runs, "must be a positive number of runs")
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise SainsInputError("workers", workers, "must be a positive number of worker processes")
+    scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    scn = scn.with_overrides(duration_s=duration_s)
+    out_dir = Path(out_dir)
+    _prepare_dir(out_dir, scn, n_runs)
+    seeds = ensemble_seeds(scn.seed, n_runs)
+    todo = [k for k in range(n_runs) if not _is_done(out_dir, k, seeds[k])]
+    build_dir = Path(os.environ.get("SAINS_BUILD_DIR") or Path("build") / "fmus").resolve()
+    unzip_dir = Path(os.environ.get("SAINS_UNZIP_DIR") or Path("build") / "unzipped").resolve()
+    if scheduler:
+        _probe(scheduler)
+    if backend == "fmu":
+        from .run import fmu_sources
+        fmu_sources(scn, build_dir)  # build once, on the client, before any worker starts
+    t0 = time.perf_counter()
+    n_workers = None
+    if todo:
+        client, cluster = connect(scheduler, workers)
+        try:
+            from dask.distributed import as_completed
+
+            n_workers = len(client.scheduler_info().get("workers", {}))
+            futures = [client.submit(_task, scn.as_dict(), scn.name, scn.source, seeds[k], k, str(build_dir),
+                                     str(unzip_dir), backend, key=f"sains-run-{scn.name}-{k:04d}-{seeds[k]}",
+                                     retries=3, pure=False) for k in todo]
+            bar = None
+            if progress and sys.stderr.isatty():
+                from tqdm import tqdm
+                bar = tqdm(total=n_runs, initial=n_runs - len(todo), unit="run", desc=f"{scn.name} Monte Carlo",
+                           smoothing=0.1)
+            for fut in as_completed(futures):
+                result = fut.result()
+                _write_run(out_dir, result)
+                if bar is not None:
+                    bar.update(1)
+                if on_result is not None:
+                    on_result(result)
+            if bar is not None:
+                bar.close()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    wall = time.perf_counter() - t0
+    return summarize(out_dir, scn, n_runs, seeds, wall, n_workers, len(todo))
+
+
+def summarize(out_dir: Path, scn: Scenario, n_runs: int, seeds: list[int], wall_s: float,
+              workers: int | None, new_runs: int) -> dict:
+    runs = []
+    for k in range(n_runs):
+        csv, js = _run_paths(out_dir, k)
+        meta = json.loads(js.read_text())
+        if meta["seed"] != seeds[k]:
+            raise SainsInputError("out", str(out_dir), f"run {k} has seed {meta['seed']}, expected {seeds[k]}")
+        runs.append(read_timeseries(csv))
+    n_t = min(len(r["time_s"]) for r in runs)
+    runs = [{c: v[:n_t] for c, v in r.items()} for r in runs]
+    c = consistency(runs)
+    lo, hi = c["anees_95_lower"], c["anees_95_upper"]
+    final = {}
+    for a in AXES:
+        m, sd, sg = (float(c[f"mean_error_{a}_m"][-1]), float(c[f"sample_std_{a}_m"][-1]),
+                     float(c[f"mean_sigma_{a}_m"][-1]))
+        final[a] = {"mean_error_m": m, "sample_std_m": sd, "mean_sigma_m": sg,
+                    "sample_std_over_mean_sigma": sd / sg if sg > 0 else None,
+                    "mean_error_bound_m": 3.0 * sd / math.sqrt(n_runs) if n_runs > 1 else None}
+    anees = c["anees"]
+    inside = float(np.mean((anees >= lo) & (anees <= hi)))
+    out = {
+        "scenario": scn.name, "seed": scn.seed, "runs": n_runs, "duration_s": float(c["time_s"][-1]),
+        "seeds": "numpy.random.SeedSequence(seed).spawn(runs)[k].generate_state(1, uint64)[0] >> 1",
+        "final": final,
+        "anees": float(anees[-1]), "anees_95_lower": lo, "anees_95_upper": hi,
+        "anees_inside_band_fraction_of_time": inside,
+        "wall_s": wall_s, "workers": workers, "runs_computed_now": new_runs,
+        "versions": versions(),
+    }
+    ts = {"time_s": c["time_s"], "anees": anees, "anees_95_lower": np.full(n_t, lo),
+          "anees_95_upper": np.full(n_t, hi)}
+    for a in AXES:
+        for key in (f"mean_error_{a}_m", f"sample_std_{a}_m", f"mean_sigma_{a}_m", f"rms_error_over_sigma_{a}"):
+            ts[key] = c[key]
+    write_timeseries(out_dir / "montecarlo_timeseries.csv", ts, order=False)
+    write_json(out_dir / "montecarlo.json", out)
+    _plots(out_dir, scn.name, runs, c)
+    return out
+
+
+def _plots(out_dir: Path, name: str, runs: list[dict], c: dict) -> None:
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = c["time_s"]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    for ax, a in zip(axes, AXES):
+        for r in runs:
+            ax.plot(t, r[f"error_{a}_m"], color="0.7", lw=0.4)
+        s, sd, m = c[f"mean_sigma_{a}_m"], c[f"sample_std_{a}_m"], c[f"mean_error_{a}_m"]
+        ax.plot(t, s, "C3--", lw=1.2, label="+-1 sigma, filter (mean)")
+        ax.plot(t, -s, "C3--", lw=1.2)
+        ax.plot(t, m + sd, "C0", lw=1.2, label="mean +- 1 sample std")
+        ax.plot(t, m - sd, "C0", lw=1.2)
+        lim = 4.0 * float(np.nanmax(s[len(s) // 10:])) if len(s) > 10 else None
+        if lim:
+            ax.set_ylim(-lim, lim)
+        ax.set_ylabel(f"{a} error (m)")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(f"{name}: {len(runs)} Monte Carlo runs")
+    fig.tight_layout()
+    fig.savefig(out_dir / "ensemble_errors.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(t, c["anees"], "C0", lw=1.0, label="ANEES (position, 3 dof)")
+    ax.axhline(c["anees_95_lower"], color="C3", ls="--", label="95% chi-square band")
+    ax.axhline(c["anees_95_upper"], color="C3", ls="--")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("ANEES")
+    ax.set_ylim(0, max(2 * c["anees_95_upper"], float(np.nanpercentile(c["anees"], 95)) * 1.1))
+    ax.legend(loc="upper right")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"{name}: average NEES over {len(runs)} runs")
+    fig.tight_layout()
+    fig.savefig(out_dir / "anees.png", dpi=110)
+    plt.close(fig)
