@@ -189,7 +189,7 @@ def write_ssd(system: SystemDescription, path: Path, start_time_s: float = 0.0, 
                 typ = _type_of(v, declared.get(name))
                 ET.SubElement(par, q("ssv", typ), {"value": _fmt(v)})
         if comp.step_multiple != 1:
-            ann = ET.SubElement(ce, q("ssc", "Annotations"))
+            ann = ET.SubElement(ce, q("ssd", "Annotations"))  # SSP 1.0: ssd:Annotations of ssc:Annotation
             a = ET.SubElement(ann, q("ssc", "Annotation"), {"type": "org.sains.multirate"})
             ET.SubElement(a, "StepMultiple", {"value": str(comp.step_multiple)})
     connections = ET.SubElement(sysel, q("ssd", "Connections"))
@@ -201,7 +201,7 @@ def write_ssd(system: SystemDescription, path: Path, start_time_s: float = 0.0, 
         de["stopTime"] = repr(float(stop_time_s))
     ET.SubElement(root, q("ssd", "DefaultExperiment"), de)
     if step_size_s is not None:
-        ann = ET.SubElement(root, q("ssc", "Annotations"))
+        ann = ET.SubElement(root, q("ssd", "Annotations"))
         a = ET.SubElement(ann, q("ssc", "Annotation"), {"type": "org.sains.experiment"})
         ET.SubElement(a, "FixedStep", {"stepSize": repr(float(step_size_s))})
     ET.indent(root)
@@ -229,6 +229,16 @@ def _parse_value(typ: str, text: str, where: str):
         return text
     except ValueError:
         raise SainsInputError(where, text, f"is not a valid {typ} value") from None
+
+
+def _annotation(el: ET.Element, typ: str, child: str) -> ET.Element | None:
+    """``child`` of the annotation of type ``typ`` under ``el``: in ``ssd:Annotations`` (SSP 1.0), or in
+    ``ssc:Annotations`` (where earlier sains versions wrote it)."""
+    for container in ("ssd:Annotations", "ssc:Annotations"):
+        found = el.find(f"{container}/ssc:Annotation[@type='{typ}']/{child}", NS)
+        if found is not None:
+            return found
+    return None
 
 
 def read_ssd(path: Path, parameter_set: str | None = None) -> SystemDescription:
@@ -269,7 +279,7 @@ def read_ssd(path: Path, parameter_set: str | None = None) -> SystemDescription:
                 typ = val_el.tag.split("}")[1]
                 params[par.get("name")] = _parse_value(typ, val_el.get("value", ""), f"{name}.{par.get('name')}")
         mult = 1
-        sm = ce.find("ssc:Annotations/ssc:Annotation[@type='org.sains.multirate']/StepMultiple", NS)
+        sm = _annotation(ce, "org.sains.multirate", "StepMultiple")
         if sm is not None:
             mult = int(sm.get("value", "1"))
         comps.append(ComponentSpec(name, source, conns, params, mult))
@@ -280,6 +290,6 @@ def read_ssd(path: Path, parameter_set: str | None = None) -> SystemDescription:
     de = root.find("ssd:DefaultExperiment", NS)
     start = float(de.get("startTime", "0")) if de is not None else 0.0
     stop = float(de.get("stopTime", "nan")) if de is not None else float("nan")
-    fs = root.find("ssc:Annotations/ssc:Annotation[@type='org.sains.experiment']/FixedStep", NS)
+    fs = _annotation(root, "org.sains.experiment", "FixedStep")
     step = float(fs.get("stepSize")) if fs is not None else float("nan")
     return SystemDescription(root.get("name", "system"), comps, connections, chosen_set, start, stop, step, path)
