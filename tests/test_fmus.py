@@ -1,0 +1,224 @@
+"""Every FMU (the six blocks and the swap variants) against the FMI checkers and the FMI error contract.
+
+* ``fmpy validate`` prints "No problems found"; ``fmutool -input X.fmu -check``
+  (fmu-manipulation-toolbox) logs no ERROR line and reports no semantic error.
+* The model description has what the checkers do not all catch: unit
+  definitions, a description on every variable, InitialUnknowns for every
+  output, fixed/tunable parameters, discrete Integer/Boolean outputs, and the
+  FMU-state capabilities.
+* A bad parameter set through FMI gives fmi2Error (3) at initialisation with a
+  logged message naming the variable; the host survives, frees the instance and
+  instantiates a new one.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from fmus.build import FMU_SCRIPTS, STANDARD, build_fmu
+
+REPO = Path(__file__).resolve().parents[1]
+BUILD_DIR = REPO / "build" / "fmus"
+BIN = Path(sys.executable).parent
+SWAPS = ("replay_imu", "replay_star_sensor", "replay_altimeter", "replay_odometer", "perfect_imu")
+
+
+@pytest.fixture(scope="session")
+def fmus() -> dict[str, Path]:
+    """Every FMU of fmus/build.py, built once into build/fmus."""
+    return {name: build_fmu(name, BUILD_DIR).resolve() for name in FMU_SCRIPTS}
+
+
+def test_every_standard_fmu_and_swap_variant_is_built(fmus):
+    assert set(STANDARD) | set(SWAPS) <= set(fmus)
+    assert "replay_sensors" not in FMU_SCRIPTS
+
+
+def _checkers(path: Path) -> tuple[subprocess.CompletedProcess, subprocess.CompletedProcess]:
+    v = subprocess.run([str(BIN / "fmpy"), "validate", str(path)], capture_output=True, text=True, timeout=120)
+    c = subprocess.run([str(BIN / "fmutool"), "-input", str(path), "-check"], capture_output=True, text=True,
+                       timeout=120)
+    return v, c
+
+
+def test_fmpy_validate_and_fmutool_check_find_no_problems(fmus):
+    names = [*STANDARD, *SWAPS]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        results = dict(zip(names, pool.map(lambda n: _checkers(fmus[n]), names)))
+    for name, (v, c) in results.items():
+        assert v.returncode == 0 and "No problems found" in v.stdout, (name, v.stdout, v.stderr)
+        log = (c.stdout + c.stderr).splitlines()
+        errors = [line for line in log if line.startswith(("ERROR", "CRITICAL")) or "| ERROR" in line]
+        assert c.returncode == 0 and not errors, (name, errors)
+        assert any("No semantic error against the FMI-2 standard" in line for line in log), (name, log)
+        assert any("seems to be compliant with FMI-2.0" in line for line in log), (name, log)
+
+
+def _model_description(path: Path) -> ET.Element:
+    with zipfile.ZipFile(path) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+@pytest.mark.parametrize("name", [*STANDARD, *SWAPS])
+def test_model_description_is_complete(fmus, name):
+    root = _model_description(fmus[name])
+    cs = root.find("CoSimulation")
+    assert cs.get("canGetAndSetFMUstate") == "true" and cs.get("canSerializeFMUstate") == "true"
+    units = {u.get("name") for u in root.findall("UnitDefinitions/Unit")}
+    assert units, "no UnitDefinitions"
+    svs = root.findall("ModelVariables/ScalarVariable")
+    outputs = []
+    for k, sv in enumerate(svs, start=1):
+        name_ = sv.get("name")
+        typ = next(iter(sv))
+        assert sv.get("description"), f"{name_} has no description"
+        if typ.tag == "Real" and typ.get("unit"):
+            assert typ.get("unit") in units, name_
+        if sv.get("causality") == "parameter":
+            assert sv.get("variability") in ("fixed", "tunable"), name_
+        if sv.get("causality") == "output":
+            outputs.append(k)
+            if typ.tag in ("Integer", "Boolean", "String"):
+                assert sv.get("variability") == "discrete", name_
+    reals = [sv for sv in svs if next(iter(sv)).tag == "Real"]
+    assert all(next(iter(sv)).get("unit") for sv in reals), "a Real variable without a unit"
+    listed = [int(u.get("index")) for u in root.findall("ModelStructure/Outputs/Unknown")]
+    initial = [int(u.get("index")) for u in root.findall("ModelStructure/InitialUnknowns/Unknown")]
+    assert listed == outputs and initial == outputs
+
+
+# -- the FMI error contract, through fmpy's FMU2Slave directly ---------------------------------
+
+class _Instance:
+    """One FMU2Slave instance with a logger that keeps (status, message)."""
+
+    def __init__(self, path: Path, unzip_dir: Path, instance_name: str):
+        from fmpy import read_model_description
+        from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+
+        def logger(env, instance, status, category, message):
+            self.messages.append((int(status), message.decode() if message else ""))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._cb = cb
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(unzip_dir),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
+        self.fmu.instantiate(loggingOn=True, callbacks=cb)
+
+    def status(self, call, *args) -> int:
+        """The FMI status of a call (fmpy raises on a status worse than fmi2Warning)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            call(*args)
+            return 0
+        except FMICallException as exc:
+            return int(exc.status)
+
+    def errors(self) -> list[str]:
+        return [m for s, m in self.messages if s >= 3]
+
+
+@pytest.fixture(scope="module")
+def altimeter_dir(fmus, tmp_path_factory):
+    from fmpy import extract
+    return Path(extract(str(fmus["altimeter"]), str(tmp_path_factory.mktemp("alt_unzipped"))))
+
+
+def test_bad_parameter_gives_fmi2error_naming_the_variable_and_the_host_survives(fmus, altimeter_dir):
+    a = _Instance(fmus["altimeter"], altimeter_dir, "altimeter_bad")
+    f = a.fmu
+    f.setReal([a.vr["sigma_m"]], [-1.0])
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    assert a.status(f.exitInitializationMode) == 3  # fmi2Error, not fmi2Fatal
+    errs = a.errors()
+    assert errs and errs[0] == "altimeter_bad: initialisation: altimeter_bad.sigma_m=-1.0: allowed range is [0, 10000]"
+    assert "\n" not in errs[0]
+    # the failed instance refuses to step, and the host can still terminate and free it
+    assert a.status(f.doStep, 0.0, 1.0) == 3
+    f.terminate()
+    f.freeInstance()
+    # a new instance of the same FMU in the same process works
+    b = _Instance(fmus["altimeter"], altimeter_dir, "altimeter_good")
+    g = b.fmu
+    g.setReal([b.vr["sigma_m"]], [2.0])
+    g.setupExperiment(startTime=0.0)
+    g.enterInitializationMode()
+    g.exitInitializationMode()
+    g.setReal([b.vr["h_true_m"]], [100.0])
+    g.doStep(0.0, 1.0)
+    assert g.getInteger([b.vr["h_count"]]) == [1] and g.getBoolean([b.vr["h_valid"]]) == [True]
+    assert not b.errors()
+    g.terminate()
+    g.freeInstance()
+
+
+def test_fixed_parameter_set_after_initialisation_is_an_error_naming_it(fmus, altimeter_dir):
+    a = _Instance(fmus["altimeter"], altimeter_dir, "altimeter_fixed")
+    f = a.fmu
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    assert a.status(f.setReal, [a.vr["rate_hz"]], [5.0]) == 3
+    assert "altimeter_fixed.rate_hz" in a.errors()[0] and "fixed parameter" in a.errors()[0]
+    f.freeInstance()
+
+
+def test_unreadable_fmu_state_is_an_error_not_a_crash(fmus, altimeter_dir):
+    import ctypes
+
+    a = _Instance(fmus["altimeter"], altimeter_dir, "altimeter_state")
+    f = a.fmu
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    junk = (ctypes.c_char * 8).from_buffer_copy(b"notstate")
+    state = ctypes.c_void_p()
+    assert a.status(f.fmi2DeSerializeFMUstate, f.component, junk, 8, ctypes.byref(state)) == 0
+    assert a.status(f.fmi2SetFMUstate, f.component, state) == 3
+    assert "is not a serialized sains FMU state" in a.errors()[0]
+    f.fmi2FreeFMUstate(f.component, ctypes.byref(state))
+    f.terminate()
+    f.freeInstance()
+
+
+@pytest.mark.parametrize("case", ["missing", "directory", "binary", "no_column"])
+def test_replay_fmu_with_a_bad_log_fails_initialisation_with_one_line(fmus, tmp_path, case):
+    from fmpy import extract
+
+    log = tmp_path / "sensor_log.csv"
+    expect = {"missing": "does not exist", "directory": "cannot be read", "binary": "cannot be read as CSV",
+              "no_column": "lacks column 'imu.dtheta_c_rad[1]'"}[case]
+    if case == "directory":
+        log.mkdir()
+    elif case == "binary":
+        log.write_bytes(b"\xff\xfe\x00garbage\x00\xff")
+    elif case == "no_column":
+        log.write_text("time_s,imu.dv_c_mps[1],imu.dv_c_mps[2],imu.dv_c_mps[3]\n0.0,0.0,0.0,0.0\n")
+    a = _Instance(fmus["replay_imu"], Path(extract(str(fmus["replay_imu"]), str(tmp_path / "unzipped"))), "imu")
+    f = a.fmu
+    f.setString([a.vr["log_file"]], [str(log)])
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    assert a.status(f.exitInitializationMode) == 3
+    first = a.errors()[0]
+    assert first.startswith(f"imu: initialisation: imu.log_file='{log}': ") and expect in first, first
+    assert "\n" not in first
+    f.terminate()
+    f.freeInstance()
