@@ -23,6 +23,7 @@ from ..block import Block, rng_from_state, rng_state
 from ..errors import SainsInputError
 from ..instruments import IMU_GRADES, TriadErrors
 from .common import boolean, integer, real, seed_port, string, triad_truth_ports
+from .periodic import samples_until
 
 __all__ = ["Imu"]
 
@@ -81,7 +82,7 @@ class Imu(Block):
     def setup(self) -> None:
         sp = self.spec()
         rng = np.random.Generator(np.random.PCG64(self.param("seed")))
-        if self.param("errors_enabled"):
+        if self._errors_on():
             self.acc_err = TriadErrors.draw(rng, sp["accel_bias_sigma_mps2"], sp["accel_scale_sigma"],
                                             sp["accel_nonorth_sigma_rad"])
             self.gyr_err = TriadErrors.draw(rng, sp["gyro_bias_sigma_radps"], sp["gyro_scale_sigma"],
@@ -90,11 +91,10 @@ class Imu(Block):
             self.acc_err, self.gyr_err = TriadErrors.zero(), TriadErrors.zero()
         self.rng = rng
         self.rate = self.param("sample_rate_hz")
-        self.acc_noise = sp["accel_noise_mps2_per_rthz"] if self.param("noise_enabled") else 0.0
-        self.gyr_noise = sp["gyro_noise_rad_per_rts"] if self.param("noise_enabled") else 0.0
+        self._set_noise()
         self._m_acc = self.acc_err.matrix()
         self._m_gyr = self.gyr_err.matrix()
-        self.samples_done = int(math.floor(self.time_s * self.rate + 1e-9))
+        self.samples_done = samples_until(self.time_s, self.rate)
         for pre, err, suf in (("accel", self.acc_err, "_mps2"), ("gyro", self.gyr_err, "_radps")):
             self.out(f"{pre}_bias_true{suf}")[:] = err.bias
             self.out(f"{pre}_scale_true")[:] = err.scale
@@ -105,7 +105,7 @@ class Imu(Block):
         w = self.v["omega_ic_c_radps"]
         if not math.isfinite(float(f.sum()) + float(w.sum())):
             raise SainsInputError(f"{self.instance_name} input", "NaN", "true specific force and rate must be finite")
-        end = int(math.floor((t_s + dt_s) * self.rate + 1e-9))
+        end = samples_until(t_s + dt_s, self.rate)
         n = end - self.samples_done
         self.samples_done = end
         ts = 1.0 / self.rate
@@ -133,5 +133,16 @@ class Imu(Block):
         self.gyr_err = TriadErrors(g[:3], g[3:6], g[6:])
         self._m_acc, self._m_gyr = self.acc_err.matrix(), self.gyr_err.matrix()
         self.rate = self.param("sample_rate_hz")
-        self.acc_noise = self.spec()["accel_noise_mps2_per_rthz"] if self.param("noise_enabled") else 0.0
-        self.gyr_noise = self.spec()["gyro_noise_rad_per_rts"] if self.param("noise_enabled") else 0.0
+        self._set_noise()
+
+    # -- hooks for variants (the perfect IMU) --------------------------------------------------
+    def _errors_on(self) -> bool:
+        return bool(self.param("errors_enabled"))
+
+    def _noise_on(self) -> bool:
+        return bool(self.param("noise_enabled"))
+
+    def _set_noise(self) -> None:
+        sp = self.spec()
+        self.acc_noise = sp["accel_noise_mps2_per_rthz"] if self._noise_on() else 0.0
+        self.gyr_noise = sp["gyro_noise_rad_per_rts"] if self._noise_on() else 0.0

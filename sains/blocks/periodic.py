@@ -4,6 +4,18 @@ from __future__ import annotations
 
 import math
 
+#: Clock tolerance, as a fraction of a sample interval.  A master that keeps time by
+#: repeated addition drifts: ecos is 1.6e-10 s off after 1000 s of 0.1 s steps, which an
+#: absolute 1e-9 tolerance on a 100 Hz sample clock could not absorb (a step then took 9
+#: samples and the next 11).  A millionth of an interval absorbs such drift for years of
+#: simulated time, and is far below any real timing difference.
+CLOCK_TOL = 1e-6
+
+
+def samples_until(t_s: float, rate_hz: float, t0_s: float = 0.0) -> int:
+    """Number of samples ``t0 + k / rate`` (k >= 1) at or before ``t_s``, drift-tolerant."""
+    return int(math.floor((t_s - t0_s) * rate_hz + CLOCK_TOL))
+
 
 class SampleClock:
     """Samples at ``t0 + k / rate`` for k = 1, 2, ...; tells which steps hold one."""
@@ -15,8 +27,8 @@ class SampleClock:
 
     def due(self, t_end_s: float) -> bool:
         """True if a sample falls in the step ending at ``t_end_s`` (then advance)."""
-        if t_end_s >= self.t0_s + self.next_k / self.rate_hz - 1e-9:
-            self.next_k = int(math.floor((t_end_s - self.t0_s) * self.rate_hz + 1e-9)) + 1
+        if samples_until(t_end_s, self.rate_hz, self.t0_s) >= self.next_k:
+            self.next_k = samples_until(t_end_s, self.rate_hz, self.t0_s) + 1
             return True
         return False
 

@@ -31,6 +31,7 @@ from ..errors import SainsInputError
 from ..geodesy import cross3, geodetic_to_pf, mat_lm
 from ..instruments import TriadErrors
 from .common import (body_ports, boolean, integer, real, resolve_body, seed_port, triad_truth_ports)
+from .periodic import samples_until
 
 __all__ = ["StarSensor", "N_SLOTS"]
 
@@ -180,9 +181,9 @@ class StarSensor(Block):
     def step(self, t_s: float, dt_s: float) -> None:
         t1 = t_s + dt_s
         interval = self.param("frame_interval_s")
-        if t1 >= self.t0_s + self.next_k * interval - 1e-9:
+        if samples_until(t1, 1.0 / interval, self.t0_s) >= self.next_k:
             self.take_frame(t1)
-            self.next_k = int(math.floor((t1 - self.t0_s) / interval + 1e-9)) + 1
+            self.next_k = samples_until(t1, 1.0 / interval, self.t0_s) + 1
 
     def _internal_state(self) -> dict:
         return {"rng": rng_state(self.rng), "t0_s": self.t0_s, "next_k": self.next_k, "err": self.err.as_vector()}
