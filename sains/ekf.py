@@ -252,6 +252,11 @@ class SainsEkf:
         self.p_version = 0  # incremented whenever P changes
         self._corr: tuple | None = None  # cached (I - Y - Xi) of the accelerometers and gyros
         self._qc_diag = self._process_noise_diag()
+        #: optional operation log for linear covariance analysis (orchestrator/budget.py): when a
+        #: list, propagate_covariance appends ("propagate", phi, qc_diag, dt_s, t_nav_s, (lat, lon, h))
+        #: and every accepted update appends ("update", kind, H, R, K) with kind star/alt/zupt/speed;
+        #: None (the default) records nothing
+        self.recorder: list | None = None
 
     # -- set-up --------------------------------------------------------------------
     def initial_transform(self, lat_rad: float) -> np.ndarray:
@@ -367,12 +372,15 @@ class SainsEkf:
         P = phi @ self.P @ phi.T + Qd
         self.P = 0.5 * (P + P.T)
         self.p_version += 1
+        if self.recorder is not None:
+            self.recorder.append(("propagate", phi, self._qc_diag, dt, self.t_nav_s,
+                                  (self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)))
         self._acc_dt = 0.0
         self._acc_dv[:] = 0.0
         self._acc_dth[:] = 0.0
 
     # -- updates ---------------------------------------------------------------------
-    def _apply(self, innov: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float):
+    def _apply(self, innov: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float, kind: str = ""):
         """Gate, then Joseph-form update and injection.  Returns (accepted, nis)."""
         PHt = self.P @ H.T
         S = H @ PHt + R
@@ -389,6 +397,8 @@ class SainsEkf:
         P = IKH @ self.P @ IKH.T + K @ R @ K.T
         self.P = 0.5 * (P + P.T)
         self.p_version += 1
+        if self.recorder is not None:
+            self.recorder.append(("update", kind, H, R, K))
         self.nav, self.sens = inject(self.nav, self.sens, dx)
         self._corr = None
         return True, nis
@@ -415,7 +425,7 @@ class SainsEkf:
             r = s_meas[k] - y
             u = y / np.linalg.norm(y)
             R = c.star_noise_sigma_rad**2 * np.eye(3) + c.almanac_sigma_rad**2 * (np.eye(3) - np.outer(u, u))
-            ok, nis = self._apply(r, H, R, self.gate[3])
+            ok, nis = self._apply(r, H, R, self.gate[3], "star")
             innovs.append(r)
             if ok:
                 acc += 1
@@ -437,7 +447,7 @@ class SainsEkf:
         H = np.zeros((1, N_ERR))
         H[0, 2] = 1.0
         ok, nis = self._apply(np.array([h_meas_m - self.nav.h_m]), H,
-                              np.array([[self.cfg.altimeter_sigma_m**2]]), self.gate[1])
+                              np.array([[self.cfg.altimeter_sigma_m**2]]), self.gate[1], "alt")
         self.counts["alt_accepted" if ok else "alt_rejected"] += 1
         self.last_nis["alt"] = nis
         return ok
@@ -447,7 +457,7 @@ class SainsEkf:
         self.propagate_covariance()
         H = np.zeros((3, N_ERR))
         H[:, 3:6] = np.eye(3)
-        ok, nis = self._apply(-self.nav.v_l_mps, H, self.cfg.zupt_sigma_mps**2 * np.eye(3), self.gate[3])
+        ok, nis = self._apply(-self.nav.v_l_mps, H, self.cfg.zupt_sigma_mps**2 * np.eye(3), self.gate[3], "zupt")
         self.counts["zupt_accepted" if ok else "zupt_rejected"] += 1
         self.last_nis["zupt"] = nis
         return ok
@@ -466,7 +476,7 @@ class SainsEkf:
         H = np.zeros((1, N_ERR))
         H[0, 3:6] = v / sp
         ok, nis = self._apply(np.array([speed_mps - sp]), H, np.array([[self.cfg.speed_sigma_mps**2]]),
-                              self.gate[1])
+                              self.gate[1], "speed")
         self.counts["speed_accepted" if ok else "speed_rejected"] += 1
         self.last_nis["speed"] = nis
         return ok

@@ -1,0 +1,295 @@
+"""The reproduction report: the paper's five cases, its error budget, and optionally a Monte Carlo study.
+
+    orchestrate report [--monte-carlo N] [--out DIR] [--duration-s T] [--backend fmu|inprocess]
+
+Runs the paper's five cases (Figures 2-6: moon_mimu, moon_ln100s, mars_mimu,
+mars_ln100s, mars_ln100s_bias_div10) two at a time on two cores, the
+mars_ln100s error budget (Tables 3 and 4; always the in-process filter, whose
+gains it stores), and with ``--monte-carlo N`` an N-run consistency study of
+mars_ln100s (:func:`orchestrator.montecarlo.run_study`, two workers).  Writes
+``DIR/report.html`` (self-contained: every figure embedded as a base64 PNG)
+and ``DIR/report.md`` (figures linked from the run directories beside it),
+each figure and table beside the paper's numbers, the analytic floors, the
+versions, seeds and the commands that made them.  Each case's own outputs
+are in ``DIR/<scenario>/``, the budget in ``DIR/budget/``, the study in
+``DIR/montecarlo/``.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import shlex
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from sains.errors import SainsInputError
+
+from .budget import budget_blocks, render_html, render_markdown
+
+__all__ = ["cmd_report", "CASES", "make_report", "report_blocks"]
+
+#: (scenario, paper figure, paper horizontal 1-sigma in m, as the paper prints it), in figure order
+CASES = (
+    ("moon_mimu", "Figure 2", 1400.0, "1.4 km"),
+    ("moon_ln100s", "Figure 3", 400.0, "400 m"),
+    ("mars_mimu", "Figure 4", 1200.0, "1.2 km"),
+    ("mars_ln100s", "Figure 5", 300.0, "300 m"),
+    ("mars_ln100s_bias_div10", "Figure 6", 50.0, "50 m"),
+)
+BUDGET_SCENARIO = "mars_ln100s"
+MONTE_CARLO_SCENARIO = "mars_ln100s"
+
+
+def _run_case(scn, out_dir: str, backend: str) -> dict:
+    """One case, in a worker process: its summary (the run writes its own directory)."""
+    from .run import run_scenario
+
+    res = run_scenario(scn, Path(out_dir), backend=backend, plot=True)
+    return res.summary
+
+
+def _run_budget(scn, out_dir: str, command: str) -> dict:
+    from .budget import run_budget
+
+    return run_budget(scn, Path(out_dir), command=command)
+
+
+def _positive_int(name: str):
+    import argparse
+
+    def conv(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive whole number") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive whole number")
+        return v
+    return conv
+
+
+def _fmt_m(x) -> str:
+    if x is None or not isinstance(x, (int, float)) or not math.isfinite(x):
+        return "—"
+    return f"{x / 1000:.2f} km" if abs(x) >= 1000 else f"{x:.0f} m" if abs(x) >= 10 else f"{x:.1f} m"
+
+
+def _rel(a, b) -> str:
+    try:
+        return f"{100 * (a / b - 1):+.1f} %"
+    except (TypeError, ZeroDivisionError):
+        return "—"
+
+
+def _case_command(name: str, s: dict, backend: str, out: Path) -> str:
+    return (f"orchestrate {name} --duration-s {s['requested_duration_s']:g} --seed {s['seed']} --backend {backend} "
+            f"--out {shlex.quote(str(out / name))}")
+
+
+def _mc_final(mc: dict, axis: str, key: str):
+    """The study's final per-axis statistic (tolerates a flat key layout too)."""
+    fin = mc.get("final", {})
+    if isinstance(fin, dict) and isinstance(fin.get(axis), dict) and key in fin[axis]:
+        return fin[axis][key]
+    return mc.get(f"final_{axis}_{key}", mc.get(f"{key.replace('_m', '')}_{axis}_m"))
+
+
+def report_blocks(out: Path, summaries: dict, budget: dict | None, mc: dict | None, meta: dict) -> list:
+    """The report as document blocks (see :func:`orchestrator.budget.render_markdown`)."""
+    B: list = [("h", 1, "sains: reproduction of Malay, Gaylor & Davis, stellar-aided inertial navigation")]
+    B.append(("p", f"Generated {meta['utc']} by `{meta['command']}` (wall time {meta['wall_s']:.0f} s). "
+                   f"Simulated duration {meta['duration_text']}, backend `{meta['backend']}` for the five cases "
+                   "(the error budget always runs the in-process filter, whose gains it stores). Paper: "
+                   "Figures 2–6 (position errors of five stationary cases at 0° N 0° E, star frames every 2 s) "
+                   "and Tables 3–4 (the Mars LN-100S error budget at 1000 s)."))
+    # -- the five cases
+    B.append(("h", 2, "The five cases against the paper and the analytic floors"))
+    rows = []
+    for name, fig, paper_m, paper_txt in CASES:
+        s = summaries.get(name)
+        if s is None:
+            rows.append([fig, name, paper_txt] + ["not run"] * 8)
+            continue
+        f, fl = s["final"], s["analytic_floor"]
+        sh = f.get("sigma_horizontal_m")
+        rows.append([fig, f"`{name}`", paper_txt, _fmt_m(fl["sigma_horizontal_m"]),
+                     _fmt_m(fl["generalised_sigma_horizontal_m"]), _fmt_m(sh),
+                     _rel(sh, fl["sigma_horizontal_m"]), _rel(sh, paper_m),
+                     f"{f.get('sigma_up_m', float('nan')):.3f} m",
+                     f"{f.get('error_north_m', float('nan')):.0f} / {f.get('error_east_m', float('nan')):.0f} m",
+                     f"{s['duration_s']:g} s" + ("" if s.get("completed") else " (stopped: see below)")])
+    B.append(("table", ["Paper", "scenario", "paper σ_H", "floor R·σ_b/g", "generalised floor", "sains σ_H",
+                        "vs floor", "vs paper", "sains σ_up", "error N / E", "simulated"], rows))
+    B.append(("p", "σ_H is the final horizontal 1σ (RSS of north and east) of the filter. The floor is what a "
+                   "stationary filter cannot tell from tilt: a horizontal accelerometer bias b looks like a tilt "
+                   "b/g, which the star fix turns into a position error R·b/g per axis (√2 of it horizontally). "
+                   "The generalised floor adds the other tilt-like constants of a stationary, zenith-pointing "
+                   "system: the accelerometer non-orthogonality and the star camera's bias and non-orthogonality. "
+                   "Both are summary['analytic_floor'] of each run. The paper's values are at 1000 s."))
+    for name, fig, paper_m, paper_txt in CASES:
+        s = summaries.get(name)
+        B.append(("h", 3, f"{fig} — {name}" + (f": {s['description']}" if s and s.get("description") else "")))
+        if s is None:
+            B.append(("p", "Not run."))
+            continue
+        png = out / name / "position_errors.png"
+        if png.exists():
+            B.append(("img", str(png), f"{fig}: {name} position errors"))
+        f, fl = s["final"], s["analytic_floor"]
+        B.append(("p", f"Paper ({fig}): **{paper_txt}**. sains at {s['duration_s']:g} s: σ_H "
+                       f"**{_fmt_m(f.get('sigma_horizontal_m'))}** (north {f.get('sigma_north_m', 0):.1f} m, east "
+                       f"{f.get('sigma_east_m', 0):.1f} m, up {f.get('sigma_up_m', 0):.3f} m); floor R·σ_b/g "
+                       f"{_fmt_m(fl['sigma_horizontal_m'])} ({fl['north_m']:.0f} m north, {fl['east_m']:.0f} m "
+                       f"east, g = {fl['specific_force_mps2']:.4f} m/s²), generalised floor "
+                       f"{_fmt_m(fl['generalised_sigma_horizontal_m'])}. IMU {s.get('imu')}, seed {s['seed']}, "
+                       f"backend {s['backend']}, {s['wall_s']:.1f} s wall."))
+        if s.get("error"):
+            B.append(("p", f"**The run stopped** at {s['duration_s']:g} s: component {s['error']['component']}: "
+                           f"{s['error']['message']}"))
+        B.append(("p", f"Command: `{_case_command(name, s, s['backend'], out)}`"))
+    # -- the budget
+    if budget is not None:
+        B.extend(budget_blocks(budget, level=2, command=budget.get("command")))
+    # -- Monte Carlo
+    if mc is not None:
+        B.append(("h", 2, f"Monte Carlo consistency: {mc.get('scenario', MONTE_CARLO_SCENARIO)}, "
+                          f"{mc.get('runs')} runs"))
+        B.append(("p", "The paper: 'The mean values of the estimation errors are zero and the square root of the "
+                       "covariance are equal to the standard deviations.' Final-time statistics over the ensemble:"))
+        rows = []
+        for a in ("north", "east", "up"):
+            m, sd, sg = (_mc_final(mc, a, "mean_error_m"), _mc_final(mc, a, "sample_std_m"),
+                         _mc_final(mc, a, "mean_sigma_m"))
+            n = mc.get("runs") or 0
+            bound = 3 * sd / math.sqrt(n) if isinstance(sd, (int, float)) and n > 1 else None
+            rows.append([a, _num(m), _num(bound), _num(sd), _num(sg),
+                         f"{sd / sg:.3f}" if isinstance(sd, (int, float)) and sg else "—"])
+        B.append(("table", ["axis", "mean error (m)", "±3σ/√N (m)", "sample std (m)", "mean filter σ (m)",
+                            "std / σ"], rows))
+        an, lo, hi = mc.get("anees"), mc.get("anees_95_lower"), mc.get("anees_95_upper")
+        an_final = an[-1] if isinstance(an, (list, tuple)) else an
+        txt = (f"Average position NEES at the final time {_num(an_final, '.3f')}, 95% χ² band "
+               f"[{_num(lo, '.3f')}, {_num(hi, '.3f')}] (3 degrees of freedom).")
+        if isinstance(mc.get("anees_inside_band_fraction_of_time"), (int, float)):
+            txt += f" Inside the band for {100 * mc['anees_inside_band_fraction_of_time']:.0f} % of the record times."
+        B.append(("p", txt))
+        for png, alt in (("ensemble_errors.png", "ensemble errors"), ("anees.png", "ANEES")):
+            p = out / "montecarlo" / png
+            if p.exists():
+                B.append(("img", str(p), alt))
+        B.append(("p", f"Command: `{meta['mc_command']}`"))
+    # -- reproducibility
+    B.append(("h", 2, "Reproducibility"))
+    B.append(("p", "The report, and the equivalent single commands that make each part of it:"))
+    cmds = [meta["command"]] + [_case_command(n, summaries[n], summaries[n]["backend"], out)
+                                for n, *_ in CASES if n in summaries]
+    if budget is not None and budget.get("command"):
+        cmds.append(budget["command"])
+    if mc is not None:
+        cmds.append(meta["mc_command"])
+    B.append(("pre", "\n".join(cmds)))
+    from .scenario import component_seeds
+
+    rows = []
+    for n, *_ in CASES:
+        s = summaries.get(n)
+        if s is None:
+            continue
+        cs = component_seeds(int(s["seed"]))
+        rows.append([f"`{n}`", str(s["seed"]), ", ".join(f"{k} {v}" for k, v in cs.items())])
+    B.append(("p", "Seeds: one scenario seed per case; each component's seed is drawn from it by "
+                   "numpy.random.SeedSequence (orchestrator.scenario.component_seeds)."))
+    B.append(("table", ["scenario", "seed", "component seeds"], rows))
+    vers = next((s.get("versions") for s in summaries.values() if s.get("versions")), None) or meta["versions"]
+    B.append(("table", ["package", "version"], [[k, f"`{v}`"] for k, v in vers.items()]))
+    return B
+
+
+def _num(x, fmt: str = ".2f") -> str:
+    return format(x, fmt) if isinstance(x, (int, float)) and math.isfinite(x) else "—"
+
+
+def make_report(out: Path, summaries: dict, budget: dict | None, mc: dict | None, meta: dict) -> tuple[Path, Path]:
+    blocks = report_blocks(out, summaries, budget, mc, meta)
+    md, html = out / "report.md", out / "report.html"
+    md.write_text(render_markdown(blocks, base=out))
+    html.write_text(render_html(blocks, "sains reproduction report"))
+    return html, md
+
+
+def cmd_report(argv: list[str]) -> int:
+    """``orchestrate report [--monte-carlo N] [--out DIR] [--duration-s T] [--backend fmu|inprocess]``."""
+    from .cli import _Parser, _positive_float
+    from .results import versions
+    from .run import prepare_out_dir
+    from .scenario import load_scenario
+
+    p = _Parser(prog="orchestrate report", description=(
+        "Run the paper's five cases (Figures 2-6) and the mars_ln100s error budget (Tables 3-4), optionally a "
+        "Monte Carlo study, and write DIR/report.html (self-contained) and DIR/report.md beside the paper's "
+        "numbers."))
+    p.add_argument("--monte-carlo", type=_positive_int("monte-carlo"), default=None, metavar="N",
+                   help=f"also run an N-run Monte Carlo consistency study of {MONTE_CARLO_SCENARIO} (2 workers)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default results/report-<UTC timestamp>)")
+    p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None,
+                   help="simulated time of every run (default: the scenarios', 1000 s, the paper's)")
+    p.add_argument("--backend", choices=("fmu", "inprocess"), default="fmu",
+                   help="backend of the five cases and the study (default fmu); the budget is in-process")
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    scns = {name: load_scenario(name).with_overrides(duration_s=args.duration_s) for name, *_ in CASES}
+    if args.backend == "fmu":  # build or check every FMU once, before any worker starts
+        from .run import fmu_sources
+        for scn in scns.values():
+            fmu_sources(scn)
+    run_study = None
+    if args.monte_carlo:
+        try:
+            from .montecarlo import run_study
+        except ImportError as exc:
+            raise SainsInputError("monte-carlo", args.monte_carlo,
+                                  f"orchestrator.montecarlo is not available ({exc})") from None
+    out = prepare_out_dir(args.out, "report")
+    command = "orchestrate report " + " ".join(shlex.quote(a) for a in argv)
+    bscn = scns[BUDGET_SCENARIO]
+    bdur = bscn["scenario"]["duration_s"]
+    budget_cmd = (f"orchestrate budget {BUDGET_SCENARIO} --duration-s {bdur:g} --seed {bscn.seed} "
+                  f"--out {shlex.quote(str(out / 'budget'))}")
+    summaries: dict = {}
+    with ProcessPoolExecutor(2) as ex:
+        futs = {name: ex.submit(_run_case, scns[name], str(out / name), args.backend) for name, *_ in CASES}
+        fut_b = ex.submit(_run_budget, bscn, str(out / "budget"), budget_cmd)
+        for name, fut in futs.items():
+            summaries[name] = fut.result()
+            s = summaries[name]
+            print(f"  {name:24s} sigma_H {s['final'].get('sigma_horizontal_m', float('nan')):8.1f} m "
+                  f"(floor {s['analytic_floor']['sigma_horizontal_m']:.0f} m) in {s['wall_s']:.1f} s", flush=True)
+        budget = fut_b.result()
+    mc = None
+    mc_cmd = None
+    if run_study is not None:
+        params = inspect.signature(run_study).parameters
+        kw = {k: v for k, v in (("duration_s", args.duration_s), ("backend", args.backend)) if k in params}
+        mc_cmd = (f"orchestrate {MONTE_CARLO_SCENARIO} --monte-carlo {args.monte_carlo} --workers 2 "
+                  f"--backend {args.backend} "
+                  + (f"--duration-s {args.duration_s:g} " if args.duration_s else "")
+                  + f"--out {shlex.quote(str(out / 'montecarlo'))}")
+        mc = run_study(MONTE_CARLO_SCENARIO, args.monte_carlo, out / "montecarlo", workers=2, **kw)
+    meta = {"utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "command": command,
+            "wall_s": time.perf_counter() - t0, "backend": args.backend,
+            "duration_text": f"{args.duration_s:g} s" if args.duration_s else "1000 s (the scenarios')",
+            "versions": versions(), "mc_command": mc_cmd}
+    html, md = make_report(out, summaries, budget, mc, meta)
+    print(f"report: {html}\n        {md}")
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(cmd_report(sys.argv[1:]))
+    except SainsInputError as exc:
+        print(f"orchestrate: error: {exc}", file=sys.stderr)
+        sys.exit(2)
