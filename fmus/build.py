@@ -45,7 +45,10 @@ FMU_SCRIPTS = {
     "odometer": FMUS_DIR / "odometer_fmu" / "odometer_fmu.py",
     "ekf": FMUS_DIR / "sains_ekf_fmu" / "sains_ekf_fmu.py",
     # swap variants (same interfaces as the component they replace)
-    "replay_sensors": FMUS_DIR / "replay_fmu" / "replay_fmu.py",
+    "replay_imu": FMUS_DIR / "replay_imu_fmu" / "replay_imu_fmu.py",
+    "replay_star_sensor": FMUS_DIR / "replay_star_sensor_fmu" / "replay_star_sensor_fmu.py",
+    "replay_altimeter": FMUS_DIR / "replay_altimeter_fmu" / "replay_altimeter_fmu.py",
+    "replay_odometer": FMUS_DIR / "replay_odometer_fmu" / "replay_odometer_fmu.py",
     "perfect_imu": FMUS_DIR / "perfect_imu_fmu" / "perfect_imu_fmu.py",
 }
 STANDARD = ("vehicle", "imu", "star_sensor", "altimeter", "odometer", "ekf")
@@ -106,6 +109,16 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
     dest = out_dir / f"{name}.fmu"
     stamp = out_dir / f"{name}.fmu.sha256"
     digest = source_hash(name)
+    if not _installed_pythonfmu_loaded():
+        if not force and dest.exists() and stamp.exists() and stamp.read_text().strip() == digest:
+            return dest
+        # this process runs FMUs: its `pythonfmu` is the copy bundled in an FMU's resources,
+        # which has no binaries; build with the installed pythonfmu in a fresh interpreter
+        res = subprocess.run([sys.executable, "-m", "fmus.build", name, str(out_dir.resolve())] + (["--force"] if force else []),
+                             capture_output=True, text=True, cwd=str(REPO_DIR))
+        if res.returncode:
+            raise RuntimeError(f"building {name} in a subprocess failed:\n{res.stderr}")
+        return dest
     with _locked(out_dir):
         if not force and dest.exists() and stamp.exists() and stamp.read_text().strip() == digest:
             return dest
@@ -126,6 +139,10 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
             with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(final, "w", zipfile.ZIP_DEFLATED) as zout:
                 md_xml = zin.read("modelDescription.xml").decode()
                 ident = md_xml.split('modelIdentifier="', 1)[1].split('"', 1)[0]
+                if f"binaries/linux64/{ident}.so" not in zin.namelist():  # never stamp an FMU without binaries
+                    import pythonfmu
+                    raise RuntimeError(f"pythonfmu imported from {Path(pythonfmu.__file__).parent} has no "
+                                       "binaries (a copy bundled in an FMU?): build in a fresh process")
                 for item in zin.infolist():
                     data = zin.read(item.filename)
                     if item.filename == f"binaries/linux64/{ident}.so":
@@ -142,5 +159,18 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
     return dest
 
 
+def _installed_pythonfmu_loaded() -> bool:
+    """True unless this process imported pythonfmu from an FMU's resources (no binaries there)."""
+    mod = sys.modules.get("pythonfmu")
+    if mod is None:
+        return True
+    return (Path(mod.__file__).resolve().parent / "resources" / "binaries").is_dir()
+
+
 def build_all(out_dir: Path = DEFAULT_BUILD_DIR, names=STANDARD, force: bool = False) -> dict[str, Path]:
     return {n: build_fmu(n, out_dir, force) for n in names}
+
+
+if __name__ == "__main__":  # python -m fmus.build NAME OUT_DIR [--force]
+    _args = [a for a in sys.argv[1:] if a != "--force"]
+    build_fmu(_args[0], Path(_args[1]), force="--force" in sys.argv[1:])

@@ -26,6 +26,8 @@ package; it is not part of ``sains`` itself (the science core has no FMI code).
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import pickle
 import traceback
 import xml.etree.ElementTree as ET
@@ -47,6 +49,44 @@ __all__ = ["SainsSlave", "UNIT_BASE"]
 # Compensate: a few references when the slave class is created, and one more per
 # instantiation (taken in __init__, after pythonfmu's release).
 _GLOBALS_REFS: list = []
+
+# pythonfmu 0.7 also releases, on every Python exception that escapes a method it calls
+# (PySlaveInstance::handle_py_exception -> cleanPyObject), its references to the slave
+# instance, its class and its log queue without clearing them; fmi2FreeInstance releases
+# them again.  The objects were freed under the host's feet and a later call on the
+# instance (fmi2Terminate, fmi2FreeInstance, a second failing fmi2DoStep) crashed the host
+# (measured: segfault after any fmi2Error).  Compensate exactly: each entry point that lets
+# an exception escape first takes one reference to each of the three, owned by nobody, for
+# pythonfmu to drop.
+_Py_IncRef = ctypes.pythonapi.Py_IncRef
+_Py_IncRef.argtypes = [ctypes.py_object]
+_Py_IncRef.restype = None
+
+
+def _compensated(method):
+    """Wrap an entry point called by pythonfmu: see the note above ``_compensated``."""
+    @functools.wraps(method)
+    def entry(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except BaseException:
+            for obj in (self, type(self), self.log_queue):
+                _Py_IncRef(obj)
+            raise
+    return entry
+
+
+#: the instance methods pythonfmu 0.7 calls (the state (de)serializers are static: they never raise)
+_ENTRY_POINTS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
+                 "terminate", "get_real", "set_real", "get_integer", "set_integer", "get_boolean", "set_boolean",
+                 "get_string", "set_string", "_get_fmu_state", "_set_fmu_state")
+
+
+class _UnreadableState:
+    """What ``_fmu_state_from_bytes`` returns for bytes it cannot read (reported by ``_set_fmu_state``)."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
 
 #: unit name -> SI base-unit exponents (FMI allows integer exponents only)
 UNIT_BASE = {
@@ -217,6 +257,10 @@ class SainsSlave(Fmi2Slave):
         return {"block": self.block.get_state(), "start_time_s": self.start_time_s, "failed": self.failed}
 
     def _set_fmu_state(self, state):
+        if isinstance(state, _UnreadableState):
+            exc = SainsInputError(f"{self.instance_name} FMU state", "(serialized bytes)", state.reason)
+            self._fail("fmi2SetFMUstate", exc)
+            raise exc
         self.block.set_state(state["block"])
         self.start_time_s = state["start_time_s"]
         self.failed = state["failed"]
@@ -227,7 +271,10 @@ class SainsSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        return pickle.loads(data)
+        try:  # must not raise (a static method cannot compensate pythonfmu's releases)
+            return pickle.loads(data)
+        except Exception as exc:  # noqa: BLE001
+            return _UnreadableState(f"is not a serialized sains FMU state ({type(exc).__name__}: {exc})")
 
     # -- model description ------------------------------------------------------------------
     def to_xml(self, model_options=dict()):
@@ -262,3 +309,8 @@ class SainsSlave(Fmi2Slave):
             for i in outs:
                 ET.SubElement(iu, "Unknown", {"index": str(i)})
         return root
+
+
+for _name in _ENTRY_POINTS:
+    setattr(SainsSlave, _name, _compensated(getattr(SainsSlave, _name)))
+del _name

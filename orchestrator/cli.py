@@ -4,9 +4,12 @@
     orchestrate build [--out DIR]         build every FMU
     orchestrate export SCENARIO --out DIR write DIR/SCENARIO.ssp and DIR/experiment.json
     orchestrate resume DIR                continue a checkpointed run
+    orchestrate budget SCENARIO           the paper's error budget (Tables 3-4)
+    orchestrate report [--monte-carlo N]  the reproduction report (Figures 2-6, Tables 3-4)
 
 User errors (an unknown scenario, a bad field, an unwritable directory, a bad
-FMU) print one line and exit with status 2, without a traceback.
+FMU, a component that rejects its parameters at initialisation) print one line
+and exit with status 2, without a traceback.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from sains.errors import SainsInputError
 from .scenario import list_scenarios, load_scenario
 
 EXIT_USAGE = 2
-SUBCOMMANDS = ("build", "export", "resume")
+SUBCOMMANDS = ("build", "export", "resume", "budget", "report")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -55,7 +58,7 @@ def _run_parser() -> argparse.ArgumentParser:
         "Run a SAINS co-simulation scenario: the vehicle, IMU, star camera, altimeter, odometer and EKF "
         "stepped together. SCENARIO is a built-in name (see --list) or a path to a scenario TOML file. "
         "Other commands: 'orchestrate build', 'orchestrate export SCENARIO --out DIR', "
-        "'orchestrate resume DIR' (each with --help)."))
+        "'orchestrate resume DIR', 'orchestrate budget SCENARIO', 'orchestrate report' (each with --help)."))
     p.add_argument("scenario", nargs="?", help="scenario name or TOML file")
     p.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
     p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None,
@@ -231,6 +234,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and argv[0] in SUBCOMMANDS:
+            if argv[0] == "budget":
+                from .budget import cmd_budget
+                return cmd_budget(argv[1:])
+            if argv[0] == "report":
+                from .report import cmd_report
+                return cmd_report(argv[1:])
             return {"build": cmd_build, "export": cmd_export, "resume": cmd_resume}[argv[0]](argv[1:])
         return cmd_run(argv)
     except SainsInputError as exc:

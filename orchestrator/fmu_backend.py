@@ -69,12 +69,16 @@ def extract_fmu(path: Path, root: Path | None = None) -> Path:
     path = Path(path)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     target = Path(root or _unzip_root()).resolve() / f"{path.stem}-{digest}"
-    if not (target / "modelDescription.xml").exists():
+    done = target / ".sains-extracted"  # written last: a directory without it is incomplete
+    if not done.exists():
         import tempfile
         target.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=target.name + ".", dir=target.parent))  # private to this process
         with zipfile.ZipFile(path) as z:
             z.extractall(tmp)
+        (tmp / done.name).write_text(digest + "\n")
+        if target.exists() and not done.exists():  # an interrupted extraction: set it aside
+            shutil.rmtree(target, ignore_errors=True)
         try:
             tmp.rename(target)
         except OSError:  # another process got there first: use its copy
@@ -111,6 +115,10 @@ class FmuComponent:
 
     def __init__(self, name: str, fmu_path: Path, unzip_root: Path | None = None):
         from fmpy.fmi2 import FMU2Slave
+        try:  # the host's pythonfmu first: else the FMU's bundled copy (no binaries) is imported, and a later
+            import pythonfmu  # noqa: F401  # build in this process (fmus.build) made FMUs without binaries
+        except ImportError:
+            pass
 
         self.name = name
         self.path = Path(fmu_path)

@@ -40,15 +40,14 @@ RUN_COLUMNS = ["time_s", "nees_pos", "error_horizontal_m", "sigma_horizontal_m",
                "lat_rad", "lon_rad", "h_m", "lat_true_rad", "lon_true_rad", "h_true_m"]
 
 
-def _task(values: dict, name: str, source: str, seed: int, index: int, build_dir: str, unzip_dir: str,
+def _task(values: dict, name: str, source: str, seed: int, index: int, fmu_paths: dict | None, unzip_dir: str,
           backend: str) -> dict:
-    """One run, on a worker: returns its reduced time series and summary."""
-    os.environ["SAINS_BUILD_DIR"] = build_dir
+    """One run, on a worker: returns its reduced time series and summary (the FMUs are prebuilt)."""
     os.environ["SAINS_UNZIP_DIR"] = unzip_dir
     from .run import run_scenario
 
     scn = parse_scenario(values, name, source).with_overrides(seed=seed)
-    res = run_scenario(scn, None, backend=backend, write=False, plot=False)
+    res = run_scenario(scn, None, backend=backend, write=False, plot=False, fmu_paths=fmu_paths)
     table = {c: res.table[c] for c in RUN_COLUMNS if c in res.table}
     s = res.summary
     summary = {"index": index, "seed": seed, "scenario": name, "final": s["final"], "error": s["error"],
@@ -155,9 +154,10 @@ def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int
     unzip_dir = Path(os.environ.get("SAINS_UNZIP_DIR") or Path("build") / "unzipped").resolve()
     if scheduler:
         _probe(scheduler)
+    fmu_paths = None
     if backend == "fmu":
         from .run import fmu_sources
-        fmu_sources(scn, build_dir)  # build once, on the client, before any worker starts
+        fmu_paths = fmu_sources(scn, build_dir)  # build once, on the client, before any worker starts
     t0 = time.perf_counter()
     n_workers = None
     if todo:
@@ -166,7 +166,7 @@ def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int
             from dask.distributed import as_completed
 
             n_workers = len(client.scheduler_info().get("workers", {}))
-            futures = [client.submit(_task, scn.as_dict(), scn.name, scn.source, seeds[k], k, str(build_dir),
+            futures = [client.submit(_task, scn.as_dict(), scn.name, scn.source, seeds[k], k, fmu_paths,
                                      str(unzip_dir), backend, key=f"sains-run-{scn.name}-{k:04d}-{seeds[k]}",
                                      retries=3, pure=False) for k in todo]
             bar = None

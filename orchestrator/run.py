@@ -18,7 +18,8 @@ from .results import (Recorder, analytic_floor, derive, plot_position_errors, ve
 from .scenario import COMPONENTS, Scenario, imu_spec, resolve, step_multiples
 from .ssp import read_ssd, standard_system, write_ssd
 
-__all__ = ["RunResult", "run_scenario", "resume_run", "ScenarioRun", "prepare_out_dir", "build_system", "SensorLog"]
+__all__ = ["RunResult", "run_scenario", "resume_run", "ScenarioRun", "prepare_out_dir", "build_system", "SensorLog",
+           "swap_component"]
 
 
 @dataclass
@@ -120,10 +121,54 @@ def fmu_sources(scn: Scenario, build_dir: Path | None = None) -> dict[str, str]:
     return out
 
 
+def _fmi_value(where: str, value, typ: str, fmu_name: str):
+    """``value`` as a value of FMI type ``typ``, or a SainsInputError naming ``where``."""
+    ok = {"Real": isinstance(value, (int, float)) and not isinstance(value, bool),
+          "Integer": isinstance(value, int) and not isinstance(value, bool),
+          "Boolean": isinstance(value, bool), "String": isinstance(value, str)}.get(typ, False)
+    if not ok:
+        raise SainsInputError(where, value, f"must be a {typ} value (its type in {fmu_name})")
+    return float(value) if typ == "Real" else value
+
+
+def swap_component(spec, scn: Scenario, md, fmu_path: str) -> None:
+    """Fit a system component to the FMU swapped into its slot.
+
+    Its connectors become the FMU's variables; of the scenario's parameter values
+    for the slot, only those the FMU has as parameters are kept; then the
+    scenario's ``[component_parameters.<slot>]`` values are added (each must be a
+    parameter of the FMU, of its type).
+    """
+    from .ssp import Connector
+
+    name = Path(fmu_path).name
+    params = {v.name: v for v in md.modelVariables if v.causality == "parameter"}
+    spec.connectors = [Connector(v.name, v.causality, v.type, getattr(v, "unit", None) or "")
+                       for v in md.modelVariables if v.causality in ("parameter", "input", "output")]
+    kept = {}
+    for k, v in spec.parameters.items():
+        if k in params:
+            kept[k] = _fmi_value(f"{spec.name}.{k}", v, params[k].type, name)
+    for k, v in scn["component_parameters"].get(spec.name, {}).items():
+        where = f"scenario component_parameters.{spec.name}.{k}"
+        if k not in params:
+            known = ", ".join(sorted(params)) or "none"
+            raise SainsInputError(where, v, f"is not a parameter of {name} (its parameters: {known})")
+        kept[k] = _fmi_value(where, v, params[k].type, name)
+    spec.parameters = kept
+
+
 def build_system(scn: Scenario, sources: dict[str, str] | None = None, interfaces=None):
+    """The scenario's system; with ``sources`` (from :func:`fmu_sources`), swapped slots fit their FMUs."""
     params = resolve(scn)
     mult = step_multiples(scn)
-    return standard_system(scn.name, params, mult, sources=sources, interfaces=interfaces)
+    system = standard_system(scn.name, params, mult, sources=sources, interfaces=interfaces)
+    if sources:
+        from .fmu_backend import open_fmu
+
+        for comp in scn["components"]:
+            swap_component(system.component(comp), scn, open_fmu(Path(sources[comp])), sources[comp])
+    return system
 
 
 def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, backend: str, ssd_path: Path | None,
@@ -229,8 +274,10 @@ class ScenarioRun:
 
     def __init__(self, scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
                  adapters_factory=None, realtime_factor: float | None = None, plot: bool = True,
-                 write: bool = True, checkpoint_every_s: float | None = None, record_sensors: bool = False):
+                 write: bool = True, checkpoint_every_s: float | None = None, record_sensors: bool = False,
+                 fmu_paths: dict[str, str] | None = None):
         self.scn = scn
+        self.fmu_paths = fmu_paths  # prebuilt FMUs (e.g. for Monte Carlo workers, which never build)
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.backend = backend
         self.progress = progress
@@ -256,6 +303,7 @@ class ScenarioRun:
             self.ckpt_every = None
         self.rec_every = max(1, int(round(s["record_interval_s"] / self.dt)))
         self.status = RunStatus()
+        self.failed_initialising = False  # a component's initialisation failed (nothing was stepped)
         self.ssd_path: Path | None = None
         self._t_created = time.perf_counter()
 
@@ -266,7 +314,8 @@ class ScenarioRun:
             system = read_ssd(resume_ssd)
             self.ssd_path = resume_ssd
         else:
-            sources = (fmu_sources(self.scn) if self.backend == "fmu" and self.adapters_factory is None else None)
+            sources = (self.fmu_paths or fmu_sources(self.scn)
+                       if self.backend == "fmu" and self.adapters_factory is None else None)
             if self.backend == "inprocess" and self.scn["components"]:
                 name = next(iter(self.scn["components"]))
                 raise SainsInputError(f"scenario components.{name}", self.scn["components"][name],
@@ -293,6 +342,7 @@ class ScenarioRun:
             self.master.initialize(0.0)
         except ComponentError as exc:
             self.status.error = exc
+            self.failed_initialising = True
             return self
         self.rec.record(0.0)
         if self.sensor_log is not None:
@@ -373,6 +423,8 @@ class ScenarioRun:
         if self.status.checkpoints:
             summary["checkpoints"] = self.status.checkpoints
         summary["wall_total_s"] = time.perf_counter() - self._t_created
+        if summary["error"] is not None:
+            summary["error"]["phase"] = "initialisation" if self.failed_initialising else "step"
         if self.write:
             if table:
                 write_timeseries(self.out_dir / "timeseries.csv", table)
@@ -388,10 +440,10 @@ class ScenarioRun:
 def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
                  adapters_factory=None, realtime_factor: float | None = None, plot: bool = True,
                  write: bool = True, checkpoint_every_s: float | None = None,
-                 record_sensors: bool = False) -> RunResult:
+                 record_sensors: bool = False, fmu_paths: dict[str, str] | None = None) -> RunResult:
     """Run a scenario end to end and (if ``write``) store its outputs in ``out_dir``."""
     run = ScenarioRun(scn, out_dir, backend, progress, adapters_factory, realtime_factor, plot, write,
-                      checkpoint_every_s, record_sensors)
+                      checkpoint_every_s, record_sensors, fmu_paths)
     try:
         run.start().advance()
     except BaseException:

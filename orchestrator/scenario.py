@@ -134,6 +134,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     },
     # component swaps: name = "path/to/other.fmu"
     "components": {c: (str, None, None) for c in COMPONENTS},
+    # parameters of a swapped FMU by FMI scalar name, e.g. [component_parameters.imu] log_file = "run/sensor_log.csv"
+    # (set after the scenario's own values for that slot, of which only those the FMU has are set)
+    "component_parameters": {c: (dict, None, None) for c in COMPONENTS},
     # per-component communication-step multiples (multi-rate), e.g. star_sensor = 20; by default
     # each sensor steps at its own sampling interval when that is a whole number of steps
     "step_multiple": {c: (int, None, (1, 100000)) for c in COMPONENTS},
@@ -201,6 +204,15 @@ def _check_value(section: str, key: str, value):
     elif typ is str:
         if not isinstance(value, str):
             raise SainsInputError(where, value, "must be a string")
+    elif typ is dict:
+        if not isinstance(value, dict):
+            raise SainsInputError(where, value, "must be a table of FMI parameter names and values")
+        for k, v in value.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                raise SainsInputError(f"{where}.{k}", v, "must be a finite number")
+            if not isinstance(v, (str, int, float, bool)):
+                raise SainsInputError(f"{where}.{k}", v, "must be a string, number or boolean (one FMI scalar)")
+        return dict(value)
     elif typ is list:
         if not (isinstance(value, list) and len(value) == rng and all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)):
@@ -236,6 +248,10 @@ def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> S
         values[section] = out
     if "name" not in values["scenario"]:
         values["scenario"]["name"] = name_hint
+    for comp in values["component_parameters"]:
+        if comp not in values["components"]:
+            raise SainsInputError(f"scenario component_parameters.{comp}", values["component_parameters"][comp],
+                                  f"applies only to a swapped component: set components.{comp} to an FMU path")
     sc = values["scenario"]
     if sc["record_interval_s"] < sc["step_size_s"]:
         raise SainsInputError("scenario scenario.record_interval_s", sc["record_interval_s"],

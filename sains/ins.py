@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
+from .attitude import quat_mult, quat_to_mat
 from .bodies import Body
 from .geodesy import cross3, omega_im_l, omega_ml_l, position_rate, r_l, radii_of_curvature
 

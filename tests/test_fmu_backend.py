@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from fmus import build as fbuild
-from orchestrator.results import read_timeseries
 from orchestrator.run import run_scenario
 from orchestrator.scenario import load_scenario
 

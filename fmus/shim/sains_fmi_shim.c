@@ -88,18 +88,25 @@ typedef struct {
 static fmi2Status S(fmi2Status s) { return s == fmi2Fatal ? fmi2Error : s; }
 #define C(x) (((Shim *)(x))->py)
 
+/* pythonfmu passes every message as the format string, without arguments: take it literally.
+ * Pass it on as a format without arguments and with '%' doubled, so that a host logger that
+ * formats (a C master) and one that cannot (fmpy's ctypes callback, which receives only this
+ * argument) both get the text itself. */
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                         fmi2String message, ...)
 {
     Shim *sh = (Shim *)env;
     char buf[8192];
-    va_list ap;
-    va_start(ap, message);
-    vsnprintf(buf, sizeof buf, message ? message : "", ap);
-    va_end(ap);
+    const char *m = message ? message : "";
+    size_t j = 0;
+    for (size_t i = 0; m[i] && j + 2 < sizeof buf; i++) {
+        if (m[i] == '%') buf[j++] = '%';
+        buf[j++] = m[i];
+    }
+    buf[j] = '\0';
     if (!category) category = status >= fmi2Error ? "logStatusError" : "logAll";
     if (sh && sh->host.logger)
-        sh->host.logger(sh->host.componentEnvironment, name, S(status), category, "%s", buf);
+        sh->host.logger(sh->host.componentEnvironment, name, S(status), category, buf);
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..block import Block
 from ..constants import ARCSEC
-from ..ekf import IDX, FilterConfig, SainsEkf, inject
+from ..ekf import FilterConfig, SainsEkf, inject
 from ..ins import NavState
 from ..instruments import IMU_GRADES
 from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, real, resolve_body, seed_port,
