@@ -18,39 +18,18 @@ import argparse
 import sys
 from pathlib import Path
 
+from sains.argtypes import EXIT_USAGE, OneLineParser, nonnegative_int, positive_float, positive_int
 from sains.errors import SainsInputError
 
 from .scenario import list_scenarios, load_scenario
 
-EXIT_USAGE = 2
 SUBCOMMANDS = ("build", "export", "resume", "budget", "report")
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit 2
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
-def _positive_float(name: str):
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive number") from None
-        if not v > 0 or v != v or v == float("inf"):
-            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive number")
-        return v
-    return conv
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed={text!r}: must be a non-negative integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"seed={text!r}: must be a non-negative integer")
-    return v
+_Parser = OneLineParser
+_positive_float = positive_float
+_seed = nonnegative_int("seed")
+_count = positive_int
 
 
 def _run_parser() -> argparse.ArgumentParser:
@@ -90,17 +69,6 @@ def _run_parser() -> argparse.ArgumentParser:
                     help="use an existing Dask cluster instead of a local one")
     return p
 
-
-def _count(name: str):
-    def conv(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive integer") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive integer")
-        return v
-    return conv
 
 
 def _print_list() -> None:

@@ -57,20 +57,6 @@ def _run_budget(scn, out_dir: str, command: str) -> dict:
     return run_budget(scn, Path(out_dir), command=command)
 
 
-def _positive_int(name: str):
-    import argparse
-
-    def conv(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive whole number") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a positive whole number")
-        return v
-    return conv
-
-
 def _fmt_m(x) -> str:
     if x is None or not isinstance(x, (int, float)) or not math.isfinite(x):
         return "—"
@@ -222,6 +208,8 @@ def make_report(out: Path, summaries: dict, budget: dict | None, mc: dict | None
 
 def cmd_report(argv: list[str]) -> int:
     """``orchestrate report [--monte-carlo N] [--out DIR] [--duration-s T] [--backend fmu|inprocess]``."""
+    from sains.argtypes import positive_int
+
     from .cli import _Parser, _positive_float
     from .results import versions
     from .run import prepare_out_dir
@@ -231,7 +219,7 @@ def cmd_report(argv: list[str]) -> int:
         "Run the paper's five cases (Figures 2-6) and the mars_ln100s error budget (Tables 3-4), optionally a "
         "Monte Carlo study, and write DIR/report.html (self-contained) and DIR/report.md beside the paper's "
         "numbers."))
-    p.add_argument("--monte-carlo", type=_positive_int("monte-carlo"), default=None, metavar="N",
+    p.add_argument("--monte-carlo", type=positive_int("monte-carlo"), default=None, metavar="N",
                    help=f"also run an N-run Monte Carlo consistency study of {MONTE_CARLO_SCENARIO} (2 workers)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default results/report-<UTC timestamp>)")
     p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None,

@@ -315,7 +315,7 @@ class ScenarioRun:
             self.ssd_path = resume_ssd
         else:
             sources = (self.fmu_paths or fmu_sources(self.scn)
-                       if self.backend == "fmu" and self.adapters_factory is None else None)
+                       if self.backend == "fmu" else None)
             if self.backend == "inprocess" and self.scn["components"]:
                 name = next(iter(self.scn["components"]))
                 raise SainsInputError(f"scenario components.{name}", self.scn["components"][name],

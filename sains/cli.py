@@ -11,35 +11,14 @@ import json
 import math
 import sys
 
+from .argtypes import EXIT_USAGE, OneLineParser, finite_float, integer
 from .errors import SainsInputError, check_range
 
-EXIT_USAGE = 2
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
-def _float(name: str):
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a number") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a finite number")
-        return v
-    return conv
-
-
-def _int(name: str):
-    def conv(text: str) -> int:
-        try:
-            return int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}={text!r}: must be an integer") from None
-    return conv
+_Parser = OneLineParser
+_float = finite_float
+_int = integer
 
 
 def _site_args(p: argparse.ArgumentParser, need_site: bool = True) -> None:

@@ -11,17 +11,16 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
-from ..block import Block, rng_from_state, rng_state
+from ..block import Block
 from ..errors import SainsInputError
 from .common import boolean, integer, real, seed_port
-from .periodic import SampleClock
+from .periodic import PeriodicSensor
 
 __all__ = ["Altimeter"]
 
 
-class Altimeter(Block):
+class Altimeter(PeriodicSensor, Block):
     NAME = "altimeter"
     DESCRIPTION = "Altimeter y_h = h + u_h (SAINS eq. 10) with dropouts"
     PORTS = (
@@ -38,14 +37,7 @@ class Altimeter(Block):
         real("h_time_s", "output", 0.0, "s", "simulation time of the last sample", depends_on=()),
     )
 
-    def setup(self) -> None:
-        self.rng = np.random.Generator(np.random.PCG64(self.param("seed")))
-        self.clock = SampleClock(self.time_s, self.param("rate_hz"))
-
-    def step(self, t_s: float, dt_s: float) -> None:
-        t1 = t_s + dt_s
-        if not self.clock.due(t1):
-            return
+    def sample(self, t1: float) -> None:
         h = self.value("h_true_m")
         if not math.isfinite(h):
             raise SainsInputError(f"{self.instance_name}.h_true_m", h, "must be finite")
@@ -55,10 +47,3 @@ class Altimeter(Block):
         self.out("h_valid")[0] = 0 if lost else 1
         self.out("h_count")[0] += 1
         self.out("h_time_s")[0] = t1
-
-    def _internal_state(self) -> dict:
-        return {"rng": rng_state(self.rng), "clock": self.clock.state()}
-
-    def _restore_internal_state(self, st: dict) -> None:
-        self.rng = rng_from_state(st["rng"])
-        self.clock = SampleClock.from_state(st["clock"])

@@ -12,15 +12,15 @@ import math
 
 import numpy as np
 
-from ..block import Block, rng_from_state, rng_state
+from ..block import Block
 from ..errors import SainsInputError
 from .common import boolean, integer, real, seed_port
-from .periodic import SampleClock
+from .periodic import PeriodicSensor
 
 __all__ = ["Odometer"]
 
 
-class Odometer(Block):
+class Odometer(PeriodicSensor, Block):
     NAME = "odometer"
     DESCRIPTION = "Wheel odometer y_v = |v| + u_v (SAINS eq. 11) with a wheels-still flag and dropouts"
     PORTS = (
@@ -40,14 +40,7 @@ class Odometer(Block):
         real("speed_time_s", "output", 0.0, "s", "simulation time of the last sample", depends_on=()),
     )
 
-    def setup(self) -> None:
-        self.rng = np.random.Generator(np.random.PCG64(self.param("seed")))
-        self.clock = SampleClock(self.time_s, self.param("rate_hz"))
-
-    def step(self, t_s: float, dt_s: float) -> None:
-        t1 = t_s + dt_s
-        if not self.clock.due(t1):
-            return
+    def sample(self, t1: float) -> None:
         v = np.asarray(self.inp("v_true_l_mps"), dtype=float)
         if not np.all(np.isfinite(v)):
             raise SainsInputError(f"{self.instance_name}.v_true_l_mps", v.tolist(), "must be finite")
@@ -60,10 +53,3 @@ class Odometer(Block):
         self.out("wheels_still")[0] = 1 if still else 0
         self.out("speed_count")[0] += 1
         self.out("speed_time_s")[0] = t1
-
-    def _internal_state(self) -> dict:
-        return {"rng": rng_state(self.rng), "clock": self.clock.state()}
-
-    def _restore_internal_state(self, st: dict) -> None:
-        self.rng = rng_from_state(st["rng"])
-        self.clock = SampleClock.from_state(st["clock"])

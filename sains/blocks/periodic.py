@@ -40,3 +40,37 @@ class SampleClock:
         c = cls(st[0], st[1])
         c.next_k = st[2]
         return c
+
+
+class PeriodicSensor:
+    """Mixin for a sensor sampled at ``rate_hz`` with its own seeded generator.
+
+    The block calls :meth:`_setup_periodic` in ``setup``; ``step`` then calls
+    :meth:`sample` (implemented by the sensor) at each sample time.
+    """
+
+    def _setup_periodic(self) -> None:
+        import numpy as np
+
+        self.rng = np.random.Generator(np.random.PCG64(self.param("seed")))
+        self.clock = SampleClock(self.time_s, self.param("rate_hz"))
+
+    def setup(self) -> None:
+        self._setup_periodic()
+
+    def step(self, t_s: float, dt_s: float) -> None:
+        t1 = t_s + dt_s
+        if self.clock.due(t1):
+            self.sample(t1)
+
+    def sample(self, t_s: float) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _internal_state(self) -> dict:
+        from ..block import rng_state
+        return {"rng": rng_state(self.rng), "clock": self.clock.state()}
+
+    def _restore_internal_state(self, st: dict) -> None:
+        from ..block import rng_from_state
+        self.rng = rng_from_state(st["rng"])
+        self.clock = SampleClock.from_state(st["clock"])
