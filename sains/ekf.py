@@ -296,15 +296,18 @@ class SainsEkf:
         sig[3:6] = c.sigma_v_mps
         sig[6:8] = c.sigma_tilt_rad
         sig[8] = c.sigma_heading_rad
-        sig[IDX["ba"]] = c.accel_bias_sigma_mps2
-        sig[IDX["bg"]] = c.gyro_bias_sigma_radps
-        sig[IDX["bs"]] = c.star_bias_sigma
-        sig[IDX["xa"]] = c.accel_scale_sigma
-        sig[IDX["xg"]] = c.gyro_scale_sigma
-        sig[IDX["xs"]] = c.star_scale_sigma
-        sig[IDX["na"]] = c.accel_nonorth_sigma_rad
-        sig[IDX["ng"]] = c.gyro_nonorth_sigma_rad
-        sig[IDX["ns"]] = c.star_nonorth_sigma_rad
+        sig[9:] = self.instrument_sigmas()
+        return sig
+
+    def instrument_sigmas(self) -> np.ndarray:
+        """Prior 1-sigma of the 36 instrument errors, in error-state order (indices 9..44)."""
+        c = self.cfg
+        per_group = {"ba": c.accel_bias_sigma_mps2, "bg": c.gyro_bias_sigma_radps, "bs": c.star_bias_sigma,
+                     "xa": c.accel_scale_sigma, "xg": c.gyro_scale_sigma, "xs": c.star_scale_sigma,
+                     "na": c.accel_nonorth_sigma_rad, "ng": c.gyro_nonorth_sigma_rad, "ns": c.star_nonorth_sigma_rad}
+        sig = np.zeros(36)
+        for key, value in per_group.items():
+            sig[_S[key]] = value
         return sig
 
     def reset(self, nav: NavState, P0: np.ndarray, sens0: np.ndarray | None = None, t_nav_s: float = 0.0):
@@ -323,16 +326,8 @@ class SainsEkf:
         q = np.zeros(N_ERR)
         q[3:6] = c.accel_noise_mps2_per_rthz**2
         q[6:9] = c.gyro_noise_rad_per_rts**2
-        f = c.instrument_q_fraction_per_s
-        q[IDX["ba"]] = f * c.accel_bias_sigma_mps2**2
-        q[IDX["bg"]] = f * c.gyro_bias_sigma_radps**2
-        q[IDX["bs"]] = f * c.star_bias_sigma**2
-        q[IDX["xa"]] = f * c.accel_scale_sigma**2
-        q[IDX["xg"]] = f * c.gyro_scale_sigma**2
-        q[IDX["xs"]] = f * c.star_scale_sigma**2
-        q[IDX["na"]] = f * c.accel_nonorth_sigma_rad**2
-        q[IDX["ng"]] = f * c.gyro_nonorth_sigma_rad**2
-        q[IDX["ns"]] = f * c.star_nonorth_sigma_rad**2
+        # the instrument errors' random walks keep their gains from vanishing (eq. 23)
+        q[9:] = c.instrument_q_fraction_per_s * self.instrument_sigmas() ** 2
         return q
 
     # -- propagation ---------------------------------------------------------------
