@@ -27,14 +27,19 @@ from pathlib import Path
 
 from sains.errors import SainsInputError
 
-__all__ = ["FMU_SCRIPTS", "build_fmu", "build_all", "source_hash", "DEFAULT_BUILD_DIR", "FMUS_DIR"]
+__all__ = ["build_dir", "FMU_SCRIPTS", "build_fmu", "build_all", "source_hash", "DEFAULT_BUILD_DIR", "FMUS_DIR"]
 
 FMUS_DIR = Path(__file__).resolve().parent
 REPO_DIR = FMUS_DIR.parent
 SAINS_DIR = REPO_DIR / "sains"
 SHIM_C = FMUS_DIR / "shim" / "sains_fmi_shim.c"
 SHELL = FMUS_DIR / "sains_fmi.py"
-DEFAULT_BUILD_DIR = Path("build") / "fmus"
+DEFAULT_BUILD_DIR = Path("build") / "fmus"  #: default; SAINS_BUILD_DIR overrides
+
+
+def build_dir() -> Path:
+    """The FMU build directory: ``$SAINS_BUILD_DIR``, else ``build/fmus``."""
+    return Path(os.environ.get("SAINS_BUILD_DIR") or DEFAULT_BUILD_DIR)
 
 #: component name -> slave script (unique module names)
 FMU_SCRIPTS = {

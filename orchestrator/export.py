@@ -36,6 +36,7 @@ from pathlib import Path
 
 from sains.errors import SainsInputError
 
+from .results import make_writable_dir
 from .scenario import COMPONENTS, Scenario, step_multiples
 from .ssp import write_ssd
 
@@ -55,12 +56,7 @@ def _refuse_existing(out_dir: Path, ssp_name: str) -> None:
 
 
 def _make_dir(out_dir: Path) -> None:
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out_dir, prefix=".write-test"):
-            pass
-    except OSError as exc:
-        raise SainsInputError("out", str(out_dir), f"is not writable ({exc.strerror})") from None
+    make_writable_dir(out_dir)
 
 
 def _publish(tmp: Path, final: Path) -> None:

@@ -63,12 +63,6 @@ class InProcessComponent:
         kind = "r" if sc.port.type == "Real" else "b" if sc.port.type == "Boolean" else "i" if sc.port.type == "Integer" else "s"
         return kind, sc.slot
 
-    def variable_types(self) -> dict[str, str]:
-        return {s.name: s.port.type for s in self.block.scalars()}
-
-    def causalities(self) -> dict[str, str]:
-        return {s.name: s.port.causality for s in self.block.scalars()}
-
     def set_parameter(self, name: str, value: Any) -> None:
         self.block.set(name, value)
 

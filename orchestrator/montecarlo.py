@@ -30,7 +30,7 @@ import numpy as np
 from sains.errors import SainsInputError
 
 from .ensemble import AXES, consistency, ensemble_seeds
-from .results import read_timeseries, versions, write_json, write_timeseries
+from .results import make_writable_dir, read_timeseries, versions, write_json, write_timeseries
 from .scenario import Scenario, load_scenario, parse_scenario
 
 __all__ = ["run_study", "RUN_COLUMNS", "connect"]
@@ -86,13 +86,8 @@ def _prepare_dir(out_dir: Path, scn: Scenario, n_runs: int) -> None:
                                   f"{old.get('duration_s')} s); choose another directory")
     elif out_dir.exists() and any(out_dir.iterdir()):
         raise SainsInputError("out", str(out_dir), "already exists and holds no study; choose a new directory")
-    try:
-        (out_dir / "runs").mkdir(parents=True, exist_ok=True)
-        probe = out_dir / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise SainsInputError("out", str(out_dir), f"is not writable ({exc.strerror})") from None
+    make_writable_dir(out_dir)
+    (out_dir / "runs").mkdir(exist_ok=True)
     if not meta.exists():
         write_json(meta, {**study, "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
 
@@ -150,8 +145,12 @@ def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int
     _prepare_dir(out_dir, scn, n_runs)
     seeds = ensemble_seeds(scn.seed, n_runs)
     todo = [k for k in range(n_runs) if not _is_done(out_dir, k, seeds[k])]
-    build_dir = Path(os.environ.get("SAINS_BUILD_DIR") or Path("build") / "fmus").resolve()
-    unzip_dir = Path(os.environ.get("SAINS_UNZIP_DIR") or Path("build") / "unzipped").resolve()
+    from fmus.build import build_dir as fmu_build_dir
+
+    from .fmu_backend import _unzip_root
+
+    build_dir = fmu_build_dir().resolve()
+    unzip_dir = _unzip_root().resolve()
     if scheduler:
         _probe(scheduler)
     fmu_paths = None

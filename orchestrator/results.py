@@ -170,6 +170,21 @@ def _jsonable(x: Any):
     return x
 
 
+def make_writable_dir(path: Path) -> Path:
+    """Create ``path`` (and parents) and check that a file can be written in it."""
+    import tempfile
+
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-test"):
+            pass
+    except OSError as exc:
+        from sains.errors import SainsInputError
+        raise SainsInputError("out", str(path), f"is not writable ({exc.strerror})") from None
+    return path
+
+
 def write_json(path: Path, obj: Any) -> None:
     tmp = Path(str(path) + ".tmp")
     tmp.write_text(json.dumps(_jsonable(obj), indent=2, sort_keys=False) + "\n")

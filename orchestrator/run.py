@@ -13,7 +13,7 @@ import numpy as np
 from sains.errors import SainsInputError
 
 from .master import ComponentError, InProcessComponent, Master, RunStatus
-from .results import (Recorder, analytic_floor, derive, plot_position_errors, versions, write_json,
+from .results import (Recorder, analytic_floor, derive, make_writable_dir, plot_position_errors, versions, write_json,
                       write_timeseries)
 from .scenario import COMPONENTS, Scenario, imu_spec, resolve, step_multiples
 from .ssp import read_ssd, standard_system, write_ssd
@@ -43,14 +43,7 @@ def prepare_out_dir(out: Path | None, scenario_name: str, results_root: Path = P
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise SainsInputError("out", str(out), "already exists and is not empty; choose a new directory "
                               "(earlier results are never overwritten)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise SainsInputError("out", str(out), f"is not writable ({exc.strerror})") from None
-    return out
+    return make_writable_dir(out)
 
 
 def make_adapters(system, backend: str) -> dict:
@@ -96,13 +89,12 @@ def fmu_sources(scn: Scenario, build_dir: Path | None = None) -> dict[str, str]:
     A swapped FMU is checked before the run: it must exist, be a safe FMI 2.0
     co-simulation FMU, and offer every variable the slot's connections use.
     """
-    import os
-
-    from fmus.build import DEFAULT_BUILD_DIR, build_fmu
+    from fmus import build as fbuild
+    from fmus.build import build_fmu
 
     from .fmu_backend import check_interface, open_fmu
 
-    build_dir = Path(build_dir or os.environ.get("SAINS_BUILD_DIR") or DEFAULT_BUILD_DIR)
+    build_dir = Path(build_dir or fbuild.build_dir())
     base = Path(scn.source).parent if scn.source != "built-in" else Path.cwd()
     out = {}
     for comp in COMPONENTS:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -243,8 +243,7 @@ class Block:
             targets = [(sc, value)]
         elif name in lay.ports:
             p = lay.ports[name]
-            vals = value if p.type == "String" and not p.shape else value
-            flat = [vals] if not p.shape else list(np.asarray(vals, dtype=object).ravel())
+            flat = [value] if not p.shape else list(np.asarray(value, dtype=object).ravel())
             if len(flat) != p.size:
                 raise SainsInputError(f"{self.instance_name}.{name}", value, f"needs {p.size} values")
             scal = [s for s in lay.scalars if s.port is p]
@@ -390,6 +389,3 @@ def rng_from_state(state: dict) -> np.random.Generator:
     bg.state = state
     return np.random.Generator(bg)
 
-
-def iter_ports(ports: Iterable[Port], causality: str) -> list[Port]:
-    return [p for p in ports if p.causality == causality]

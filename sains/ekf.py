@@ -147,11 +147,8 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, a_m: np
     RM, RN = rm + h, rp + h
     om = body.omega_radps
     c_lc = quat_to_mat(nav.q_lc)
-    ba, bg = sens[_S["ba"]], sens[_S["bg"]]
     ups_a = nonorthogonality_matrix(sens[_S["na"]]) + np.diag(sens[_S["xa"]])
-    ups_g = nonorthogonality_matrix(sens[_S["ng"]]) + np.diag(sens[_S["xg"]])
-    a_c = a_m - ups_a @ a_m - ba
-    w_c = w_m - ups_g @ w_m - bg
+    a_c = a_m - ups_a @ a_m - sens[_S["ba"]]
     f_l = c_lc @ a_c
     w_im = omega_im_l(body, lat)
     w_ml = omega_ml_l(body, lat, h, v)
@@ -198,7 +195,6 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, a_m: np
     F[6:9, IDX["bg"]] = -c_lc
     F[6:9, IDX["xg"]] = -c_lc * w_m
     F[6:9, IDX["ng"]] = -c_lc @ nonorthogonality_jacobian(w_m)
-    del w_c
     return F
 
 
