@@ -15,7 +15,7 @@ from sains.errors import SainsInputError
 from .master import ComponentError, InProcessComponent, Master, RunStatus
 from .results import (Recorder, analytic_floor, derive, make_writable_dir, plot_position_errors, versions, write_json,
                       write_timeseries)
-from .scenario import COMPONENTS, Scenario, imu_spec, resolve, step_multiples
+from .scenario import COMPONENTS, Scenario, imu_label, resolve, step_multiples
 from .ssp import read_ssd, standard_system, write_ssd
 
 __all__ = ["RunResult", "run_scenario", "resume_run", "ScenarioRun", "prepare_out_dir", "build_system", "SensorLog",
@@ -177,7 +177,7 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
                     "n_zupt_accepted", "n_zupt_rejected", "n_invalid_input", "filter_ok"):
             if key in table:
                 final[key] = int(table[key][k])
-    label, spec = imu_spec(scn)
+    label, spec = imu_label(scn), resolve(scn)["imu"]
     lat = scn["site"]["lat_deg"] * math.pi / 180
     from sains.bodies import get_body
     from sains.gravity import GravityModel
@@ -191,8 +191,8 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
     st = scn["star_sensor"]
     floor = analytic_floor(s["body"], lat, scn["site"]["h_m"], f, spec["accel_bias_sigma_mps2"],
                            spec["accel_nonorth_sigma_rad"] if scn["imu"]["errors_enabled"] else 0.0,
-                           st["bias_arcsec"] * math.pi / 648000 if st["errors_enabled"] else 0.0,
-                           st["nonorth_arcsec"] * math.pi / 648000 if st["errors_enabled"] else 0.0, s["pck"])
+                           st["bias_sigma_arcsec"] * math.pi / 648000 if st["errors_enabled"] else 0.0,
+                           st["nonorth_sigma_arcsec"] * math.pi / 648000 if st["errors_enabled"] else 0.0, s["pck"])
     out = {
         "scenario": scn.name,
         "scenario_source": scn.source,

@@ -58,6 +58,15 @@ class Port:
     variability: str = ""
     #: an output's dependencies on inputs (FMI ModelStructure); None = all inputs
     depends_on: tuple[str, ...] | None = None
+    #: the unit a user writes in a scenario file (a key of :data:`sains.units.USER_UNITS`);
+    #: "" = the SI unit itself
+    user_unit: str = ""
+    #: where a parameter's value comes from in a scenario: "" = a key of the block's own
+    #: section (named by :func:`sains.units.user_key`); "scenario", "site", "gravity" or
+    #: "seed" = set by the assembly from those scenario fields; "<block>.<port>" = the
+    #: filter's model of another block's parameter, which defaults to that parameter's
+    #: value and may be overridden in the block's own section
+    origin: str = ""
 
     @property
     def size(self) -> int:

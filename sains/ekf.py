@@ -37,19 +37,21 @@ innovation gate; rejections are counted.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 from scipy.stats import chi2
 
 from .attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
 from .bodies import Body
-from .geodesy import geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature
+from .constants import ARCSEC
+from .geodesy import geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
 from .ins import Mechanization, NavState, centrifugal_l
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 
 __all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_prediction",
-           "mat_lm_partials", "inject", "SENSOR_NAMES"]
+           "mat_lm_partials", "inject", "SENSOR_NAMES", "MIN_STAR_SIGMA_RAD",
+           "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS"]
 
 N_ERR = 45
 IDX = {
@@ -65,11 +67,16 @@ _S = {k: slice(IDX[k].start - 9, IDX[k].stop - 9) for k in SENSOR_NAMES}
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """Noise, initial uncertainty and tuning of the filter (SI units)."""
+    """Noise, initial uncertainty and tuning of the filter (SI units).
+
+    The fields are the EKF block's parameters of the same names
+    (:mod:`sains.blocks.ekf`), where their defaults, ranges and units are
+    declared; this class has no defaults of its own.
+    """
 
     # process noise (root PSD)
     accel_noise_mps2_per_rthz: float
-    gyro_noise_rad_per_rts: float
+    gyro_noise_radps_per_rthz: float
     # initial 1-sigma of the instrument errors (eq. 25)
     accel_bias_sigma_mps2: float
     accel_scale_sigma: float
@@ -81,26 +88,38 @@ class FilterConfig:
     star_scale_sigma: float
     star_nonorth_sigma_rad: float
     # initial 1-sigma of the navigation state
-    sigma_north_m: float = 10_000.0
-    sigma_east_m: float = 10_000.0
-    sigma_up_m: float = 100.0
-    sigma_v_mps: float = 0.1
-    sigma_tilt_rad: float = 60.0 * math.pi / 648000.0
-    sigma_heading_rad: float = 60.0 * math.pi / 648000.0
+    init_sigma_north_m: float
+    init_sigma_east_m: float
+    init_sigma_up_m: float
+    init_sigma_v_mps: float
+    init_sigma_tilt_rad: float
+    init_sigma_heading_rad: float
     # measurement noise
-    star_noise_sigma_rad: float = math.pi / 648000.0  # 1 arcsec
-    almanac_sigma_rad: float = 0.0
-    altimeter_sigma_m: float = 1.0
-    speed_sigma_mps: float = 0.01
-    zupt_sigma_mps: float = 0.001
+    star_noise_sigma_rad: float
+    star_almanac_error_sigma_rad: float
+    altimeter_sigma_m: float
+    odometer_sigma_mps: float
+    zupt_sigma_mps: float
     # tuning
-    gate_probability: float = 0.9999
-    cov_dt_s: float = 1.0
-    instrument_q_fraction_per_s: float = 1e-6
-    speed_update_min_mps: float = 0.05
+    speed_update_min_mps: float
+    gate_probability: float
+    cov_dt_s: float
+    instrument_q_fraction_per_s: float
+
+    @classmethod
+    def from_values(cls, get) -> "FilterConfig":
+        """Build from ``get(name)`` (a block's ``param``, or a dict's ``__getitem__``)."""
+        return cls(**{f.name: float(get(f.name)) for f in fields(cls)})
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+#: Smallest measurement 1-sigma the filter uses, so that a noise-free sensor still gives an
+#: invertible innovation covariance (far below any real sensor's noise).
+MIN_STAR_SIGMA_RAD = 1e-6 * ARCSEC
+MIN_ALTIMETER_SIGMA_M = 1e-3
+MIN_SPEED_SIGMA_MPS = 1e-4
 
 
 def mat_lm_partials(lat_rad: float, lon_rad: float) -> tuple[np.ndarray, np.ndarray]:
@@ -123,17 +142,18 @@ def _total_gravity_l(body: Body, gravity, lat: float, lon: float, h: float) -> n
     return np.asarray(gravity.gravitation_l(lat, lon, h)) + centrifugal_l(body, lat, h)
 
 
-def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, a_m: np.ndarray,
-                   w_m: np.ndarray) -> np.ndarray:
+def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_c_mps2: np.ndarray,
+                   omega_meas_c_radps: np.ndarray) -> np.ndarray:
     """``F = d(d dx/dt)/d dx`` (45 x 45) of the error dynamics.
 
-    ``a_m`` and ``w_m`` are the raw measured specific force and rate (case
-    frame) over the interval; ``sens`` the current instrument estimates.
+    ``f_meas_c_mps2`` and ``omega_meas_c_radps`` are the raw measured specific
+    force and rate (case frame) over the interval; ``sens`` the current instrument estimates.
     Derivation: position from eq. (13); velocity from eq. (16) with
     ``mat_lc_true a_true = mat_lc a + dtheta x f_l + mat_lc da``; attitude from
     ``d dtheta/dt = -w_il x dtheta + mat_lc d omega_ic_c - d w_il``; the
     gravity gradient by central differences of the filter's own model.
     """
+    a_meas, w_meas = f_meas_c_mps2, omega_meas_c_radps
     lat, lon, h = nav.lat_rad, nav.lon_rad, nav.h_m
     ve, vn, vu = nav.v_l_mps
     v = nav.v_l_mps
@@ -148,7 +168,7 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, a_m: np
     om = body.omega_radps
     c_lc = quat_to_mat(nav.q_lc)
     ups_a = nonorthogonality_matrix(sens[_S["na"]]) + np.diag(sens[_S["xa"]])
-    a_c = a_m - ups_a @ a_m - sens[_S["ba"]]
+    a_c = a_meas - ups_a @ a_meas - sens[_S["ba"]]
     f_l = c_lc @ a_c
     w_im = omega_im_l(body, lat)
     w_ml = omega_ml_l(body, lat, h, v)
@@ -169,7 +189,7 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, a_m: np
     dwml_dh = np.array([vn / RM**2, -ve / RN**2, -ve * tl / RN**2])
     dwml_dv = np.array([[0.0, -1.0 / RM, 0.0], [1.0 / RN, 0.0, 0.0], [tl / RN, 0.0, 0.0]])
     # --- velocity (eq. 16)
-    sv = np.array([[0.0, -vu, vn], [vu, 0.0, -ve], [-vn, ve, 0.0]])  # skew(v)
+    sv = skew(v)
     eps_lat, eps_lon, eps_h = 1e-7, 1e-7, 1.0
     g_lat = (_total_gravity_l(body, gravity, lat + eps_lat, lon, h)
              - _total_gravity_l(body, gravity, lat - eps_lat, lon, h)) / (2 * eps_lat)
@@ -181,20 +201,19 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, a_m: np
     F[3:6, 1] = g_lon
     F[3:6, 2] = g_h + sv @ dwml_dh
     wsum = w_ml + 2.0 * w_im
-    F[3:6, 3:6] = -np.array([[0.0, -wsum[2], wsum[1]], [wsum[2], 0.0, -wsum[0]], [-wsum[1], wsum[0], 0.0]]) \
-        + sv @ dwml_dv
-    F[3:6, 6:9] = -np.array([[0.0, -f_l[2], f_l[1]], [f_l[2], 0.0, -f_l[0]], [-f_l[1], f_l[0], 0.0]])
+    F[3:6, 3:6] = -skew(wsum) + sv @ dwml_dv
+    F[3:6, 6:9] = -skew(f_l)
     F[3:6, IDX["ba"]] = -c_lc
-    F[3:6, IDX["xa"]] = -c_lc * a_m  # -c_lc @ diag(a_m)
-    F[3:6, IDX["na"]] = -c_lc @ nonorthogonality_jacobian(a_m)
+    F[3:6, IDX["xa"]] = -c_lc * a_meas  # -c_lc @ diag(a_meas)
+    F[3:6, IDX["na"]] = -c_lc @ nonorthogonality_jacobian(a_meas)
     # --- attitude (eq. 20)
     F[6:9, 0] = -(dwim_dlat + dwml_dlat)
     F[6:9, 2] = -dwml_dh
     F[6:9, 3:6] = -dwml_dv
-    F[6:9, 6:9] = -np.array([[0.0, -w_il[2], w_il[1]], [w_il[2], 0.0, -w_il[0]], [-w_il[1], w_il[0], 0.0]])
+    F[6:9, 6:9] = -skew(w_il)
     F[6:9, IDX["bg"]] = -c_lc
-    F[6:9, IDX["xg"]] = -c_lc * w_m
-    F[6:9, IDX["ng"]] = -c_lc @ nonorthogonality_jacobian(w_m)
+    F[6:9, IDX["xg"]] = -c_lc * w_meas
+    F[6:9, IDX["ng"]] = -c_lc @ nonorthogonality_jacobian(w_meas)
     return F
 
 
@@ -213,7 +232,7 @@ def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[n
     mct = m_s @ c_lc.T
     H[:, 0] = mct @ (d_lat @ s_m)
     H[:, 1] = mct @ (d_lon @ s_m)
-    H[:, 6:9] = mct @ np.array([[0.0, -s_l[2], s_l[1]], [s_l[2], 0.0, -s_l[0]], [-s_l[1], s_l[0], 0.0]])
+    H[:, 6:9] = mct @ skew(s_l)
     H[:, IDX["bs"]] = m_s
     H[:, IDX["xs"]] = np.diag(u)
     H[:, IDX["ns"]] = nonorthogonality_jacobian(u)
@@ -237,14 +256,15 @@ class SainsEkf:
         self._acc_dt = 0.0
         self._acc_dv = np.zeros(3)
         self._acc_dth = np.zeros(3)
-        self._last_a_m = np.zeros(3)
-        self._last_w_m = np.zeros(3)
+        self._last_f_meas = np.zeros(3)
+        self._last_omega_meas = np.zeros(3)
         self.counts = {k: 0 for k in ("star_accepted", "star_rejected", "star_invalid", "alt_accepted",
                                       "alt_rejected", "zupt_accepted", "zupt_rejected", "speed_accepted",
                                       "speed_rejected", "invalid_input")}
         self.last_nis = {"star": float("nan"), "alt": float("nan"), "zupt": float("nan"), "speed": float("nan")}
         self.last_star_innov = np.zeros(0)
         self.gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 3)}
+        self._r_star = max(config.star_noise_sigma_rad, MIN_STAR_SIGMA_RAD) ** 2
         self.p_version = 0  # incremented whenever P changes
         self._corr: tuple | None = None  # cached (I - Y - Xi) of the accelerometers and gyros
         self._qc_diag = self._process_noise_diag()
@@ -258,9 +278,9 @@ class SainsEkf:
     def initial_transform(self, lat_rad: float) -> np.ndarray:
         """``T`` with ``dx = T dz``: the initial errors from independent ones.
 
-        The initial attitude is a star-camera fix: known to ``sigma_tilt_rad``
-        / ``sigma_heading_rad`` relative to the planet-fixed frame, while the
-        position is uncertain by ``sigma_north_m``/``sigma_east_m``.  In the
+        The initial attitude is a star-camera fix: known to ``init_sigma_tilt_rad``
+        / ``init_sigma_heading_rad`` relative to the planet-fixed frame, while the
+        position is uncertain by ``init_sigma_north_m``/``init_sigma_east_m``.  In the
         filter's error state (attitude relative to the locally level frame of
         the estimated position) this gives ``dtheta = dtheta_m - eps(dr)``,
         where ``eps = (-dlat, dlon cos(lat), dlon sin(lat))`` is the rotation
@@ -286,12 +306,12 @@ class SainsEkf:
         c = self.cfg
         rm, rp = radii_of_curvature(self.body, lat_rad)
         sig = np.zeros(N_ERR)
-        sig[0] = c.sigma_north_m / (rm + h_m)
-        sig[1] = c.sigma_east_m / ((rp + h_m) * math.cos(lat_rad))
-        sig[2] = c.sigma_up_m
-        sig[3:6] = c.sigma_v_mps
-        sig[6:8] = c.sigma_tilt_rad
-        sig[8] = c.sigma_heading_rad
+        sig[0] = c.init_sigma_north_m / (rm + h_m)
+        sig[1] = c.init_sigma_east_m / ((rp + h_m) * math.cos(lat_rad))
+        sig[2] = c.init_sigma_up_m
+        sig[3:6] = c.init_sigma_v_mps
+        sig[6:8] = c.init_sigma_tilt_rad
+        sig[8] = c.init_sigma_heading_rad
         sig[9:] = self.instrument_sigmas()
         return sig
 
@@ -321,13 +341,13 @@ class SainsEkf:
         c = self.cfg
         q = np.zeros(N_ERR)
         q[3:6] = c.accel_noise_mps2_per_rthz**2
-        q[6:9] = c.gyro_noise_rad_per_rts**2
+        q[6:9] = c.gyro_noise_radps_per_rthz**2
         # the instrument errors' random walks keep their gains from vanishing (eq. 23)
         q[9:] = c.instrument_q_fraction_per_s * self.instrument_sigmas() ** 2
         return q
 
     # -- propagation ---------------------------------------------------------------
-    def correct_increments(self, dv_m: np.ndarray, dth_m: np.ndarray, dt_s: float):
+    def correct_increments(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float):
         """Eqs. (3) and (6) applied to increments: ``(I - Y - Xi) d - b dt``."""
         s = self.sens
         if self._corr is None:
@@ -335,16 +355,16 @@ class SainsEkf:
             mg = np.eye(3) - nonorthogonality_matrix(s[_S["ng"]]) - np.diag(s[_S["xg"]])
             self._corr = (ma, mg)
         ma, mg = self._corr
-        return ma @ dv_m - s[_S["ba"]] * dt_s, mg @ dth_m - s[_S["bg"]] * dt_s
+        return ma @ dv_meas_c_mps - s[_S["ba"]] * dt_s, mg @ dtheta_meas_c_rad - s[_S["bg"]] * dt_s
 
-    def propagate(self, dv_m: np.ndarray, dth_m: np.ndarray, dt_s: float) -> None:
+    def propagate(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float) -> None:
         """Mechanize one IMU interval; propagate P when ``cov_dt_s`` has accumulated."""
-        dv_c, dth_c = self.correct_increments(dv_m, dth_m, dt_s)
+        dv_c, dth_c = self.correct_increments(dv_meas_c_mps, dtheta_meas_c_rad, dt_s)
         self.nav = self.mech.step(self.nav, dv_c, dth_c, dt_s)
         self.t_nav_s += dt_s
         self._acc_dt += dt_s
-        self._acc_dv += dv_m
-        self._acc_dth += dth_m
+        self._acc_dv += dv_meas_c_mps
+        self._acc_dth += dtheta_meas_c_rad
         if self._acc_dt >= self.cfg.cov_dt_s - 1e-9:
             self.propagate_covariance()
 
@@ -352,10 +372,10 @@ class SainsEkf:
         dt = self._acc_dt
         if dt <= 0.0:
             return
-        a_m = self._acc_dv / dt
-        w_m = self._acc_dth / dt
-        self._last_a_m, self._last_w_m = a_m, w_m
-        F = error_jacobian(self.body, self.gravity, self.nav, self.sens, a_m, w_m)
+        f_meas = self._acc_dv / dt
+        omega_meas = self._acc_dth / dt
+        self._last_f_meas, self._last_omega_meas = f_meas, omega_meas
+        F = error_jacobian(self.body, self.gravity, self.nav, self.sens, f_meas, omega_meas)
         Fdt = F * dt
         phi = np.eye(N_ERR) + Fdt + 0.5 * (Fdt @ Fdt)
         phi_q = phi * self._qc_diag  # phi @ diag(q)
@@ -415,7 +435,7 @@ class SainsEkf:
             y, H = star_prediction(self.nav, self.sens, s_m_all[j])
             r = s_meas[k] - y
             u = y / np.linalg.norm(y)
-            R = c.star_noise_sigma_rad**2 * np.eye(3) + c.almanac_sigma_rad**2 * (np.eye(3) - np.outer(u, u))
+            R = self._r_star * np.eye(3) + c.star_almanac_error_sigma_rad**2 * (np.eye(3) - np.outer(u, u))
             ok, nis = self._apply(r, H, R, self.gate[3], "star")
             innovs.append(r)
             if ok:
@@ -437,8 +457,8 @@ class SainsEkf:
             return False
         H = np.zeros((1, N_ERR))
         H[0, 2] = 1.0
-        ok, nis = self._apply(np.array([h_meas_m - self.nav.h_m]), H,
-                              np.array([[self.cfg.altimeter_sigma_m**2]]), self.gate[1], "alt")
+        r_alt = max(self.cfg.altimeter_sigma_m, MIN_ALTIMETER_SIGMA_M) ** 2
+        ok, nis = self._apply(np.array([h_meas_m - self.nav.h_m]), H, np.array([[r_alt]]), self.gate[1], "alt")
         self.counts["alt_accepted" if ok else "alt_rejected"] += 1
         self.last_nis["alt"] = nis
         return ok
@@ -466,8 +486,8 @@ class SainsEkf:
             return False  # |v| is not differentiable at rest; the ZUPT covers that case
         H = np.zeros((1, N_ERR))
         H[0, 3:6] = v / sp
-        ok, nis = self._apply(np.array([speed_mps - sp]), H, np.array([[self.cfg.speed_sigma_mps**2]]),
-                              self.gate[1], "speed")
+        r_speed = max(self.cfg.odometer_sigma_mps, MIN_SPEED_SIGMA_MPS) ** 2
+        ok, nis = self._apply(np.array([speed_mps - sp]), H, np.array([[r_speed]]), self.gate[1], "speed")
         self.counts["speed_accepted" if ok else "speed_rejected"] += 1
         self.last_nis["speed"] = nis
         return ok
@@ -492,7 +512,7 @@ class SainsEkf:
         return {
             "nav": self.nav.as_vector(), "sens": self.sens.copy(), "P": self.P.copy(), "t_nav_s": self.t_nav_s,
             "acc": (self._acc_dt, self._acc_dv.copy(), self._acc_dth.copy()),
-            "last_am_wm": (self._last_a_m.copy(), self._last_w_m.copy()),
+            "last_f_omega_meas": (self._last_f_meas.copy(), self._last_omega_meas.copy()),
             "counts": dict(self.counts), "last_nis": dict(self.last_nis),
             "last_star_innov": self.last_star_innov.copy(),
             "gcache": (self.mech._g.key, self.mech._g.g0.copy(), self.mech._g.grad_up),
@@ -507,8 +527,8 @@ class SainsEkf:
         self.t_nav_s = float(st["t_nav_s"])
         self._acc_dt, dv, dth = st["acc"]
         self._acc_dv, self._acc_dth = np.array(dv), np.array(dth)
-        a, w = st["last_am_wm"]
-        self._last_a_m, self._last_w_m = np.array(a), np.array(w)
+        a, w = st["last_f_omega_meas"]
+        self._last_f_meas, self._last_omega_meas = np.array(a), np.array(w)
         self.counts = dict(st["counts"])
         self.last_nis = dict(st["last_nis"])
         self.last_star_innov = np.array(st["last_star_innov"])

@@ -136,6 +136,7 @@ from .bodies import Body
 from .constants import ARCSEC
 from .errors import SainsInputError, check_finite, check_range
 from .geodesy import mat_lm, pf_to_geodetic
+from .rotation import rot1, rot2, rot3
 
 __all__ = [
     "GravityField", "GravityModel", "FIELD_KEYS", "PA_TO_ME_ARCSEC", "load_field",
@@ -182,21 +183,6 @@ _SCALAR_MAX_DEGREE = 14
 # Rotations
 # =====================================================================================================
 
-def _rot1(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
-
-
-def _rot2(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
-
-
-def _rot3(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def mat_me_pa(angles_arcsec: tuple[float, float, float] = PA_TO_ME_ARCSEC["DE421"]) -> np.ndarray:
     """Lunar principal-axes to mean-Earth rotation, ``x_ME = mat_me_pa @ x_PA``.
 
@@ -213,7 +199,7 @@ def mat_me_pa(angles_arcsec: tuple[float, float, float] = PA_TO_ME_ARCSEC["DE421
         ``TKFRAME_..._ANGLES`` in arcseconds; default DE421 (moon_080317.tf).
     """
     a1, a2, a3 = (float(x) * ARCSEC for x in angles_arcsec)
-    return _rot1(-a3) @ _rot2(-a2) @ _rot3(-a1)
+    return rot1(-a3) @ rot2(-a2) @ rot3(-a1)
 
 
 # =====================================================================================================

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .units import (arcsec_to_rad, deg_per_h_to_radps, deg_per_rth_to_rad_per_rts, mg_to_mps2,
+from .units import (arcsec_to_rad, deg_per_h_to_radps, deg_per_rth_to_radps_per_rthz, mg_to_mps2,
                     ppm_to_ratio, ug_per_rthz_to_mps2_per_rthz)
 
 __all__ = [
@@ -94,9 +94,10 @@ class ImuGrade:
     """An IMU error specification in SI units.
 
     Noise is the root PSD: ``accel_noise_mps2_per_rthz`` (= velocity random
-    walk in m/s/sqrt(s)) and ``gyro_noise_rad_per_rts`` (= angle random walk,
+    walk in m/s/sqrt(s)) and ``gyro_noise_radps_per_rthz`` (= angle random walk,
     rad/sqrt(s)); a sample at interval ``dt`` has sigma ``noise / sqrt(dt)``,
-    the paper's intensity ``V/dt``.
+    the paper's intensity ``V/dt``.  The field names are the IMU block's
+    parameter names: :meth:`values` is the one place a grade becomes numbers.
     """
 
     name: str
@@ -107,26 +108,33 @@ class ImuGrade:
     gyro_bias_sigma_radps: float
     gyro_scale_sigma: float
     gyro_nonorth_sigma_rad: float
-    gyro_noise_rad_per_rts: float
+    gyro_noise_radps_per_rthz: float
 
-    def as_dict(self) -> dict:
-        return asdict(self)
+    def values(self) -> dict[str, float]:
+        """The grade as IMU parameter values (port name -> SI value)."""
+        return {k: v for k, v in asdict(self).items() if k != "name"}
 
 
-def _grade(name, acc_bias_mg, acc_sf_ppm, acc_no_arcsec, acc_noise_ug_rthz,
-           gyr_bias_deg_h, gyr_sf_ppm, gyr_no_arcsec, gyr_noise_deg_rth) -> ImuGrade:
+def _grade(name, *, accel_bias_sigma_mg, accel_scale_sigma_ppm, accel_nonorth_sigma_arcsec,
+           accel_noise_ug_per_rthz, gyro_bias_sigma_deg_per_h, gyro_scale_sigma_ppm, gyro_nonorth_sigma_arcsec,
+           gyro_noise_deg_per_rth) -> ImuGrade:
+    """A grade from a data sheet, in the sheet's (and the scenario files') units."""
     return ImuGrade(
         name,
-        mg_to_mps2(acc_bias_mg), ppm_to_ratio(acc_sf_ppm), arcsec_to_rad(acc_no_arcsec),
-        ug_per_rthz_to_mps2_per_rthz(acc_noise_ug_rthz),
-        deg_per_h_to_radps(gyr_bias_deg_h), ppm_to_ratio(gyr_sf_ppm), arcsec_to_rad(gyr_no_arcsec),
-        deg_per_rth_to_rad_per_rts(gyr_noise_deg_rth),
+        mg_to_mps2(accel_bias_sigma_mg), ppm_to_ratio(accel_scale_sigma_ppm), arcsec_to_rad(accel_nonorth_sigma_arcsec),
+        ug_per_rthz_to_mps2_per_rthz(accel_noise_ug_per_rthz),
+        deg_per_h_to_radps(gyro_bias_sigma_deg_per_h), ppm_to_ratio(gyro_scale_sigma_ppm),
+        arcsec_to_rad(gyro_nonorth_sigma_arcsec), deg_per_rth_to_radps_per_rthz(gyro_noise_deg_per_rth),
     )
 
 
 IMU_GRADES = {
     # Honeywell MIMU, the paper's Table 1 (Honeywell product sheet 1999)
-    "mimu": _grade("mimu", 0.1, 175.0, 14.0, 10.0, 0.05, 5.0, 25.0, 0.01),
+    "mimu": _grade("mimu", accel_bias_sigma_mg=0.1, accel_scale_sigma_ppm=175.0, accel_nonorth_sigma_arcsec=14.0,
+                   accel_noise_ug_per_rthz=10.0, gyro_bias_sigma_deg_per_h=0.05, gyro_scale_sigma_ppm=5.0,
+                   gyro_nonorth_sigma_arcsec=25.0, gyro_noise_deg_per_rth=0.01),
     # Litton LN-100S, the paper's Table 2 (Litton LN-100S sheet 2001)
-    "ln100s": _grade("ln100s", 0.025, 100.0, 1.0, 5.0, 0.001, 1.0, 1.0, 0.0006),
+    "ln100s": _grade("ln100s", accel_bias_sigma_mg=0.025, accel_scale_sigma_ppm=100.0,
+                     accel_nonorth_sigma_arcsec=1.0, accel_noise_ug_per_rthz=5.0, gyro_bias_sigma_deg_per_h=0.001,
+                     gyro_scale_sigma_ppm=1.0, gyro_nonorth_sigma_arcsec=1.0, gyro_noise_deg_per_rth=0.0006),
 }

@@ -32,7 +32,7 @@ from .constants import DAYS_PER_JULIAN_CENTURY, DEG, SECONDS_PER_DAY
 from .errors import SainsInputError
 from .kernels import read_text_kernel, resolve_kernel
 
-__all__ = ["RotationModel", "load_rotation_model", "rot1", "rot3", "PCK_MODELS"]
+__all__ = ["RotationModel", "load_rotation_model", "rot1", "rot2", "rot3", "PCK_MODELS"]
 
 #: The report behind each NAIF generic PCK we ship.
 PCK_MODELS = {
@@ -46,6 +46,12 @@ def rot1(angle_rad: float) -> np.ndarray:
     """Frame rotation about x by ``angle_rad`` (passive, as SPICE's ROTATE)."""
     c, s = np.cos(angle_rad), np.sin(angle_rad)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+
+
+def rot2(angle_rad: float) -> np.ndarray:
+    """Frame rotation about y by ``angle_rad`` (passive, as SPICE's ROTATE)."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
 
 
 def rot3(angle_rad: float) -> np.ndarray:

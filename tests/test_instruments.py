@@ -20,7 +20,7 @@ import pytest
 from sains.blocks import Altimeter, Imu, Odometer, StarSensor
 from sains.constants import ARCSEC
 from sains.instruments import IMU_GRADES, nonorthogonality_jacobian, nonorthogonality_matrix
-from sains.units import (arcsec_to_rad, deg_per_h_to_radps, deg_per_rth_to_rad_per_rts, mg_to_mps2, ppm_to_ratio,
+from sains.units import (arcsec_to_rad, deg_per_h_to_radps, deg_per_rth_to_radps_per_rthz, mg_to_mps2, ppm_to_ratio,
                          ug_per_rthz_to_mps2_per_rthz)
 
 
@@ -29,13 +29,13 @@ def test_unit_conversions():
     assert ug_per_rthz_to_mps2_per_rthz(10.0) == pytest.approx(9.80665e-5, rel=1e-15)
     assert deg_per_h_to_radps(1.0) == pytest.approx(math.pi / 180 / 3600, rel=1e-15)
     assert deg_per_h_to_radps(1.0) == pytest.approx(4.84813681109536e-06, rel=1e-12)
-    assert deg_per_rth_to_rad_per_rts(1.0) == pytest.approx(math.pi / 180 / 60, rel=1e-15)
+    assert deg_per_rth_to_radps_per_rthz(1.0) == pytest.approx(math.pi / 180 / 60, rel=1e-15)
     assert ppm_to_ratio(175.0) == pytest.approx(1.75e-4, rel=1e-15)
     assert arcsec_to_rad(1.0) == pytest.approx(4.84813681109536e-06, rel=1e-12)
     mimu, ln = IMU_GRADES["mimu"], IMU_GRADES["ln100s"]
     assert mimu.accel_bias_sigma_mps2 == pytest.approx(9.80665e-4)  # 0.1 mg
     assert ln.accel_bias_sigma_mps2 == pytest.approx(2.4516625e-4)  # 0.025 mg
-    assert mimu.gyro_noise_rad_per_rts == pytest.approx(0.01 * math.pi / 180 / 60)
+    assert mimu.gyro_noise_radps_per_rthz == pytest.approx(0.01 * math.pi / 180 / 60)
     assert ln.gyro_nonorth_sigma_rad == pytest.approx(ARCSEC)
 
 
@@ -101,7 +101,7 @@ def test_imu_errors_recovered_by_multi_position_calibration(grade):
             xs_w.append(w_true)
             ys_w.append(imu.value("dtheta_c_rad") / t_pos)
     for xs, ys, noise, pre, suf in ((xs_f, ys_f, g.accel_noise_mps2_per_rthz, "accel", "_mps2"),
-                                    (xs_w, ys_w, g.gyro_noise_rad_per_rts, "gyro", "_radps")):
+                                    (xs_w, ys_w, g.gyro_noise_radps_per_rthz, "gyro", "_radps")):
         M, c, se_m, se_c = _calibrate(np.array(ys), np.array(xs), noise / math.sqrt(t_pos))
         xi, nu = _split(M)
         bias = np.linalg.solve(M, c)
@@ -136,7 +136,7 @@ def test_imu_noise_density_from_std_and_allan_deviation(grade):
         dth[k] = imu.value("dtheta_c_rad")
     g = IMU_GRADES[grade]
     # sample std of the increments: density * sqrt(dt)
-    for inc, density in ((dv, g.accel_noise_mps2_per_rthz), (dth, g.gyro_noise_rad_per_rts)):
+    for inc, density in ((dv, g.accel_noise_mps2_per_rthz), (dth, g.gyro_noise_radps_per_rthz)):
         est = (inc - inc.mean(axis=0)).std(axis=0, ddof=1) / math.sqrt(dt)
         np.testing.assert_allclose(est, density, rtol=0.05)
         # Allan deviation of the rate at tau = m dt: white noise gives density / sqrt(tau)

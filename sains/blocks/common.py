@@ -16,24 +16,40 @@ SEED_MAX = 2**31 - 1
 
 def body_ports() -> tuple[Port, ...]:
     return (
-        string("body", "parameter", "mars", "central body", choices=BODY_NAMES),
+        string("body", "parameter", "mars", "central body", choices=BODY_NAMES, origin="scenario"),
         string("pck", "parameter", "pck00008.tpc",
-               "NAIF text PCK with the IAU rotation model (pck00008.tpc = IAU 2000, the paper's)"),
-        string("epoch_utc", "parameter", DEFAULT_EPOCH_UTC, "UTC of simulation time 0 (ISO 8601)"),
+               "NAIF text PCK with the IAU rotation model (pck00008.tpc = IAU 2000, the paper's)", origin="scenario"),
+        string("epoch_utc", "parameter", DEFAULT_EPOCH_UTC, "UTC of simulation time 0 (ISO 8601)",
+               origin="scenario"),
     )
 
 
 def seed_port(description: str) -> Port:
-    return integer("seed", "parameter", 1, description, min=0, max=SEED_MAX)
+    return integer("seed", "parameter", 1, description, min=0, max=SEED_MAX, origin="seed")
 
 
 def gravity_ports(what: str) -> tuple[Port, ...]:
     return (
         string("gravity_field", "parameter", "default",
                f"{what} gravity field: default (the body's), normal (Somigliana), gmm3, grgm1200l, lp165p",
-               choices=GRAVITY_FIELDS),
-        integer("gravity_degree", "parameter", 5, f"{what} spherical-harmonic degree and order", min=0, max=165),
+               choices=GRAVITY_FIELDS, origin="gravity"),
+        integer("gravity_degree", "parameter", 5, f"{what} spherical-harmonic degree and order", min=0, max=165,
+                origin="gravity"),
     )
+
+
+def mirror_ports(block_cls, names, prefix: str, what: str) -> tuple[Port, ...]:
+    """The filter's model of another block's parameters: copies of its ports.
+
+    Each copy is named ``prefix + name``, keeps the unit, range and default of the
+    original (declared once, there), and records its origin so that a scenario
+    gives it the original's value unless the filter's section overrides it.
+    """
+    import dataclasses
+
+    ports = {p.name: p for p in block_cls.PORTS}
+    return tuple(dataclasses.replace(ports[n], name=prefix + n, description=f"{what}: {ports[n].description}",
+                                     origin=f"{block_cls.NAME}.{n}") for n in names)
 
 
 def resolve_body(block):
@@ -76,5 +92,5 @@ def triad_truth_ports(prefix: str, what: str, bias_unit: str, bias_suffix: str) 
     )
 
 
-__all__ = ["body_ports", "seed_port", "gravity_ports", "resolve_body", "make_gravity", "unit_quaternion",
+__all__ = ["body_ports", "seed_port", "mirror_ports", "gravity_ports", "resolve_body", "make_gravity", "unit_quaternion",
            "triad_truth_ports", "real", "integer", "boolean", "string", "DEFAULT_EPOCH_UTC"]

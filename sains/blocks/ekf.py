@@ -23,14 +23,18 @@ from ..block import Block
 from ..constants import ARCSEC
 from ..ekf import FilterConfig, SainsEkf, inject
 from ..ins import NavState
-from ..instruments import IMU_GRADES
-from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, real, resolve_body, seed_port,
-                     string, unit_quaternion)
-from .star_sensor import N_SLOTS
+from .altimeter import Altimeter
+from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, mirror_ports, real, resolve_body,
+                     seed_port, unit_quaternion)
+from .imu import ERROR_PORTS as IMU_ERROR_PORTS
+from .imu import Imu
+from .odometer import Odometer
+from .star_sensor import N_SLOTS, StarSensor
 
 __all__ = ["SainsEkfBlock", "SENSOR_PORTS"]
 
-_MIMU = IMU_GRADES["mimu"]
+#: the star-camera parameters the filter models (mirrored as ``star_<name>``)
+STAR_MODEL = ("bias_sigma", "scale_sigma", "nonorth_sigma_rad", "noise_sigma_rad", "almanac_error_sigma_rad")
 
 #: (state key, output port name, unit, size, description)
 SENSOR_PORTS = (
@@ -49,65 +53,41 @@ _COUNTERS = ("star_accepted", "star_rejected", "star_invalid", "alt_accepted", "
              "zupt_accepted", "zupt_rejected", "speed_accepted", "speed_rejected", "invalid_input")
 
 
-def _imu_sigma_ports():
-    g = _MIMU
-    return (
-        string("imu_grade", "parameter", "mimu",
-               "filter's IMU model: mimu, ln100s or custom (the sigma parameters)",
-               choices=("mimu", "ln100s", "custom")),
-        real("accel_bias_sigma_mps2", "parameter", g.accel_bias_sigma_mps2, "m/s2", "accelerometer bias 1-sigma",
-             min=0.0, max=1.0),
-        real("accel_scale_sigma", "parameter", g.accel_scale_sigma, "1", "accelerometer scale-factor 1-sigma",
-             min=0.0, max=0.1),
-        real("accel_nonorth_sigma_rad", "parameter", g.accel_nonorth_sigma_rad, "rad",
-             "accelerometer non-orthogonality 1-sigma", min=0.0, max=0.1),
-        real("accel_noise_mps2_per_rthz", "parameter", g.accel_noise_mps2_per_rthz, "m/(s2.Hz0.5)",
-             "accelerometer white-noise root PSD", min=0.0, max=1.0),
-        real("gyro_bias_sigma_radps", "parameter", g.gyro_bias_sigma_radps, "rad/s", "gyro bias 1-sigma",
-             min=0.0, max=0.1),
-        real("gyro_scale_sigma", "parameter", g.gyro_scale_sigma, "1", "gyro scale-factor 1-sigma", min=0.0, max=0.1),
-        real("gyro_nonorth_sigma_rad", "parameter", g.gyro_nonorth_sigma_rad, "rad", "gyro non-orthogonality 1-sigma",
-             min=0.0, max=0.1),
-        real("gyro_noise_rad_per_rts", "parameter", g.gyro_noise_rad_per_rts, "rad/s0.5", "gyro angle random walk",
-             min=0.0, max=0.1),
-    )
-
-
 class SainsEkfBlock(Block):
     NAME = "ekf"
     DESCRIPTION = "SAINS error-state extended Kalman filter (stars, altitude, speed / zero-velocity updates)"
     PORTS = (
         *body_ports(),
         *gravity_ports("filter"),
-        real("lat0_rad", "parameter", 0.0, "rad", "nominal initial latitude x0", min=-np.pi / 2, max=np.pi / 2),
-        real("lon0_rad", "parameter", 0.0, "rad", "nominal initial longitude x0", min=-2 * np.pi, max=2 * np.pi),
-        real("h0_m", "parameter", 0.0, "m", "nominal initial height x0", min=-3e4, max=1e5),
-        real("v0_l_mps", "parameter", 0.0, "m/s", "nominal initial ENU velocity x0", shape=(3,), min=-1e3, max=1e3),
-        real("q_lc0", "parameter", [0.0, 0.0, 0.0, 1.0], "1", "nominal initial attitude quaternion x0", shape=(4,)),
+        real("lat0_rad", "parameter", 0.0, "rad", "nominal initial latitude x0", min=-np.pi / 2, max=np.pi / 2,
+             origin="site"),
+        real("lon0_rad", "parameter", 0.0, "rad", "nominal initial longitude x0", min=-2 * np.pi, max=2 * np.pi,
+             origin="site"),
+        real("h0_m", "parameter", 0.0, "m", "nominal initial height x0", min=-3e4, max=1e5, origin="site"),
+        real("v0_l_mps", "parameter", 0.0, "m/s", "nominal initial ENU velocity x0", shape=(3,), min=-1e3, max=1e3,
+             origin="site"),
+        real("q_lc0", "parameter", [0.0, 0.0, 0.0, 1.0], "1", "nominal initial attitude quaternion x0", shape=(4,),
+             origin="site"),
         boolean("init_perturb", "parameter", True, "initial estimate x0 + sigma randn (eq. 24)"),
         seed_port("seed of the filter's initial-error draw"),
-        real("sigma_north0_m", "parameter", 1e4, "m", "initial north position 1-sigma", min=0.0, max=1e7),
-        real("sigma_east0_m", "parameter", 1e4, "m", "initial east position 1-sigma", min=0.0, max=1e7),
-        real("sigma_up0_m", "parameter", 100.0, "m", "initial height 1-sigma", min=0.0, max=1e6),
-        real("sigma_v0_mps", "parameter", 0.1, "m/s", "initial velocity 1-sigma per axis", min=0.0, max=1e3),
-        real("sigma_tilt0_rad", "parameter", 60 * ARCSEC, "rad",
+        real("init_sigma_north_m", "parameter", 1e4, "m", "initial north position 1-sigma", min=0.0, max=1e7),
+        real("init_sigma_east_m", "parameter", 1e4, "m", "initial east position 1-sigma", min=0.0, max=1e7),
+        real("init_sigma_up_m", "parameter", 100.0, "m", "initial height 1-sigma", min=0.0, max=1e6),
+        real("init_sigma_v_mps", "parameter", 0.1, "m/s", "initial velocity 1-sigma per axis", min=0.0, max=1e3),
+        real("init_sigma_tilt_rad", "parameter", 60 * ARCSEC, "rad",
              "initial attitude 1-sigma about the horizontal axes, relative to the planet-fixed frame "
-             "(a star-camera fix)", min=0.0, max=0.1),
-        real("sigma_heading0_rad", "parameter", 60 * ARCSEC, "rad",
-             "initial attitude 1-sigma about the vertical, relative to the planet-fixed frame", min=0.0, max=0.1),
-        *_imu_sigma_ports(),
-        real("star_bias_sigma", "parameter", ARCSEC, "1", "star-camera bias 1-sigma", min=0.0, max=0.1),
-        real("star_scale_sigma", "parameter", 1e-5, "1", "star-camera scale-factor 1-sigma", min=0.0, max=0.1),
-        real("star_nonorth_sigma_rad", "parameter", ARCSEC, "rad", "star-camera non-orthogonality 1-sigma",
-             min=0.0, max=0.1),
-        real("star_noise_sigma_rad", "parameter", ARCSEC, "rad", "star measurement noise 1-sigma (R_s)",
-             min=1e-12, max=0.1),
-        real("almanac_sigma_rad", "parameter", 0.0, "rad", "almanac error 1-sigma per tangent axis",
-             min=0.0, max=0.01),
-        real("altimeter_sigma_m", "parameter", 1.0, "m", "altimeter noise 1-sigma (R_h)", min=1e-6, max=1e4),
-        real("speed_sigma_mps", "parameter", 0.01, "m/s", "odometer speed noise 1-sigma", min=1e-6, max=100.0),
+             "(a star-camera fix)", min=0.0, max=0.1, user_unit="arcsec"),
+        real("init_sigma_heading_rad", "parameter", 60 * ARCSEC, "rad",
+             "initial attitude 1-sigma about the vertical, relative to the planet-fixed frame", min=0.0, max=0.1,
+             user_unit="arcsec"),
+        *mirror_ports(Imu, [p.name for p in IMU_ERROR_PORTS], "", "filter's IMU model"),
+        *mirror_ports(StarSensor, STAR_MODEL, "star_", "filter's star-camera model"),
+        *mirror_ports(Altimeter, ("sigma_m",), "altimeter_", "filter's altimeter model (R_h)"),
+        *mirror_ports(Odometer, ("sigma_mps",), "odometer_", "filter's odometer model"),
         real("zupt_sigma_mps", "parameter", 0.001, "m/s", "zero-velocity update 1-sigma per axis",
              min=1e-6, max=100.0),
+        real("speed_update_min_mps", "parameter", 0.05, "m/s",
+             "smallest estimated speed for a speed update (|v| has no derivative at rest)", min=1e-6, max=100.0),
         real("gate_probability", "parameter", 0.9999, "1", "chi-square gate: innovations beyond this quantile "
              "are rejected", min=0.5, max=1.0 - 1e-12),
         real("cov_dt_s", "parameter", 1.0, "s", "covariance propagation interval", min=1e-3, max=100.0),
@@ -164,26 +144,8 @@ class SainsEkfBlock(Block):
 
     # -- set-up -----------------------------------------------------------------------------
     def _config(self) -> FilterConfig:
-        grade = self.param("imu_grade")
-        if grade == "custom":
-            imu = {k: self.param(k) for k in IMU_GRADES["mimu"].as_dict() if k != "name"}
-        else:
-            imu = {k: v for k, v in IMU_GRADES[grade].as_dict().items() if k != "name"}
-        return FilterConfig(
-            **imu,
-            star_bias_sigma=self.param("star_bias_sigma"),
-            star_scale_sigma=self.param("star_scale_sigma"),
-            star_nonorth_sigma_rad=self.param("star_nonorth_sigma_rad"),
-            sigma_north_m=self.param("sigma_north0_m"), sigma_east_m=self.param("sigma_east0_m"),
-            sigma_up_m=self.param("sigma_up0_m"), sigma_v_mps=self.param("sigma_v0_mps"),
-            sigma_tilt_rad=self.param("sigma_tilt0_rad"), sigma_heading_rad=self.param("sigma_heading0_rad"),
-            star_noise_sigma_rad=self.param("star_noise_sigma_rad"),
-            almanac_sigma_rad=self.param("almanac_sigma_rad"),
-            altimeter_sigma_m=self.param("altimeter_sigma_m"),
-            speed_sigma_mps=self.param("speed_sigma_mps"), zupt_sigma_mps=self.param("zupt_sigma_mps"),
-            gate_probability=self.param("gate_probability"), cov_dt_s=self.param("cov_dt_s"),
-            instrument_q_fraction_per_s=self.param("instrument_q_fraction_per_s"),
-        )
+        """The filter's configuration: its parameters, by name."""
+        return FilterConfig.from_values(self.param)
 
     def setup(self) -> None:
         from ..almanac import Almanac

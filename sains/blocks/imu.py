@@ -22,37 +22,40 @@ import numpy as np
 from ..block import Block, rng_from_state, rng_state
 from ..errors import SainsInputError
 from ..instruments import IMU_GRADES, TriadErrors
-from .common import boolean, integer, real, seed_port, string, triad_truth_ports
+from .common import boolean, integer, real, seed_port, triad_truth_ports
 from .periodic import samples_until
 
 __all__ = ["Imu"]
 
 _MIMU = IMU_GRADES["mimu"]
 
+#: The IMU's error specification (defaults: the MIMU, Table 1).  The filter's model of the
+#: IMU mirrors these ports (:func:`sains.blocks.common.mirror_ports`), so they are declared once.
+ERROR_PORTS = (
+    real("accel_bias_sigma_mps2", "parameter", _MIMU.accel_bias_sigma_mps2, "m/s2", "accelerometer bias 1-sigma",
+         min=0.0, max=1.0, user_unit="mg"),
+    real("accel_scale_sigma", "parameter", _MIMU.accel_scale_sigma, "1", "accelerometer scale-factor 1-sigma",
+         min=0.0, max=0.1, user_unit="ppm"),
+    real("accel_nonorth_sigma_rad", "parameter", _MIMU.accel_nonorth_sigma_rad, "rad",
+         "accelerometer non-orthogonality 1-sigma", min=0.0, max=0.1, user_unit="arcsec"),
+    real("accel_noise_mps2_per_rthz", "parameter", _MIMU.accel_noise_mps2_per_rthz, "m/(s2.Hz0.5)",
+         "accelerometer white-noise root PSD (velocity random walk)", min=0.0, max=1.0, user_unit="ug/rtHz"),
+    real("gyro_bias_sigma_radps", "parameter", _MIMU.gyro_bias_sigma_radps, "rad/s", "gyro bias 1-sigma",
+         min=0.0, max=0.1, user_unit="deg/h"),
+    real("gyro_scale_sigma", "parameter", _MIMU.gyro_scale_sigma, "1", "gyro scale-factor 1-sigma",
+         min=0.0, max=0.1, user_unit="ppm"),
+    real("gyro_nonorth_sigma_rad", "parameter", _MIMU.gyro_nonorth_sigma_rad, "rad", "gyro non-orthogonality 1-sigma",
+         min=0.0, max=0.1, user_unit="arcsec"),
+    real("gyro_noise_radps_per_rthz", "parameter", _MIMU.gyro_noise_radps_per_rthz, "rad/s0.5",
+         "gyro white-noise root PSD (angle random walk)", min=0.0, max=0.1, user_unit="deg/rth"),
+)
+
 
 class Imu(Block):
     NAME = "imu"
     DESCRIPTION = "Strapdown IMU with bias, scale-factor, non-orthogonality and white-noise errors (SAINS eqs. 1-6)"
     PORTS = (
-        string("grade", "parameter", "mimu",
-               "error specification: mimu (paper Table 1), ln100s (Table 2) or custom (the sigma parameters)",
-               choices=("mimu", "ln100s", "custom")),
-        real("accel_bias_sigma_mps2", "parameter", _MIMU.accel_bias_sigma_mps2, "m/s2",
-             "accelerometer bias 1-sigma (grade custom)", min=0.0, max=1.0),
-        real("accel_scale_sigma", "parameter", _MIMU.accel_scale_sigma, "1",
-             "accelerometer scale-factor 1-sigma (grade custom)", min=0.0, max=0.1),
-        real("accel_nonorth_sigma_rad", "parameter", _MIMU.accel_nonorth_sigma_rad, "rad",
-             "accelerometer non-orthogonality 1-sigma (grade custom)", min=0.0, max=0.1),
-        real("accel_noise_mps2_per_rthz", "parameter", _MIMU.accel_noise_mps2_per_rthz, "m/(s2.Hz0.5)",
-             "accelerometer white-noise root PSD (grade custom)", min=0.0, max=1.0),
-        real("gyro_bias_sigma_radps", "parameter", _MIMU.gyro_bias_sigma_radps, "rad/s",
-             "gyro bias 1-sigma (grade custom)", min=0.0, max=0.1),
-        real("gyro_scale_sigma", "parameter", _MIMU.gyro_scale_sigma, "1",
-             "gyro scale-factor 1-sigma (grade custom)", min=0.0, max=0.1),
-        real("gyro_nonorth_sigma_rad", "parameter", _MIMU.gyro_nonorth_sigma_rad, "rad",
-             "gyro non-orthogonality 1-sigma (grade custom)", min=0.0, max=0.1),
-        real("gyro_noise_rad_per_rts", "parameter", _MIMU.gyro_noise_rad_per_rts, "rad/s0.5",
-             "gyro angle random walk (grade custom)", min=0.0, max=0.1),
+        *ERROR_PORTS,
         real("sample_rate_hz", "parameter", 100.0, "Hz", "internal sampling rate of the triads",
              min=1.0, max=10000.0),
         boolean("errors_enabled", "parameter", True, "draw the systematic errors (bias, scale, non-orthogonality)"),
@@ -71,13 +74,8 @@ class Imu(Block):
     )
 
     def spec(self) -> dict:
-        """The error specification in use (SI)."""
-        grade = self.param("grade")
-        if grade != "custom":
-            g = IMU_GRADES[grade]
-            return {k: v for k, v in g.as_dict().items() if k != "name"}
-        keys = [k for k in IMU_GRADES["mimu"].as_dict() if k != "name"]
-        return {k: self.param(k) for k in keys}
+        """The error specification in use (SI): the values of :data:`ERROR_PORTS`."""
+        return {p.name: self.param(p.name) for p in ERROR_PORTS}
 
     def setup(self) -> None:
         sp = self.spec()
@@ -145,4 +143,4 @@ class Imu(Block):
     def _set_noise(self) -> None:
         sp = self.spec()
         self.acc_noise = sp["accel_noise_mps2_per_rthz"] if self._noise_on() else 0.0
-        self.gyr_noise = sp["gyro_noise_rad_per_rts"] if self._noise_on() else 0.0
+        self.gyr_noise = sp["gyro_noise_radps_per_rthz"] if self._noise_on() else 0.0

@@ -30,6 +30,7 @@ from ..constants import ARCSEC, DEG
 from ..errors import SainsInputError
 from ..geodesy import cross3, geodetic_to_pf, mat_lm
 from ..instruments import TriadErrors
+from ..units import ppm_to_ratio
 from .common import (body_ports, boolean, integer, real, resolve_body, seed_port, triad_truth_ports)
 from .periodic import samples_until
 
@@ -56,20 +57,22 @@ class StarSensor(Block):
                 min=0, max=N_SLOTS),
         real("boresight_c", "parameter", [0.0, 0.0, 1.0], "1", "camera boresight in the case frame", shape=(3,)),
         real("fov_half_angle_rad", "parameter", 10.0 * DEG, "rad", "half-angle of the field of view",
-             min=0.0, max=np.pi / 2),
+             min=0.0, max=np.pi / 2, user_unit="deg"),
         real("mag_max", "parameter", 5.5, "1", "faintest Hipparcos Hp magnitude detected", min=-2.0, max=12.0),
         real("elevation_mask_rad", "parameter", 5.0 * DEG, "rad", "lowest elevation of a usable star",
-             min=-np.pi / 2, max=np.pi / 2),
+             min=-np.pi / 2, max=np.pi / 2, user_unit="deg"),
         real("sun_exclusion_rad", "parameter", 30.0 * DEG, "rad", "smallest angle between a star and the Sun",
-             min=0.0, max=np.pi),
+             min=0.0, max=np.pi, user_unit="deg"),
         real("noise_sigma_rad", "parameter", ARCSEC, "rad", "white noise u_s, 1-sigma per component",
-             min=0.0, max=0.1),
+             min=0.0, max=0.1, user_unit="arcsec"),
         real("bias_sigma", "parameter", ARCSEC, "1", "bias b_s 1-sigma per component (unit-vector units)",
-             min=0.0, max=0.1),
-        real("scale_sigma", "parameter", 1e-5, "1", "scale-factor error 1-sigma", min=0.0, max=0.1),
-        real("nonorth_sigma_rad", "parameter", ARCSEC, "rad", "non-orthogonality 1-sigma", min=0.0, max=0.1),
-        real("almanac_error_sigma_rad", "parameter", 0.0, "rad",
-             "almanac error 1-sigma per tangent axis (truth minus almanac)", min=0.0, max=0.01),
+             min=0.0, max=0.1, user_unit="arcsec"),
+        real("scale_sigma", "parameter", ppm_to_ratio(10.0), "1", "scale-factor error 1-sigma", min=0.0, max=0.1,
+             user_unit="ppm"),
+        real("nonorth_sigma_rad", "parameter", ARCSEC, "rad", "non-orthogonality 1-sigma", min=0.0, max=0.1,
+             user_unit="arcsec"),
+        real("almanac_error_sigma_rad", "parameter", ARCSEC, "rad",
+             "almanac error 1-sigma per tangent axis (truth minus almanac)", min=0.0, max=0.01, user_unit="arcsec"),
         boolean("almanac_error_per_star", "parameter", False,
                 "almanac error constant for each star (True) or white from frame to frame (False)"),
         boolean("errors_enabled", "parameter", True, "draw the systematic errors"),
