@@ -40,6 +40,9 @@ def _run_parser() -> argparse.ArgumentParser:
         "'orchestrate resume DIR', 'orchestrate budget SCENARIO', 'orchestrate report' (each with --help)."))
     p.add_argument("scenario", nargs="?", help="scenario name or TOML file")
     p.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
+    p.add_argument("--describe", metavar="BLOCK",
+                   help="list every parameter of a block (vehicle, imu, star_sensor, altimeter, odometer, ekf): "
+                        "scenario key, FMU variable, units, default and range, then exit")
     p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None,
                    help="simulated time in seconds (default: the scenario's, 1000)")
     p.add_argument("--seed", type=_seed, default=None, help="scenario seed (default: the scenario's)")
@@ -110,6 +113,10 @@ def cmd_run(argv: list[str]) -> int:
     args = _run_parser().parse_args(argv)
     if args.list:
         _print_list()
+        return 0
+    if args.describe:
+        from .describe import describe_block
+        print(describe_block(args.describe))
         return 0
     if not args.scenario:
         _run_parser().error("a scenario is required (see --list)")

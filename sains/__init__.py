@@ -49,6 +49,29 @@ spectral density (``m/s^2/sqrt(Hz)`` = velocity random walk in
 standard deviation ``root_psd / sqrt(dt)`` (the paper's "intensity
 covariance V/dt").
 
+Names
+-----
+A name is built as ``<quantity>[_<qualifier>][_<frames>][_<unit>]``, and each
+suffix has one meaning:
+
+* the **unit** comes last: ``_m`` metres, ``_s`` seconds, ``_rad``, ``_mps``,
+  ``_mps2``, ``_radps``, ``_hz``; dimensionless quantities have none.  Root
+  power spectral densities are ``<unit>_per_rthz`` (``_mps2_per_rthz``,
+  ``_radps_per_rthz``), and nothing else is;
+* **frame letters** (above) come before the unit: ``f_ic_c_mps2`` is the
+  specific force of c relative to i, in c, in m/s^2; ``s_m`` is a star
+  direction in frame m (a unit vector, so no unit suffix);
+* **qualifiers** come before the frames: ``_meas`` measured (``h_meas_m``,
+  ``dv_meas_c_mps``), ``_true`` the simulated truth (``lat_true_rad``),
+  ``_sigma`` a 1-sigma (``accel_bias_sigma_mps2``; a prior 1-sigma of the
+  initial state is ``init_sigma_...``, the current one ``sigma_...``).
+
+A parameter has the same name from the scenario file to the FMU variable to
+the filter, but for its unit suffix: ``[imu] accel_bias_sigma_mg`` sets the
+IMU's ``accel_bias_sigma_mps2`` and, unless ``[ekf]`` says otherwise, the
+filter's parameter of the same name (the user units and their suffixes are the
+one table :data:`sains.units.USER_UNITS`).
+
 Time
 ----
 Inside the code time is TDB seconds past J2000 (2000-01-01 12:00:00 TDB),

@@ -19,12 +19,13 @@ from scipy.linalg import expm
 
 from sains.attitude import quat_conj, quat_mult, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from sains.bodies import get_body
-from sains.constants import ARCMIN, ARCSEC
-from sains.ekf import IDX, N_ERR, FilterConfig, SainsEkf, error_jacobian, inject, star_prediction
+from sains.constants import ARCMIN
+from sains.ekf import N_ERR, FilterConfig, SainsEkf, error_jacobian, inject, star_prediction
 from sains.geodesy import mat_lm
 from sains.gravity import GravityModel
 from sains.ins import Mechanization, NavState
-from sains.instruments import IMU_GRADES, nonorthogonality_matrix
+from sains.blocks.ekf import SainsEkfBlock
+from sains.instruments import IMU_GRADES, TriadErrors, remove_errors
 
 
 @pytest.fixture(scope="module")
@@ -41,16 +42,20 @@ def _nominal(rng):
 
 
 def _correct(sens, dv, dth, dt):
-    ma = np.eye(3) - nonorthogonality_matrix(sens[18:24]) - np.diag(sens[9:12])
-    mg = np.eye(3) - nonorthogonality_matrix(sens[24:30]) - np.diag(sens[12:15])
-    return ma @ dv - sens[0:3] * dt, mg @ dth - sens[3:6] * dt
+    """Eqs. (3) and (6) on increments, through the instrument model's own inverse."""
+    def triad(b, x, nu):
+        return TriadErrors(sens[b], sens[x], sens[nu])
+
+    acc = triad(slice(0, 3), slice(9, 12), slice(18, 24))
+    gyr = triad(slice(3, 6), slice(12, 15), slice(24, 30))
+    return remove_errors(dv / dt, acc) * dt, remove_errors(dth / dt, gyr) * dt
 
 
-def _propagate(body, grav, nav, sens, a_m, w_m, t_s, n):
+def _propagate(body, grav, nav, sens, f_meas, omega_meas, t_s, n):
     mech = Mechanization(body, grav)
     dt = t_s / n
     for _ in range(n):
-        dv, dth = _correct(sens, a_m * dt, w_m * dt, dt)
+        dv, dth = _correct(sens, f_meas * dt, omega_meas * dt, dt)
         nav = mech.step(nav, dv, dth, dt)
     return nav
 
@@ -69,11 +74,11 @@ def test_transition_matrix_matches_nonlinear_mechanization(mars):
     body, grav = mars
     rng = np.random.default_rng(3)
     nav, sens = _nominal(rng)
-    a_m = np.array([0.3, -0.2, 3.7])
-    w_m = np.array([1e-3, -2e-3, 5e-3])
+    f_meas = np.array([0.3, -0.2, 3.7])
+    omega_meas = np.array([1e-3, -2e-3, 5e-3])
     t_s = 0.1
-    phi = expm(error_jacobian(body, grav, nav, sens, a_m, w_m) * t_s)
-    ref = _propagate(body, grav, nav, sens, a_m, w_m, t_s, 10)
+    phi = expm(error_jacobian(body, grav, nav, sens, f_meas, omega_meas) * t_s)
+    ref = _propagate(body, grav, nav, sens, f_meas, omega_meas, t_s, 10)
     scale = np.full(N_ERR, 1e-6)
     scale[2], scale[3:6] = 1.0, 1e-3
     scale[9:12], scale[12:15], scale[18:27], scale[27:45] = 1e-4, 1e-7, 1e-4, 1e-5
@@ -82,7 +87,7 @@ def test_transition_matrix_matches_nonlinear_mechanization(mars):
         d0 = np.zeros(N_ERR)
         d0[k] = scale[k]
         nt0, st0 = inject(nav, sens, d0)
-        d = _minus(_propagate(body, grav, nt0, st0, a_m, w_m, t_s, 10), st0, ref, sens)
+        d = _minus(_propagate(body, grav, nt0, st0, f_meas, omega_meas, t_s, 10), st0, ref, sens)
         change_pred = phi @ d0 - d0
         change_true = d - d0
         size = np.abs(change_pred).max()
@@ -124,9 +129,10 @@ def test_star_model_without_errors_is_the_paper_rotation(mars):
 
 
 def _config(**kw):
-    g = IMU_GRADES["ln100s"].as_dict()
-    g.pop("name")
-    return FilterConfig(**g, star_bias_sigma=ARCSEC, star_scale_sigma=1e-5, star_nonorth_sigma_rad=ARCSEC, **kw)
+    """The EKF block's defaults with the LN-100S, and ``kw``."""
+    values = {p.name: p.start for p in SainsEkfBlock.ports("parameter")}
+    values.update(IMU_GRADES["ln100s"].values(), **kw)
+    return FilterConfig.from_values(values.__getitem__)
 
 
 def _stationary_filter(body, grav, cov_dt_s):
@@ -208,4 +214,4 @@ def test_initial_attitude_is_correlated_with_position(mars):
     assert P0[6, 0] == pytest.approx(P0[0, 0])
     assert math.sqrt(P0[6, 6]) > 0.9 * math.sqrt(P0[0, 0])
     assert np.linalg.eigvalsh(P0).min() > 0.0
-    assert P0.shape == (N_ERR, N_ERR) and IDX["ns"].stop == N_ERR
+

@@ -81,7 +81,8 @@ def _split(M: np.ndarray):
 @pytest.mark.parametrize("grade", ["mimu", "ln100s"])
 def test_imu_errors_recovered_by_multi_position_calibration(grade):
     imu = Imu()
-    imu.set("grade", grade)
+    for name, value in IMU_GRADES[grade].values().items():
+        imu.set(name, value)
     imu.set("seed", 11)
     imu.initialize(0.0)
     g = IMU_GRADES[grade]
@@ -121,7 +122,8 @@ def test_imu_errors_recovered_by_multi_position_calibration(grade):
 @pytest.mark.parametrize("grade", ["mimu", "ln100s"])
 def test_imu_noise_density_from_std_and_allan_deviation(grade):
     imu = Imu()
-    imu.set("grade", grade)
+    for name, value in IMU_GRADES[grade].values().items():
+        imu.set(name, value)
     imu.set("seed", 5)
     imu.set("errors_enabled", False)
     imu.initialize(0.0)
