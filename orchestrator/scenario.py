@@ -232,6 +232,9 @@ def resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
                 if not any(SCHEMA["ekf"][k].port == prefix + n for k in given):
                     ekf[prefix + n] = 0.0
     out["ekf"] = ekf
+    for blk in ("vehicle", "ekf"):  # every parameter is written, so an edited SSD changes what it says
+        for p in BLOCKS[blk].ports("parameter"):
+            out[blk].setdefault(p.name, p.start)
     return out
 
 
