@@ -1,8 +1,9 @@
 """The SAINS extended Kalman filter, error-state (multiplicative quaternion) form.
 
-State (the paper's eq. 12).  The nominal state is the navigation state
-(lat, lon, h, ENU velocity, ``q_lc``) and 36 instrument parameters; the
-filter's error state has 45 components, in this order:
+State (the paper's eq. 12, extended).  The nominal state is the navigation
+state (lat, lon, h, ENU velocity, ``q_lc``) and 41 model parameters: the
+paper's 36 instrument errors and 5 errors of the filter's own models of the
+world.  The filter's error state has 50 components, in this order:
 
 ====  ==========  ===================================================
 idx   name        meaning (true minus estimate)
@@ -19,7 +20,19 @@ idx   name        meaning (true minus estimate)
 27-32 na          accelerometer non-orthogonality [xy, xz, yx, yz, zx, zy] (rad)
 33-38 ng          gyro non-orthogonality (rad)
 39-44 ns          star-camera non-orthogonality (rad)
+45-46 dfl         deflection of the vertical the filter's gravity field omits,
+                  [xi north, eta east] (rad; truth minus the filter's field)
+47-49 rot         rotation of the true planet-fixed frame from the filter's
+                  (rotation model, time tags), ``s_m_true = s_m + rot x s_m`` (rad)
 ====  ==========  ===================================================
+
+The two deflection states are what the stars and accelerometers cannot tell
+from a position error for a stationary vehicle (they act as a horizontal
+accelerometer bias ``g * deflection``); their prior sigma is the RMS of the
+omitted degrees of the field.  The rotation states carry the rotation-model
+difference and the star-camera time-tag bias (a rotation about the spin axis
+of ``omega * dt``).  With zero prior sigma (the paper's assumption that the
+filter's models are the world's) they stay exactly zero and change nothing.
 
 Propagation integrates eqs. (13)-(22) with :class:`~sains.ins.Mechanization`
 and propagates the covariance with the linearised error dynamics
@@ -53,15 +66,17 @@ __all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_p
            "mat_lm_partials", "inject", "SENSOR_NAMES", "MIN_STAR_SIGMA_RAD",
            "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS"]
 
-N_ERR = 45
+N_ERR = 50
 IDX = {
     "pos": slice(0, 3), "vel": slice(3, 6), "att": slice(6, 9),
     "ba": slice(9, 12), "bg": slice(12, 15), "bs": slice(15, 18),
     "xa": slice(18, 21), "xg": slice(21, 24), "xs": slice(24, 27),
     "na": slice(27, 33), "ng": slice(33, 39), "ns": slice(39, 45),
+    "dfl": slice(45, 47), "rot": slice(47, 50),
 }
-#: the 36 instrument parameters, in error-state order (indices 9..44)
-SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns")
+#: the 41 model parameters, in error-state order (indices 9..49)
+SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns", "dfl", "rot")
+N_SENS = N_ERR - 9
 _S = {k: slice(IDX[k].start - 9, IDX[k].stop - 9) for k in SENSOR_NAMES}
 
 
@@ -105,6 +120,12 @@ class FilterConfig:
     gate_probability: float
     cov_dt_s: float
     instrument_q_fraction_per_s: float
+    # the filter's knowledge of its own models (zero: its models are the world's)
+    deflection_sigma_rad: float
+    pf_rotation_sigma_rad: float
+    time_tag_bias_sigma_s: float
+    time_tag_jitter_sigma_s: float
+    catalogue_sigma_rad: float
 
     @classmethod
     def from_values(cls, get) -> "FilterConfig":
@@ -206,6 +227,10 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
     F[3:6, IDX["ba"]] = -c_lc
     F[3:6, IDX["xa"]] = -c_lc * a_meas  # -c_lc @ diag(a_meas)
     F[3:6, IDX["na"]] = -c_lc @ nonorthogonality_jacobian(a_meas)
+    # omitted deflection: the horizontal gravity the filter's field lacks is g_up * [eta, xi]
+    g_up = float(_total_gravity_l(body, gravity, lat, lon, h)[2])
+    F[3, IDX["dfl"].start + 1] = g_up
+    F[4, IDX["dfl"].start] = g_up
     # --- attitude (eq. 20)
     F[6:9, 0] = -(dwim_dlat + dwml_dlat)
     F[6:9, 2] = -dwml_dh
@@ -221,6 +246,9 @@ def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[n
     """Predicted star measurement (eq. 9, without noise) and its Jacobian (3 x 45)."""
     c_lc = quat_to_mat(nav.q_lc)
     c_lm = mat_lm(nav.lat_rad, nav.lon_rad)
+    rot = sens[_S["rot"]]
+    if rot.any():  # the estimated rotation of the true planet-fixed frame (zero: exactly s_m)
+        s_m = s_m + np.cross(rot, s_m)
     s_l = c_lm @ s_m
     s_c = c_lc.T @ s_l
     b_s = sens[_S["bs"]]
@@ -236,6 +264,7 @@ def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[n
     H[:, IDX["bs"]] = m_s
     H[:, IDX["xs"]] = np.diag(u)
     H[:, IDX["ns"]] = nonorthogonality_jacobian(u)
+    H[:, IDX["rot"]] = -mct @ c_lm @ skew(s_m)
     return y, H
 
 
@@ -250,7 +279,7 @@ class SainsEkf:
         self.mech = Mechanization(body, gravity)
         self.star_directions_pf = star_directions_pf
         self.nav = NavState(0.0, 0.0, 0.0)
-        self.sens = np.zeros(36)
+        self.sens = np.zeros(N_SENS)
         self.P = np.zeros((N_ERR, N_ERR))
         self.t_nav_s = 0.0
         self._acc_dt = 0.0
@@ -264,7 +293,11 @@ class SainsEkf:
         self.last_nis = {"star": float("nan"), "alt": float("nan"), "zupt": float("nan"), "speed": float("nan")}
         self.last_star_innov = np.zeros(0)
         self.gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 3)}
-        self._r_star = max(config.star_noise_sigma_rad, MIN_STAR_SIGMA_RAD) ** 2
+        # star noise, with the time-tag jitter (the sky turns by omega * dt) in quadrature
+        self._r_star = (max(config.star_noise_sigma_rad, MIN_STAR_SIGMA_RAD) ** 2
+                        + (body.omega_radps * config.time_tag_jitter_sigma_s) ** 2)
+        # catalogue errors are constant per star: treated as part of the almanac error (white)
+        self._r_almanac = config.star_almanac_error_sigma_rad ** 2 + config.catalogue_sigma_rad ** 2
         self.p_version = 0  # incremented whenever P changes
         self._corr: tuple | None = None  # cached (I - Y - Xi) of the accelerometers and gyros
         self._qc_diag = self._process_noise_diag()
@@ -316,22 +349,27 @@ class SainsEkf:
         return sig
 
     def instrument_sigmas(self) -> np.ndarray:
-        """Prior 1-sigma of the 36 instrument errors, in error-state order (indices 9..44)."""
+        """Prior 1-sigma of the 41 model parameters, in error-state order (indices 9..49)."""
         c = self.cfg
         per_group = {"ba": c.accel_bias_sigma_mps2, "bg": c.gyro_bias_sigma_radps, "bs": c.star_bias_sigma,
                      "xa": c.accel_scale_sigma, "xg": c.gyro_scale_sigma, "xs": c.star_scale_sigma,
-                     "na": c.accel_nonorth_sigma_rad, "ng": c.gyro_nonorth_sigma_rad, "ns": c.star_nonorth_sigma_rad}
-        sig = np.zeros(36)
+                     "na": c.accel_nonorth_sigma_rad, "ng": c.gyro_nonorth_sigma_rad, "ns": c.star_nonorth_sigma_rad,
+                     "dfl": c.deflection_sigma_rad, "rot": c.pf_rotation_sigma_rad}
+        sig = np.zeros(N_SENS)
         for key, value in per_group.items():
             sig[_S[key]] = value
+        # a time-tag bias dt turns the sky about the spin axis by omega dt, as a frame rotation would
+        rz = _S["rot"].start + 2
+        sig[rz] = math.hypot(sig[rz], self.body.omega_radps * c.time_tag_bias_sigma_s)
         return sig
 
     def reset(self, nav: NavState, P0: np.ndarray, sens0: np.ndarray | None = None, t_nav_s: float = 0.0):
         self.nav = nav.copy()
-        self.sens = np.zeros(36) if sens0 is None else np.asarray(sens0, dtype=float).copy()
+        self.sens = np.zeros(N_SENS) if sens0 is None else np.asarray(sens0, dtype=float).copy()
         self.P = np.array(P0, dtype=float)
         self.p_version += 1
         self._corr = None
+        self._sync_models()
         self.t_nav_s = t_nav_s
         self._acc_dt = 0.0
         self._acc_dv[:] = 0.0
@@ -345,6 +383,11 @@ class SainsEkf:
         # the instrument errors' random walks keep their gains from vanishing (eq. 23)
         q[9:] = c.instrument_q_fraction_per_s * self.instrument_sigmas() ** 2
         return q
+
+    def _sync_models(self) -> None:
+        """Give the mechanization the current estimate of the omitted deflection."""
+        d = self.sens[_S["dfl"]]
+        self.mech.deflection_rad = (float(d[0]), float(d[1]))
 
     # -- propagation ---------------------------------------------------------------
     def correct_increments(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float):
@@ -412,6 +455,7 @@ class SainsEkf:
             self.recorder.append(("update", kind, H, R, K))
         self.nav, self.sens = inject(self.nav, self.sens, dx)
         self._corr = None
+        self._sync_models()
         return True, nis
 
     def update_stars(self, t_tdb_s: float, hips, s_meas: np.ndarray) -> tuple[int, int]:
@@ -435,7 +479,7 @@ class SainsEkf:
             y, H = star_prediction(self.nav, self.sens, s_m_all[j])
             r = s_meas[k] - y
             u = y / np.linalg.norm(y)
-            R = self._r_star * np.eye(3) + c.star_almanac_error_sigma_rad**2 * (np.eye(3) - np.outer(u, u))
+            R = self._r_star * np.eye(3) + self._r_almanac * (np.eye(3) - np.outer(u, u))
             ok, nis = self._apply(r, H, R, self.gate[3], "star")
             innovs.append(r)
             if ok:
@@ -524,6 +568,7 @@ class SainsEkf:
         self.P = np.array(st["P"], dtype=float)
         self.p_version += 1
         self._corr = None
+        self._sync_models()
         self.t_nav_s = float(st["t_nav_s"])
         self._acc_dt, dv, dth = st["acc"]
         self._acc_dv, self._acc_dth = np.array(dv), np.array(dth)

@@ -129,6 +129,10 @@ class Mechanization:
         self.body = body
         self.gravity = gravity
         self._g = _GravityCache(body, gravity)
+        #: a deflection of the vertical added to the field, (xi north, eta east) rad: the
+        #: horizontal gravity becomes g_up * (eta, xi) more (the filter's estimate of what its
+        #: field omits)
+        self.deflection_rad = (0.0, 0.0)
 
     def gravitation_l(self, lat: float, lon: float, h: float) -> np.ndarray:
         return self._g(lat, lon, h)
@@ -168,6 +172,9 @@ class Mechanization:
         # velocity (eq. 16): rotate the increment with the mid-interval attitude
         dv = _qrot(q_mid, tuple(float(x) for x in dv_c))
         g = self._g(lat, lon, h)
+        xi, eta = self.deflection_rad
+        if xi or eta:
+            g = (g[0] + g[2] * eta, g[1] + g[2] * xi, g[2])
         # centrifugal -W_im x (W_im x r_l) with r_l of eq. (19)
         rn = -body.a_m * e2 * cl * sl / wr
         ru = body.a_m * wr + h

@@ -203,18 +203,14 @@ def test_unknown_body_and_bad_kernels(tmp_path):
         get_body("venus")
     with pytest.raises(SainsInputError, match="kernel file=.*does not exist"):
         get_body("mars", tmp_path / "nope.tpc")
-    bad = tmp_path / "bad.tpc"
-    bad.write_text("\\begindata\nBODY499_POLE_RA = ( 317.68 -0.1061 \n")
-    with pytest.raises(SainsInputError, match="kernel file=.*malformed"):
-        get_body("mars", bad)
-    empty = tmp_path / "empty.tpc"
-    empty.write_text("just words\n")
-    with pytest.raises(SainsInputError, match="not a NAIF text kernel"):
-        get_body("mars", empty)
-    partial = tmp_path / "partial.tpc"
-    partial.write_text("\\begindata\nBODY499_RADII = ( 3396.19 3396.19 3376.20 )\n\\begintext\n")
-    with pytest.raises(SainsInputError, match="does not define BODY499_POLE_RA"):
-        get_body("mars", partial)
+    for name, text, match in (
+            ("bad.tpc", "\\begindata\nBODY499_POLE_RA = ( 317.68 -0.1061 \n", "kernel file=.*malformed"),
+            ("empty.tpc", "just words\n", "not a NAIF text kernel"),
+            ("partial.tpc", "\\begindata\nBODY499_RADII = ( 3396.19 3396.19 3376.20 )\n\\begintext\n",
+             "does not define BODY499_POLE_RA")):
+        (tmp_path / name).write_text(text)
+        with pytest.raises(SainsInputError, match=match):
+            get_body("mars", tmp_path / name)
     bad_lsk = tmp_path / "bad.tls"
     bad_lsk.write_text("\\begindata\nDELTET/DELTA_T_A = 32.184\n\\begintext\n")
     with pytest.raises(SainsInputError, match="leap-second kernel"):

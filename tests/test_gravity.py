@@ -369,6 +369,14 @@ def _write(tmp_path, name, text):
     return p
 
 
+def _assert_refused_in_one_line(tmp_path, name: str, text: str, field_part: str) -> None:
+    """A malformed coefficient file is refused with one line naming the file and the place."""
+    with pytest.raises(SainsInputError) as err:
+        G.load_field(_write(tmp_path, name, text))
+    msg = str(err.value)
+    assert "\n" not in msg and name in msg and field_part in msg
+
+
 def test_shadr_parser_good_minimal_file(tmp_path):
     f = G.load_field(_write(tmp_path, "ok.tab", SHADR_HEADER + "".join(SHADR_ROWS)))
     assert f.n_max == 3 and f.file_rows == 7 and f.body == "mars"
@@ -389,11 +397,7 @@ def test_shadr_parser_good_minimal_file(tmp_path):
     (SHADR_HEADER + "    2.5,    0, 1.0E-06, 0.0, 1.0E-12, 1.0E-12\r\n", "line 2"),
 ])
 def test_shadr_parser_rejects_malformed(tmp_path, text, field_part):
-    p = _write(tmp_path, "bad.tab", text)
-    with pytest.raises(SainsInputError) as err:
-        G.load_field(p)
-    msg = str(err.value)
-    assert "\n" not in msg and "bad.tab" in msg and field_part in msg
+    _assert_refused_in_one_line(tmp_path, "bad.tab", text, field_part)
 
 
 COF_GOOD = ("COMMENT   test\r\n"
@@ -423,11 +427,7 @@ def test_cof_parser_good_minimal_file(tmp_path):
     ("RECOEF    2  0   -9.08901807506000e-05\r\nEND\r\n", "line 1"),
 ])
 def test_cof_parser_rejects_malformed(tmp_path, text, field_part):
-    p = _write(tmp_path, "bad.cof", text)
-    with pytest.raises(SainsInputError) as err:
-        G.load_field(p)
-    msg = str(err.value)
-    assert "\n" not in msg and "bad.cof" in msg and field_part in msg
+    _assert_refused_in_one_line(tmp_path, "bad.cof", text, field_part)
 
 
 def test_missing_file_and_unknown_key(tmp_path):

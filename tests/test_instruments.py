@@ -78,13 +78,18 @@ def _split(M: np.ndarray):
     return xi, nu
 
 
+def _imu(grade: str, **params) -> Imu:
+    """An initialised IMU block with a data sheet's sigmas and ``params``."""
+    imu = Imu()
+    for name, value in {**IMU_GRADES[grade].values(), **params}.items():
+        imu.set(name, value)
+    imu.initialize(0.0)
+    return imu
+
+
 @pytest.mark.parametrize("grade", ["mimu", "ln100s"])
 def test_imu_errors_recovered_by_multi_position_calibration(grade):
-    imu = Imu()
-    for name, value in IMU_GRADES[grade].values().items():
-        imu.set(name, value)
-    imu.set("seed", 11)
-    imu.initialize(0.0)
+    imu = _imu(grade, seed=11)
     g = IMU_GRADES[grade]
     t_pos = 2000.0  # s per position
     f0 = np.array([0.0, 0.0, 9.80665])
@@ -121,12 +126,7 @@ def test_imu_errors_recovered_by_multi_position_calibration(grade):
 
 @pytest.mark.parametrize("grade", ["mimu", "ln100s"])
 def test_imu_noise_density_from_std_and_allan_deviation(grade):
-    imu = Imu()
-    for name, value in IMU_GRADES[grade].values().items():
-        imu.set(name, value)
-    imu.set("seed", 5)
-    imu.set("errors_enabled", False)
-    imu.initialize(0.0)
+    imu = _imu(grade, seed=5, errors_enabled=False)
     imu.set("f_ic_c_mps2", [0.0, 0.0, 3.71])
     imu.set("omega_ic_c_radps", [0.0, 7e-5, 0.0])
     dt, n = 0.1, 20000
