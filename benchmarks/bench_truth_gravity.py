@@ -5,6 +5,7 @@ Usage::
 
     python benchmarks/bench_truth_gravity.py             # timings and interpolation errors
     python benchmarks/bench_truth_gravity.py --omitted   # closed form vs grid average, GMM-3 5 vs 120
+    python benchmarks/bench_truth_gravity.py --moon-frame   # IAU_MOON vs DE421 ME, 2000-2050 every 12 h
 
 Timings are medians over many calls (time.perf_counter).  "moving" is a rover
 driving 1 km at 1 m per call (a 0.1 m/s rover at 10 Hz moves 1 cm per call, so
@@ -106,8 +107,25 @@ def omitted() -> None:
           f"{o.east_rad / ARCSEC:.2f}\"  total {o.total_rad / ARCSEC:.2f}\"")
 
 
+def moon_frame() -> None:
+    from sains.orientation import MoonOrientationDE421
+    from sains.rotation import load_rotation_model
+    moon = MoonOrientationDE421()
+    iau = load_rotation_model(301, "pck00008.tpc")
+    days = np.arange(0.0, 50.0 * 365.25, 0.5)
+    ang = np.array([np.linalg.norm(moon.offset_from_iau_m(iau, d * 86400.0)) for d in days]) / ARCSEC
+    print(f"IAU_MOON (pck00008) vs MOON_ME_DE421, 2000-2050 every 12 h ({len(days)} epochs): "
+          f"max {ang.max():.2f}\"  mean {ang.mean():.2f}\"  rms {np.sqrt(np.mean(ang ** 2)):.2f}\"")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--omitted", action="store_true", help="closed form vs grid average, GMM-3 5 vs 120")
+    ap.add_argument("--moon-frame", action="store_true", help="IAU_MOON vs DE421 ME over 2000-2050")
     args = ap.parse_args()
-    omitted() if args.omitted else timings()
+    if args.omitted:
+        omitted()
+    elif args.moon_frame:
+        moon_frame()
+    else:
+        timings()

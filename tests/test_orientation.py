@@ -17,6 +17,7 @@ from conftest import shared_or_packaged
 from sains import orientation as O
 from sains.bodies import get_body
 from sains.constants import ARCSEC, DEG
+from sains.errors import SainsInputError
 from sains.rotation import load_rotation_model
 
 EPOCHS_JD = [2451545.0, 2458849.5, 2462502.5, 2466154.5]  # J2000, 2020, 2030, 2040 (TDB)
@@ -75,3 +76,29 @@ def test_moon_models_identical_and_bound_constant():
                                   load_rotation_model(301, "pck00011.tpc"), et)
     assert np.linalg.norm(phi) < 1e-15  # the IAU lunar model is the same in both kernels
     assert abs(O.IAU_MOON_VS_ME_DE421_MAX_RAD / ARCSEC - 18.36) < 0.01
+
+
+@pytest.mark.parametrize("jd", [2415030.5, 2451545.0, 2460000.5, 2462502.5, 2469800.5])  # 1900 .. 2049
+def test_moon_de421_orientation_matches_spice(spice, jd):
+    moon = O.MoonOrientationDE421()
+    et = (jd - 2451545.0) * 86400.0
+    spice.kclear()
+    spice.furnsh(str(shared_or_packaged("moon_pa_de421_1900-2050.bpc")))
+    spice.furnsh(str(shared_or_packaged("moon_080317.tf")))
+    pa = np.array(spice.pxform("J2000", "MOON_PA_DE421", et))
+    me = np.array(spice.pxform("J2000", "MOON_ME_DE421", et))
+    spice.kclear()
+    assert np.max(np.abs(moon.mat_pa_j(et) - pa)) < 1e-12
+    assert np.max(np.abs(moon.mat_me_j(et) - me)) < 1e-12
+
+
+def test_iau_moon_offset_within_naif_bound():
+    moon = O.MoonOrientationDE421()
+    iau = load_rotation_model(301, "pck00008.tpc")
+    days = np.arange(0.0, 6.0 * 365.25, 1.0)  # 2024-2030, daily (the full 2000-2050 scan is in the benchmark)
+    t0 = (2460310.5 - 2451545.0) * 86400.0
+    ang = np.array([np.linalg.norm(moon.offset_from_iau_m(iau, t0 + d * 86400.0)) for d in days]) / ARCSEC
+    assert ang.max() <= O.IAU_MOON_VS_ME_DE421_MAX_RAD / ARCSEC + 0.05  # NAIF: 0.0051 deg peak
+    assert 5.0 < ang.mean() < 12.0  # NAIF: 0.0025 deg = 9" on average (measured 2000-2050: 8.81")
+    with pytest.raises(SainsInputError):
+        moon.mat_me_j((2470200.5 - 2451545.0) * 86400.0)  # past the kernel's end (2051)
