@@ -93,7 +93,7 @@ __all__ = [
     "degree_variance", "error_degree_variance", "omitted_deflection_rms_rad", "OmittedDeflection",
     "DegreeVarianceLaw", "fit_degree_variance_law", "law_deflection_rms_rad",
     "tail_degree_for_fraction", "TailCoefficients", "make_tail", "field_with_tail",
-    "DEFAULT_TAIL_DEGREE", "DEFAULT_FIT_DEGREES", "DEFAULT_SIGNAL_TO_ERROR",
+    "DEFAULT_TAIL_DEGREE", "DEFAULT_FIT_DEGREES", "DEFAULT_SIGNAL_TO_ERROR", "auto_deflection_sigma_rad",
 ]
 
 _DATA_DIR = Path(__file__).resolve().parent / "data"
@@ -215,6 +215,20 @@ def omitted_deflection_rms_rad(field: GravityField | str, degree_filter: int, de
     per[: lf + 1] = 0.0
     total2 = float(per.sum())
     return OmittedDeflection(math.sqrt(0.5 * total2), math.sqrt(0.5 * total2), math.sqrt(total2), per)
+
+
+def auto_deflection_sigma_rad(truth_field: GravityField | str, degree_filter: int,
+                              r_m: float | None = None) -> float:
+    """The filter's "auto" prior sigma (rad) of each of its two deflection states (north, east).
+
+    ``omitted_deflection_rms_rad(truth_field, degree_filter).north_rad``: the
+    global RMS per component of what the filter's degree omits from the
+    truth field (its full degree, a synthetic tail included if the truth
+    field is one from :func:`field_with_tail`).  A global figure: locally
+    the omitted deflection ranges from ~0.3x (0N 0E) to ~6x (Tharsis) of it
+    for GMM-3 at degree 5.
+    """
+    return omitted_deflection_rms_rad(truth_field, degree_filter, r_m=r_m).north_rad
 
 
 @dataclass(frozen=True)

@@ -75,6 +75,7 @@ def test_omitted_deflection_mars_5_vs_120_and_zero_cases():
     o = gs.omitted_deflection_rms_rad("gmm3", 5, 120)
     # Measured 43.4" per component (61.3" total): between the 15" at 0N 0E and the 80" at Gale of the issue.
     assert 40.0 < o.north_rad / ARCSEC < 47.0
+    assert gs.auto_deflection_sigma_rad("gmm3", 5) == o.north_rad
     assert gs.omitted_deflection_rms_rad("gmm3", 120, 120).total_rad == 0.0
     # higher radius attenuates: (R/r)^n
     assert gs.omitted_deflection_rms_rad("gmm3", 5, 120, r_m=3496.0e3).total_rad < o.total_rad
