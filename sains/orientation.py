@@ -54,7 +54,7 @@ import math
 import numpy as np
 
 from .bodies import Body
-from .constants import ARCSEC, DEG
+from .constants import DEG
 from .errors import SainsInputError
 from .geodesy import geodetic_to_pf, mat_lm
 from .gravity import PA_TO_ME_ARCSEC, mat_me_pa
