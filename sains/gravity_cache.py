@@ -20,7 +20,7 @@ attributes ``body``, ``field``, ``degree``):
   back exactly at the query point.  Interpolating the residual in ``m``
   (not east-north-up components) keeps the interpolated quantity smooth:
   its error is ``<= s^2/8 max|d^2 g_res/dx^2|``, about
-  ``(n s / R)^2 / 8`` of the residual of degree n, so ~1e-5 of the residual
+  ``(n s / R)^2 / 8`` of the residual of degree n, so ~4e-5 of the residual
   for n = 120 and s = 500 m on Mars (measured in tests/test_gravity_cache.py
   and benchmarks/bench_truth_gravity.py).
 * Nodes are kept in a dictionary (at most ``max_nodes``; the grid is

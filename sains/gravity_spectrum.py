@@ -66,7 +66,7 @@ degree, converges, but slowly for GMM-3 (``n^-2.05``): the tail's share up
 to degree L of the law's whole deflection variance beyond the file
 (19.2" RMS magnitude) is about ``1 - (L/121)^(-1.05)`` -- 41 % at L = 200,
 68 % at 360 (15.9"), 85 % at 720, 92 % at 1400 (``law_deflection_rms_rad``).  The
-cost of one direct evaluation grows as L^2 (0.55 ms at 165, ~3 ms at 360,
+cost of one direct evaluation grows as L^2 (0.3 ms at 120, 0.5-0.6 ms at 165, 2-8 ms at 360 on the shared 2-core machine,
 see benchmarks/bench_truth_gravity.py).  The default ``DEFAULT_TAIL_DEGREE
 = 360`` (half-wavelength pi R / L = 30 km on Mars, 15 km on the Moon: the
 scale of the region a rover samples in a run; shorter wavelengths change
@@ -98,7 +98,7 @@ __all__ = [
 
 _DATA_DIR = Path(__file__).resolve().parent / "data"
 
-DEFAULT_TAIL_DEGREE = 360  # half-wavelength 30 km on Mars; cost ~3 ms per direct evaluation (see module docstring)
+DEFAULT_TAIL_DEGREE = 360  # half-wavelength 30 km on Mars; 2-8 ms per direct evaluation (see module docstring)
 DEFAULT_FIT_DEGREES = 40  # number of upper signal-dominated degrees in the fit window (the brief's 30-50)
 DEFAULT_SIGNAL_TO_ERROR = 10.0  # signal power >= 10x error power per degree = "signal dominated" (S/N 3.2 in amplitude)
 
