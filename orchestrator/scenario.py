@@ -12,6 +12,7 @@ is checked (type, range, known key); a bad one raises
 from __future__ import annotations
 
 import copy
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,7 @@ from sains.constants import DEG
 from sains.errors import SainsInputError
 from sains.instruments import IMU_GRADES
 
-from .schema import COMPONENTS, SCHEMA, check_value
+from .schema import COMPONENTS, RETIRED_SECTIONS, SCHEMA, check_value
 
 __all__ = ["Scenario", "load_scenario", "list_scenarios", "resolve", "SCENARIO_DIR", "COMPONENTS",
            "component_seeds", "step_multiples", "imu_label", "parse_scenario"]
@@ -81,6 +82,8 @@ def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> S
         raise SainsInputError("scenario", source, "must be a TOML table")
     values: dict[str, dict[str, Any]] = {}
     for section in data:
+        if section in RETIRED_SECTIONS:
+            raise SainsInputError(f"scenario section [{section}]", data[section], RETIRED_SECTIONS[section])
         if section not in SCHEMA:
             raise SainsInputError("scenario section", section, "unknown; allowed sections are " + ", ".join(SCHEMA))
         if not isinstance(data[section], dict):
@@ -88,7 +91,7 @@ def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> S
     for section, keys in SCHEMA.items():
         given = data.get(section, {})
         out = {key: check_value(SCHEMA, section, key, value) for key, value in given.items()}
-        if section not in BLOCKS:
+        if section not in BLOCKS and section != "truth":
             for key, f in keys.items():
                 if key not in out and f.default is not None:
                     out[key] = copy.deepcopy(f.default)
@@ -99,6 +102,18 @@ def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> S
         if comp not in values["components"]:
             raise SainsInputError(f"scenario component_parameters.{comp}", values["component_parameters"][comp],
                                   f"applies only to a swapped component: set components.{comp} to an FMU path")
+    st = values["site"]
+    given_site = data.get("site", {})
+    if st["random"] != "none":
+        for key in ("lat_deg", "lon_deg"):
+            if key in given_site:
+                raise SainsInputError(f"scenario site.{key}", given_site[key],
+                                      f"conflicts with site.random = \"{st['random']}\" (each run draws its site)")
+    elif "lat_range_deg" in given_site:
+        raise SainsInputError("scenario site.lat_range_deg", given_site["lat_range_deg"],
+                              'applies only with site.random = "sphere"')
+    if "lat_range_deg" in st and not st["lat_range_deg"][0] < st["lat_range_deg"][1]:
+        raise SainsInputError("scenario site.lat_range_deg", st["lat_range_deg"], "must be [lo, hi] with lo < hi")
     sc = values["scenario"]
     if sc["record_interval_s"] < sc["step_size_s"]:
         raise SainsInputError("scenario scenario.record_interval_s", sc["record_interval_s"],
@@ -186,7 +201,7 @@ def _section_values(scn: Scenario, section: str, resolved: dict[str, dict[str, A
     out: dict[str, Any] = {}
     given = scn.given(section)
     for key, f in SCHEMA[section].items():
-        if key in given:
+        if key in given and given[key] != "auto":
             v = given[key]
             out[f.port] = ([f.to_si(x) for x in v] if isinstance(v, list) else f.to_si(v)) if f.to_si else v
         elif f.mirrors:
@@ -197,44 +212,71 @@ def _section_values(scn: Scenario, section: str, resolved: dict[str, dict[str, A
     return out
 
 
+def _complete(out: dict[str, Any], block: str) -> dict[str, Any]:
+    """Every parameter of a block, the port default where nothing else set it (so that the SSD
+    lists them all and an edit there changes what it says)."""
+    for p in BLOCKS[block].ports("parameter"):
+        out.setdefault(p.name, p.start)
+    return out
+
+
+def site(scn: Scenario) -> tuple[float, float]:
+    """The site's (lat_deg, lon_deg): the scenario's, or drawn from the seed (``[site] random``)."""
+    st = scn["site"]
+    if st["random"] == "none":
+        return st["lat_deg"], st["lon_deg"]
+    lo, hi = st.get("lat_range_deg", [-90.0, 90.0])
+    # a child of the scenario seed that no component uses (they take children 0..5)
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(scn.seed).spawn(len(COMPONENTS) + 1)[-1]))
+    u = rng.uniform(math.sin(math.radians(lo)), math.sin(math.radians(hi)))  # uniform over the area
+    return math.degrees(math.asin(u)), float(rng.uniform(0.0, 360.0))
+
+
 def resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
     """SI parameter values of every block (port name -> value).
 
     Parameters the scenario leaves alone keep their port defaults, except the
     IMU's error sigmas, which default to ``[scenario] imu_grade`` (the one place
-    a grade becomes numbers is :meth:`sains.instruments.ImuGrade.values`), and
-    the filter's sensor models, which default to the sensors' own values.
+    a grade becomes numbers is :meth:`sains.instruments.ImuGrade.values`), the
+    filter's sensor models, which default to the sensors' own values, the
+    world's models (:func:`orchestrator.truth.resolve_truth`) and the filter's
+    ``"auto"`` sigmas (:func:`orchestrator.truth.auto_sigmas`).
     """
-    s, site, grav = scn["scenario"], scn["site"], scn["gravity"]
+    from .truth import auto_sigmas, resolve_truth
+
+    s = scn["scenario"]
     seeds = component_seeds(scn.seed)
-    lat, lon, h = site["lat_deg"] * DEG, site["lon_deg"] * DEG, site["h_m"]
-    q_lc = _case_quaternion(site)
-    common = {"body": s["body"], "pck": s["pck"], "epoch_utc": s["epoch_utc"]}
+    lat_deg, lon_deg = site(scn)
+    lat, lon, h = lat_deg * DEG, lon_deg * DEG, scn["site"]["h_m"]
+    q_lc = _case_quaternion(scn["site"])
+    common = {"body": s["body"], "epoch_utc": s["epoch_utc"]}
     out: dict[str, dict[str, Any]] = {}
     out["vehicle"] = {**common, "lat_rad": lat, "lon_rad": lon, "h_m": h, "q_lc": q_lc,
-                      "gravity_field": grav["truth_field"], "gravity_degree": grav["truth_degree"],
-                      **_section_values(scn, "vehicle", out)}
+                      **_section_values(scn, "vehicle", out), "seed": seeds["vehicle"]}
     out["imu"] = {**_section_values(scn, "imu", out, IMU_GRADES[s["imu_grade"]].values()), "seed": seeds["imu"]}
     out["star_sensor"] = {**common, **_section_values(scn, "star_sensor", out), "seed": seeds["star_sensor"]}
     out["altimeter"] = {**_section_values(scn, "altimeter", out), "seed": seeds["altimeter"]}
     out["odometer"] = {**_section_values(scn, "odometer", out), "seed": seeds["odometer"]}
-    for blk in ("imu", "star_sensor", "altimeter", "odometer"):
-        for p in BLOCKS[blk].ports("parameter"):  # complete, so the filter's mirrors see every value
-            out[blk].setdefault(p.name, p.start)
-    ekf = {**common, "gravity_field": grav["filter_field"], "gravity_degree": grav["filter_degree"],
-           "lat0_rad": lat, "lon0_rad": lon, "h0_m": h, "v0_l_mps": [0.0, 0.0, 0.0], "q_lc0": q_lc,
-           "seed": seeds["ekf"], **_section_values(scn, "ekf", out)}
-    # a sensor whose systematic errors are switched off has none for the filter to estimate
+    for blk in ("imu", "star_sensor", "altimeter", "odometer"):  # complete, so the filter's mirrors see every value
+        _complete(out[blk], blk)
+    ekf = _complete({**common, "lat0_rad": lat, "lon0_rad": lon, "h0_m": h, "v0_l_mps": [0.0, 0.0, 0.0],
+                     "q_lc0": q_lc, "seed": seeds["ekf"], **_section_values(scn, "ekf", out)}, "ekf")
+    world = resolve_truth(scn, ekf)
+    out["vehicle"].update(world["vehicle"])
+    out["star_sensor"].update(world["star_sensor"])
     given = scn.given("ekf")
+    for port, value in auto_sigmas(scn, world, ekf, seeds).items():
+        key = next(k for k, f in SCHEMA["ekf"].items() if f.port == port)
+        if given.get(key, "auto") == "auto":
+            ekf[port] = value
+    # a sensor whose systematic errors are switched off has none for the filter to estimate
     for blk, prefix, names in (("imu", "", _GRADE_SYSTEMATIC), ("star_sensor", "star_", _STAR_SYSTEMATIC)):
         if not out[blk]["errors_enabled"]:
             for n in names:
                 if not any(SCHEMA["ekf"][k].port == prefix + n for k in given):
                     ekf[prefix + n] = 0.0
     out["ekf"] = ekf
-    for blk in ("vehicle", "ekf"):  # every parameter is written, so an edited SSD changes what it says
-        for p in BLOCKS[blk].ports("parameter"):
-            out[blk].setdefault(p.name, p.start)
+    _complete(out["vehicle"], "vehicle")
     return out
 
 

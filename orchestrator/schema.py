@@ -22,8 +22,8 @@ from sains.blocks import BLOCKS
 from sains.errors import SainsInputError
 from sains.units import USER_UNITS, user_key
 
-__all__ = ["Field", "build_schema", "SCHEMA", "RENAMED", "check_value", "NUM", "COMPONENTS", "block_fields",
-           "user_default"]
+__all__ = ["Field", "build_schema", "SCHEMA", "RENAMED", "RETIRED_SECTIONS", "check_value", "NUM", "AUTO",
+           "COMPONENTS", "block_fields", "truth_fields", "user_default"]
 
 COMPONENTS = ("vehicle", "imu", "star_sensor", "altimeter", "odometer", "ekf")
 NUM = (int, float)
@@ -60,13 +60,13 @@ def user_default(port):
     return start / f if (f != 1.0 and port.type == "Real") else start
 
 
-def block_fields(block_cls) -> dict[str, Field]:
-    """The scenario keys of one block's section, from its ports."""
-    out: dict[str, Field] = {}
-    for p in block_cls.ports("parameter"):
-        if p.origin and "." not in p.origin:
-            continue  # set by the assembly from [scenario], [site], [gravity] or the seed
-        key = user_key(p.name, p.unit, p.user_unit)
+#: scenario values that may be "auto" (worked out from the other models by :mod:`orchestrator.truth`)
+AUTO = "auto|number"
+
+
+def _port_field(p, default=Ellipsis) -> Field:
+    """The scenario key of one port."""
+    key = user_key(p.name, p.unit, p.user_unit)
         f = _factor(p)
         unit = p.user_unit or p.unit
         conv = USER_UNITS[p.user_unit].to_si if p.user_unit else None
@@ -82,8 +82,45 @@ def block_fields(block_cls) -> dict[str, Field]:
             typ = list
         else:
             typ = NUM
-        out[key] = Field(key, typ, user_default(p), lo, hi, tuple(p.choices), p.size if p.shape else 0,
-                         "" if unit == "1" else unit, p.description, p.name, conv, p.origin)
+    return Field(key, typ, user_default(p) if default is Ellipsis else default, lo, hi, tuple(p.choices),
+                 p.size if p.shape else 0, "" if unit == "1" else unit, p.description, p.name, conv, p.origin)
+
+
+def block_fields(block_cls) -> dict[str, Field]:
+    """The scenario keys of one block's own section, from its ports."""
+    out: dict[str, Field] = {}
+    for p in block_cls.ports("parameter"):
+        if p.origin and "." not in p.origin:
+            continue  # set by the assembly from [scenario], [site], [truth] or the seed
+        f = _port_field(p)
+        if p.name in AUTO_PORTS.get(block_cls.NAME, ()):
+            f = Field(f.key, AUTO, "auto", f.lo, f.hi, (), 0, f.unit, f.description + " (auto: from the models)",
+                      f.port, f.to_si, f.mirrors)
+        out[f.key] = f
+    return out
+
+
+#: filter parameters whose scenario default is "auto": what the filter should carry for the
+#: difference between its models and the world's, worked out from both
+AUTO_PORTS = {"ekf": ("deflection_sigma_rad", "pf_rotation_sigma_rad", "time_tag_bias_sigma_s",
+                      "time_tag_jitter_sigma_s", "catalogue_sigma_rad")}
+
+
+def truth_fields(blocks) -> dict[str, Field]:
+    """``[truth]``: the world's models, the parameters of the truth blocks with origin "truth".
+
+    A key may set the same port of several blocks (``pck``: the vehicle's and the star
+    camera's).  Defaults depend on ``mode`` and the body, so they are applied by
+    :func:`orchestrator.truth.resolve_truth`, not here.
+    """
+    out = {"mode": Field("mode", str, "independent", choices=("independent", "filter"),
+                         description="independent: the world's own models (below); filter: the filter's "
+                                     "models (the paper's assumption)")}
+    for name in ("vehicle", "star_sensor"):
+        for p in blocks[name].ports("parameter"):
+            if p.origin == "truth" and p.name not in {f.port for f in out.values()}:
+                f = _port_field(p, default=None)
+                out[f.key] = f
     return out
 
 
@@ -99,7 +136,6 @@ SYSTEM_SECTIONS: dict[str, dict[str, Field]] = {
         _f("paper_figure", str, "", description="the paper's figure this scenario reproduces"),
         _f("paper_sigma_horizontal_m", NUM, None, 0.0, 1e7, unit="m", description="the paper's final 1-sigma"),
         _f("body", str, "mars", choices=("mars", "moon"), description="central body"),
-        _f("pck", str, "pck00008.tpc", description="NAIF text PCK of the rotation model"),
         _f("epoch_utc", str, "2030-01-01T00:00:00", description="UTC of simulation time 0"),
         _f("imu_grade", str, "mimu", choices=("mimu", "ln100s"),
            description="IMU data sheet: the defaults of the [imu] error sigmas"),
@@ -116,15 +152,12 @@ SYSTEM_SECTIONS: dict[str, dict[str, Field]] = {
         _f("heading_deg", NUM, 0.0, -360.0, 360.0, unit="deg", description="case heading, clockwise from north"),
         _f("pitch_deg", NUM, 0.0, -90.0, 90.0, unit="deg", description="case pitch about east"),
         _f("roll_deg", NUM, 0.0, -180.0, 180.0, unit="deg", description="case roll about north"),
+        _f("random", str, "none", choices=("none", "sphere"),
+           description="sphere: each run draws its own site, uniform over the sphere's area (from its seed)"),
+        _f("lat_range_deg", list, None, -90.0, 90.0, size=2, unit="deg",
+           description="with random = sphere: the latitude band [lo, hi] to draw from"),
     )},
-    "gravity": {f.key: f for f in (
-        _f("truth_field", str, "default", choices=("default", "normal", "gmm3", "grgm1200l", "lp165p"),
-           description="the world's gravity field"),
-        _f("truth_degree", int, 5, 0, 165, description="the world's degree and order"),
-        _f("filter_field", str, "default", choices=("default", "normal", "gmm3", "grgm1200l", "lp165p"),
-           description="the filter's gravity field"),
-        _f("filter_degree", int, 5, 0, 165, description="the filter's degree and order"),
-    )},
+
     # component swaps: name = "path/to/other.fmu"
     "components": {c: _f(c, str, description="FMU that replaces this component") for c in COMPONENTS},
     # parameters of a swapped FMU by FMI scalar name (set after the scenario's own values for that
@@ -158,6 +191,13 @@ RENAMED = {
     ("ekf", "sigma_v0_mps"): "init_sigma_v_mps",
     ("ekf", "sigma_tilt0_arcsec"): "init_sigma_tilt_arcsec",
     ("ekf", "sigma_heading0_arcsec"): "init_sigma_heading_arcsec",
+    ("scenario", "pck"): "pck of [truth] (the world's) and of [ekf] (the filter's)",
+}
+
+#: Sections retired since earlier releases, and what replaced them.
+RETIRED_SECTIONS = {
+    "gravity": "was retired: use [truth] gravity_field / gravity_degree (the world's) and "
+               "[ekf] gravity_field / gravity_degree (the filter's)",
 }
 
 
@@ -165,9 +205,10 @@ def build_schema(blocks: dict[str, type] | None = None) -> dict[str, dict[str, F
     """Every section and key of a scenario file."""
     blocks = BLOCKS if blocks is None else blocks
     schema = dict(SYSTEM_SECTIONS)
+    schema["truth"] = truth_fields(blocks)
     for name in COMPONENTS:
         schema[name] = block_fields(blocks[name])
-    return {k: schema[k] for k in ("scenario", "site", "gravity", *COMPONENTS, "components",
+    return {k: schema[k] for k in ("scenario", "site", "truth", *COMPONENTS, "components",
                                   "component_parameters", "step_multiple")}
 
 
@@ -185,9 +226,14 @@ def check_value(schema: dict, section: str, key: str, value):
     if spec is None:
         new = RENAMED.get((section, key))
         if new is not None:
-            raise SainsInputError(where, value, f"was renamed: use {section}.{new}")
+            raise SainsInputError(where, value, f"was renamed: use {section}.{new}" if " " not in new
+                                  else f"was retired: use the {new}")
         raise SainsInputError(where, value, "unknown key; allowed keys are " + ", ".join(schema[section]))
     typ = spec.type
+    if typ == AUTO:
+        if value == "auto":
+            return value
+        typ = NUM
     if typ is bool:
         if not isinstance(value, bool):
             raise SainsInputError(where, value, "must be true or false")
@@ -197,7 +243,8 @@ def check_value(schema: dict, section: str, key: str, value):
             raise SainsInputError(where, value, "must be an integer")
     elif typ == NUM:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise SainsInputError(where, value, "must be a number")
+            raise SainsInputError(where, value, 'must be "auto" or a number' if spec.type == AUTO
+                                  else "must be a number")
         value = float(value)
         if not math.isfinite(value):
             raise SainsInputError(where, value, "must be a finite number")

@@ -292,6 +292,7 @@ class SainsEkf:
                                       "speed_rejected", "invalid_input")}
         self.last_nis = {"star": float("nan"), "alt": float("nan"), "zupt": float("nan"), "speed": float("nan")}
         self.last_star_innov = np.zeros(0)
+        self._defl_cache: tuple | None = None
         self.gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 3)}
         # star noise, with the time-tag jitter (the sky turns by omega * dt) in quadrature
         self._r_star = (max(config.star_noise_sigma_rad, MIN_STAR_SIGMA_RAD) ** 2
@@ -471,7 +472,6 @@ class SainsEkf:
             return 0, n_bad
         site = geodetic_to_pf(self.body, self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)
         s_m_all = np.atleast_2d(self.star_directions_pf(t_tdb_s, site, [hips[k] for k in good]))
-        c = self.cfg
         acc = rej = 0
         innovs = []
         nis_sum = 0.0
@@ -542,6 +542,26 @@ class SainsEkf:
         h = self.nav.h_m
         J = np.array([[0.0, (rp + h) * math.cos(self.nav.lat_rad), 0.0], [rm + h, 0.0, 0.0], [0.0, 0.0, 1.0]])
         return J @ self.P[:3, :3] @ J.T
+
+    def astronomic(self) -> tuple[float, float, float, float]:
+        """``(Phi, Lambda, sigma_north_m, sigma_east_m)``: the astronomic position the stars and the
+        sensed vertical fix directly, ``Phi = lat + xi``, ``Lambda = lon + eta / cos(lat)``, with the
+        deflection of the filter's field plus its estimate of what the field omits.  Its error
+        does not contain the deflection error."""
+        lat, lon, h = self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m
+        key = (round(lat, 7), round(lon, 7))  # ~0.3 km on Mars: the field's deflection is smooth
+        if self._defl_cache is None or self._defl_cache[0] != key:
+            xi_as, eta_as = self.gravity.deflection(lat, lon, h)
+            self._defl_cache = (key, xi_as * ARCSEC, eta_as * ARCSEC)
+        _, xi_f, eta_f = self._defl_cache
+        d = self.sens[_S["dfl"]]
+        cl = math.cos(lat)
+        rm, rp = radii_of_curvature(self.body, lat)
+        i, P = IDX["dfl"].start, self.P
+        var_n = P[0, 0] + P[i, i] + 2.0 * P[0, i]
+        var_e = cl * cl * P[1, 1] + P[i + 1, i + 1] + 2.0 * cl * P[1, i + 1]
+        return (lat + xi_f + d[0], lon + (eta_f + d[1]) / cl, (rm + h) * math.sqrt(max(var_n, 0.0)),
+                (rp + h) * math.sqrt(max(var_e, 0.0)))
 
     def sigmas(self) -> np.ndarray:
         return np.sqrt(np.clip(np.diag(self.P), 0.0, None))

@@ -14,11 +14,14 @@ GRAVITY_FIELDS = ("default", "normal", "gmm3", "grgm1200l", "lp165p")
 SEED_MAX = 2**31 - 1
 
 
-def body_ports() -> tuple[Port, ...]:
+def body_ports(model_origin: str) -> tuple[Port, ...]:
+    """Body, epoch and rotation model.  ``model_origin`` says whose rotation model it is: "truth"
+    (the world's, set from ``[truth]``) or "" (the block's own section, e.g. the filter's)."""
     return (
         string("body", "parameter", "mars", "central body", choices=BODY_NAMES, origin="scenario"),
         string("pck", "parameter", "pck00008.tpc",
-               "NAIF text PCK with the IAU rotation model (pck00008.tpc = IAU 2000, the paper's)", origin="scenario"),
+               "NAIF text PCK with the IAU rotation model (pck00008.tpc = IAU 2000, the paper's)",
+               origin=model_origin),
         string("epoch_utc", "parameter", DEFAULT_EPOCH_UTC, "UTC of simulation time 0 (ISO 8601)",
                origin="scenario"),
     )
@@ -28,13 +31,13 @@ def seed_port(description: str) -> Port:
     return integer("seed", "parameter", 1, description, min=0, max=SEED_MAX, origin="seed")
 
 
-def gravity_ports(what: str) -> tuple[Port, ...]:
+def gravity_ports(what: str, origin: str) -> tuple[Port, ...]:
     return (
         string("gravity_field", "parameter", "default",
                f"{what} gravity field: default (the body's), normal (Somigliana), gmm3, grgm1200l, lp165p",
-               choices=GRAVITY_FIELDS, origin="gravity"),
+               choices=GRAVITY_FIELDS, origin=origin),
         integer("gravity_degree", "parameter", 5, f"{what} spherical-harmonic degree and order", min=0, max=165,
-                origin="gravity"),
+                origin=origin),
     )
 
 
@@ -62,17 +65,27 @@ def resolve_body(block):
     return body, epoch
 
 
-def make_gravity(block, body):
-    """The gravity model named by a block's gravity_field/gravity_degree."""
-    from ..gravity import GravityModel
+def make_gravity(block, body, tail: str = "none", seed: int = 0):
+    """The gravity model named by a block's gravity_field/gravity_degree (and a synthetic tail)."""
+    from ..gravity import GravityModel, load_field
 
     key = block.param("gravity_field")
     if key == "default":
         key = body.default_gravity
     try:
+        if tail == "kaula" and key != "normal":
+            from ..gravity_spectrum import field_with_tail, make_tail
+
+            field = load_field(key, block.param("gravity_degree"))
+            return GravityModel(body, field_with_tail(field, make_tail(field, TAIL_DEGREE, seed)))
         return GravityModel(body, key, None if key == "normal" else block.param("gravity_degree"))
     except SainsInputError as exc:
         raise SainsInputError(f"{block.instance_name}.{exc.field}", exc.value, exc.allowed) from None
+
+
+#: degree of the synthetic (Kaula) tail: a 30 km half-wavelength; beyond it the fitted law leaves
+#: a third of the deflection variance above degree 120 on Mars (sains.gravity_spectrum)
+TAIL_DEGREE = 360
 
 
 def unit_quaternion(block, name: str) -> np.ndarray:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..block import Block
 from ..constants import ARCSEC
-from ..ekf import FilterConfig, SainsEkf, inject
+from ..ekf import N_ERR, N_SENS, FilterConfig, SainsEkf, inject
 from ..ins import NavState
 from .altimeter import Altimeter
 from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, mirror_ports, real, resolve_body,
@@ -47,6 +47,8 @@ SENSOR_PORTS = (
     ("na", "accel_nonorth_rad", "rad", 6, "accelerometer non-orthogonality"),
     ("ng", "gyro_nonorth_rad", "rad", 6, "gyro non-orthogonality"),
     ("ns", "star_nonorth_rad", "rad", 6, "star-camera non-orthogonality"),
+    ("dfl", "deflection_rad", "rad", 2, "deflection of the vertical the filter's field omits [xi north, eta east]"),
+    ("rot", "pf_rotation_rad", "rad", 3, "rotation of the true planet-fixed frame from the filter's (m axes)"),
 )
 
 _COUNTERS = ("star_accepted", "star_rejected", "star_invalid", "alt_accepted", "alt_rejected",
@@ -57,8 +59,8 @@ class SainsEkfBlock(Block):
     NAME = "ekf"
     DESCRIPTION = "SAINS error-state extended Kalman filter (stars, altitude, speed / zero-velocity updates)"
     PORTS = (
-        *body_ports(),
-        *gravity_ports("filter"),
+        *body_ports(""),
+        *gravity_ports("filter", ""),
         real("lat0_rad", "parameter", 0.0, "rad", "nominal initial latitude x0", min=-np.pi / 2, max=np.pi / 2,
              origin="site"),
         real("lon0_rad", "parameter", 0.0, "rad", "nominal initial longitude x0", min=-2 * np.pi, max=2 * np.pi,
@@ -93,6 +95,19 @@ class SainsEkfBlock(Block):
         real("cov_dt_s", "parameter", 1.0, "s", "covariance propagation interval", min=1e-3, max=100.0),
         real("instrument_q_fraction_per_s", "parameter", 1e-6, "1/s",
              "instrument-error process noise, as a fraction of the prior variance per second", min=0.0, max=1.0),
+        real("deflection_sigma_rad", "parameter", 0.0, "rad",
+             "prior 1-sigma per axis of the deflection of the vertical the filter's field omits", min=0.0,
+             max=0.01, user_unit="arcsec"),
+        real("pf_rotation_sigma_rad", "parameter", 0.0, "rad",
+             "prior 1-sigma per axis of the rotation of the true planet-fixed frame from the filter's "
+             "(rotation-model difference)", min=0.0, max=0.01, user_unit="arcsec"),
+        real("time_tag_bias_sigma_s", "parameter", 0.0, "s", "prior 1-sigma of the star-camera time-tag bias",
+             min=0.0, max=10.0),
+        real("time_tag_jitter_sigma_s", "parameter", 0.0, "s", "1-sigma of the star-camera time-tag jitter",
+             min=0.0, max=10.0),
+        real("catalogue_sigma_rad", "parameter", 0.0, "rad",
+             "1-sigma per axis of the catalogue's star places at the epoch (added to the almanac error)",
+             min=0.0, max=0.01, user_unit="arcsec"),
         boolean("use_stars", "parameter", True, "process star frames"),
         boolean("use_altimeter", "parameter", True, "process altimeter samples"),
         boolean("use_odometer", "parameter", True, "process odometer samples (speed and zero-velocity updates)"),
@@ -135,6 +150,11 @@ class SainsEkfBlock(Block):
         # outputs: innovations and health
         real("innov_s_c", "output", 0.0, "1", "star innovations of the last frame, per slot", shape=(N_SLOTS, 3)),
         real("innov_h_m", "output", 0.0, "m", "altimeter innovation of the last sample"),
+        real("astro_lat_rad", "output", 0.0, "rad",
+             "estimated astronomic latitude: geodetic latitude plus the filter's deflection (field and state)"),
+        real("astro_lon_rad", "output", 0.0, "rad", "estimated astronomic longitude"),
+        real("sigma_astro_north_m", "output", 0.0, "m", "1-sigma of the astronomic position, north"),
+        real("sigma_astro_east_m", "output", 0.0, "m", "1-sigma of the astronomic position, east"),
         real("nis_star", "output", 0.0, "1", "mean normalised innovation squared of the last frame's stars"),
         real("nis_alt", "output", 0.0, "1", "normalised innovation squared of the last altimeter sample"),
         real("nis_zupt", "output", 0.0, "1", "normalised innovation squared of the last zero-velocity update"),
@@ -161,10 +181,10 @@ class SainsEkfBlock(Block):
         P0 = self.filter.initial_covariance(lat0, h0)
         rng = np.random.Generator(np.random.PCG64(self.param("seed")))
         if self.param("init_perturb"):
-            z = np.zeros(45)
+            z = np.zeros(N_ERR)
             z[:9] = self.filter.initial_sigmas(lat0, h0)[:9] * rng.standard_normal(9)
             d = self.filter.initial_transform(lat0) @ z
-            nav0, _ = inject(nav0, np.zeros(36), -d)  # estimate = truth + sigma randn (eq. 24)
+            nav0, _ = inject(nav0, np.zeros(N_SENS), -d)  # estimate = truth + sigma randn (eq. 24)
         self.filter.reset(nav0, P0, t_nav_s=self.time_s)
         self.last = {"frame": int(self.value("frame_count")), "h": int(self.value("h_count")),
                      "speed": int(self.value("speed_count"))}
@@ -236,6 +256,7 @@ class SainsEkfBlock(Block):
             r[lay["sig_e"]], r[lay["sig_n"]], r[lay["sig_u"]] = d[0], d[1], d[2]
             self.i[lay["ok"]] = 1 if f.healthy() else 0
             self._p_written = f.p_version
+        r[lay["astro"]] = f.astronomic()
         r[lay["t_nav"]] = f.t_nav_s
         for key, name in (("star", "nis_star"), ("alt", "nis_alt"), ("zupt", "nis_zupt")):
             v = f.last_nis[key]
@@ -256,7 +277,7 @@ class SainsEkfBlock(Block):
         first, last = SENSOR_PORTS[0][1], SENSOR_PORTS[-1][1]
         sens = slice(rs(first).start, rs(last).stop)
         sig_sens = slice(rs("sigma_" + first).start, rs("sigma_" + last).stop)
-        assert sens.stop - sens.start == 36 and sig_sens.stop - sig_sens.start == 36
+        assert sens.stop - sens.start == N_SENS and sig_sens.stop - sig_sens.start == N_SENS
         sig_pos = slice(one("sigma_lat_rad"), one("sigma_h_m") + 1)
         assert sig_pos.stop - sig_pos.start == 3
         counts = [one(f"n_{c}") for c in _COUNTERS]
@@ -265,7 +286,9 @@ class SainsEkfBlock(Block):
                 "sig_att": rs("sigma_att_l_rad"), "cov": rs("cov_enu_m2"), "sig_e": one("sigma_east_m"),
                 "sig_n": one("sigma_north_m"), "sig_u": one("sigma_up_m"), "t_nav": one("t_nav_s"),
                 "nis_star": one("nis_star"), "nis_alt": one("nis_alt"), "nis_zupt": one("nis_zupt"),
-                "counts": np.array(counts), "ok": one("filter_ok")}
+                "counts": np.array(counts), "ok": one("filter_ok"),
+                "astro": [one(n) for n in ("astro_lat_rad", "astro_lon_rad", "sigma_astro_north_m",
+                                           "sigma_astro_east_m")]}
 
     # -- state ------------------------------------------------------------------------------
     def _internal_state(self) -> dict:

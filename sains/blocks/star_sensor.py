@@ -51,7 +51,7 @@ class StarSensor(Block):
     NAME = "star_sensor"
     DESCRIPTION = "Star camera with bias, scale-factor, non-orthogonality and white noise (SAINS eqs. 7-9)"
     PORTS = (
-        *body_ports(),
+        *body_ports("truth"),
         real("frame_interval_s", "parameter", 2.0, "s", "time between frames", min=0.01, max=86400.0),
         integer("max_stars", "parameter", N_SLOTS, f"stars reported per frame (at most {N_SLOTS})",
                 min=0, max=N_SLOTS),
@@ -75,6 +75,13 @@ class StarSensor(Block):
              "almanac error 1-sigma per tangent axis (truth minus almanac)", min=0.0, max=0.01, user_unit="arcsec"),
         boolean("almanac_error_per_star", "parameter", False,
                 "almanac error constant for each star (True) or white from frame to frame (False)"),
+        boolean("catalogue_errors", "parameter", False,
+                "the world's star places differ from the catalogue by each star's Hipparcos 2 standard errors "
+                "(drawn once per run, propagated to the epoch)", origin="truth"),
+        real("time_tag_bias_s", "parameter", 0.0, "s", "frame time tag minus the true time of the frame",
+             min=-10.0, max=10.0, origin="truth"),
+        real("time_tag_jitter_s", "parameter", 0.0, "s", "white time-tag jitter, 1-sigma per frame",
+             min=0.0, max=10.0, origin="truth"),
         boolean("errors_enabled", "parameter", True, "draw the systematic errors"),
         boolean("noise_enabled", "parameter", True, "add the white noise u_s"),
         seed_port("seed of the star camera's random generator"),
@@ -88,7 +95,7 @@ class StarSensor(Block):
         boolean("star_valid", "output", False, "slot holds a measurement", shape=(N_SLOTS,)),
         integer("n_stars", "output", 0, "number of stars in the last frame"),
         integer("frame_count", "output", 0, "number of frames taken so far"),
-        real("frame_time_s", "output", 0.0, "s", "simulation time of the last frame"),
+        real("frame_time_s", "output", 0.0, "s", "time tag of the last frame (simulation time)"),
         real("sun_elevation_rad", "output", 0.0, "rad", "elevation of the Sun at the last frame"),
         *triad_truth_ports("star", "star camera", "1", ""),
     )
@@ -102,8 +109,18 @@ class StarSensor(Block):
         if not nb > 0.0:
             raise SainsInputError(f"{self.instance_name}.boresight_c", b.tolist(), "must be a non-zero vector")
         self.boresight = b / nb
-        self.almanac = Almanac(self.body, mag_max=self.param("mag_max"))
+        catalogue = None
+        if self.param("catalogue_errors"):
+            from ..almanac import load_catalogue, load_catalogue_errors
+            from ..catalogue_errors import draw_catalogue_errors, perturb_catalogue
+
+            cat = load_catalogue(self.param("mag_max"))
+            draw = draw_catalogue_errors(cat, load_catalogue_errors().for_catalogue(cat),
+                                         np.random.Generator(np.random.PCG64([self.param("seed"), 2])))
+            catalogue = perturb_catalogue(cat, draw)
+        self.almanac = Almanac(self.body, catalogue, mag_max=self.param("mag_max"))
         self.rng = np.random.Generator(np.random.PCG64(self.param("seed")))
+        self.time_rng = np.random.Generator(np.random.PCG64([self.param("seed"), 3]))
         if self.param("errors_enabled"):
             self.err = TriadErrors.draw(self.rng, self.param("bias_sigma"), self.param("scale_sigma"),
                                         self.param("nonorth_sigma_rad"))
@@ -179,7 +196,11 @@ class StarSensor(Block):
             slots_v[k] = 1
         self.out("n_stars")[0] = n
         self.out("frame_count")[0] += 1
-        self.out("frame_time_s")[0] = frame_time_s
+        tag = frame_time_s + self.param("time_tag_bias_s")
+        jitter = self.param("time_tag_jitter_s")
+        if jitter > 0.0:
+            tag += jitter * float(self.time_rng.standard_normal())
+        self.out("frame_time_s")[0] = tag
 
     def step(self, t_s: float, dt_s: float) -> None:
         t1 = t_s + dt_s
@@ -189,10 +210,12 @@ class StarSensor(Block):
             self.next_k = samples_until(t1, 1.0 / interval, self.t0_s) + 1
 
     def _internal_state(self) -> dict:
-        return {"rng": rng_state(self.rng), "t0_s": self.t0_s, "next_k": self.next_k, "err": self.err.as_vector()}
+        return {"rng": rng_state(self.rng), "time_rng": rng_state(self.time_rng), "t0_s": self.t0_s,
+                "next_k": self.next_k, "err": self.err.as_vector()}
 
     def _restore_internal_state(self, st: dict) -> None:
         self.rng = rng_from_state(st["rng"])
+        self.time_rng = rng_from_state(st["time_rng"])
         self.t0_s, self.next_k = st["t0_s"], st["next_k"]
         e = np.asarray(st["err"])
         self.err = TriadErrors(e[:3], e[3:6], e[6:])

@@ -27,7 +27,7 @@ from ..attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
 from ..geodesy import cross3, mat_lm, r_l
 from ..block import Block
 from ..errors import SainsInputError
-from .common import body_ports, gravity_ports, make_gravity, real, resolve_body, string, unit_quaternion
+from .common import body_ports, gravity_ports, make_gravity, real, resolve_body, seed_port, string, unit_quaternion
 
 __all__ = ["Vehicle"]
 
@@ -36,7 +36,7 @@ class Vehicle(Block):
     NAME = "vehicle"
     DESCRIPTION = "SAINS vehicle and planetary environment truth (stationary or attitude profile)"
     PORTS = (
-        *body_ports(),
+        *body_ports("truth"),
         real("lat_rad", "parameter", 0.0, "rad", "planetodetic latitude of the site", min=-np.pi / 2, max=np.pi / 2,
              origin="site"),
         real("lon_rad", "parameter", 0.0, "rad", "east longitude of the site", min=-2 * np.pi, max=2 * np.pi,
@@ -46,7 +46,15 @@ class Vehicle(Block):
         real("q_lc", "parameter", [0.0, 0.0, 0.0, 1.0], "1",
              "case attitude quaternion q_lc (scalar last; mat_lc maps case to ENU)", shape=(4,),
              origin="site"),
-        *gravity_ports("truth"),
+        *gravity_ports("truth", "truth"),
+        string("gravity_tail", "parameter", "none",
+               "synthetic field beyond the file's degree: none, or kaula (seeded coefficients to degree 360 "
+               "following the field's fitted degree-variance law)", choices=("none", "kaula"), origin="truth"),
+        real("deflection_error_sigma_rad", "parameter", 0.0, "rad",
+             "a random deflection of the vertical of this 1-sigma per axis, drawn once per run and added to "
+             "the field (stands for local gravity known to this accuracy)", min=0.0, max=0.01,
+             user_unit="arcsec", origin="truth"),
+        seed_port("seed of the vehicle's random draws (synthetic tail, deflection error)"),
         string("rotation", "parameter", "iau", "planet rotation truth: iau (full model) or uniform (mean rate)",
                choices=("iau", "uniform")),
         string("attitude_profile", "parameter", "static", "attitude profile: static or rotate",
@@ -72,7 +80,11 @@ class Vehicle(Block):
 
     def setup(self) -> None:
         self.body, self.epoch_tdb_s = resolve_body(self)
-        self.gravity = make_gravity(self, self.body)
+        self.gravity = make_gravity(self, self.body, tail=self.param("gravity_tail"), seed=self.param("seed"))
+        rng = np.random.Generator(np.random.PCG64([self.param("seed"), 1]))
+        sig = self.param("deflection_error_sigma_rad")
+        #: the deflection error added to the field, (xi north, eta east) rad
+        self.deflection_error_rad = tuple(float(x) for x in sig * rng.standard_normal(2)) if sig > 0 else (0.0, 0.0)
         self.q0 = unit_quaternion(self, "q_lc")
         axis = np.asarray(self.param("profile_axis_c"), dtype=float)
         if self.param("attitude_profile") == "rotate":
@@ -104,7 +116,11 @@ class Vehicle(Block):
     def _gravitation_l(self, lat: float, lon: float, h: float) -> np.ndarray:
         key = (lat, lon, h)
         if self._g_cache is None or self._g_cache[0] != key:
-            self._g_cache = (key, np.asarray(self.gravity.gravitation_l(lat, lon, h), dtype=float))
+            g = np.asarray(self.gravity.gravitation_l(lat, lon, h), dtype=float)
+            xi, eta = self.deflection_error_rad
+            if xi or eta:  # the horizontal gravity of a zenith tilted by (xi north, eta east)
+                g = g + np.array([g[2] * eta, g[2] * xi, 0.0])
+            self._g_cache = (key, g)
         return self._g_cache[1]
 
     def _omega_m(self, t_s: float) -> np.ndarray:
