@@ -104,6 +104,7 @@ def _load(scenario):
 
 def record_run(scn) -> dict:
     """Run ``scn`` in-process with the filter's recorder on; the operations and what the analysis needs."""
+    from .master import terminating
     from .run import ScenarioRun
 
     if scn["components"]:
@@ -112,27 +113,24 @@ def record_run(scn) -> dict:
                               "the error budget runs the in-process filter; remove the component swap")
     run = ScenarioRun(scn, None, backend="inprocess", write=False, plot=False)
     try:
-        run.start()
-        if run.status.error is not None:
-            raise SainsInputError("scenario", scn.name, f"failed to initialise: {run.status.error}")
-        blk = run.adapters["ekf"].block
-        f = blk.filter
-        lat0, h0 = float(blk.param("lat0_rad")), float(blk.param("h0_m"))
-        T = f.initial_transform(lat0)
-        D = f.initial_sigmas(lat0, h0) ** 2
-        P0 = (T * D) @ T.T
-        if not np.allclose(P0, f.P, rtol=1e-12, atol=0.0):  # the block's P0 must be T D T^T
-            raise RuntimeError("the filter's initial covariance is not initial_transform diag(sigma^2) T^T")
-        P0 = f.P.copy()
-        ops: list = []
-        f.recorder = ops
-        run.advance()
-    except BaseException:
-        if hasattr(run, "master"):
-            run.master.terminate()
-        raise
+        with terminating(run.adapters):
+            run.start()
+            if run.status.error is not None:
+                raise SainsInputError("scenario", scn.name, f"failed to initialise: {run.status.error}")
+            blk = run.adapters["ekf"].block
+            f = blk.filter
+            lat0, h0 = float(blk.param("lat0_rad")), float(blk.param("h0_m"))
+            T = f.initial_transform(lat0)
+            D = f.initial_sigmas(lat0, h0) ** 2
+            P0 = (T * D) @ T.T
+            if not np.allclose(P0, f.P, rtol=1e-12, atol=0.0):  # the block's P0 must be T D T^T
+                raise RuntimeError("the filter's initial covariance is not initial_transform diag(sigma^2) T^T")
+            P0 = f.P.copy()
+            ops: list = []
+            f.recorder = ops
+            run.advance()
     finally:
-        if hasattr(run, "adapters"):
+        if "ekf" in run.adapters:
             run.adapters["ekf"].block.filter.recorder = None
     res = run.finish()
     if res.summary["error"] is not None:

@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,7 +34,7 @@ from sains.errors import SainsInputError
 
 from .ssp import SystemDescription
 
-__all__ = ["ComponentError", "InProcessComponent", "Master", "RunStatus"]
+__all__ = ["ComponentError", "InProcessComponent", "Master", "RunStatus", "terminate_all", "terminating"]
 
 
 class ComponentError(RuntimeError):
@@ -267,8 +268,26 @@ class Master:
             self._transfer_into(n, force=True)
 
     def terminate(self) -> None:
-        for n in self.order:
-            try:
-                self.adapters[n].terminate()
-            except Exception:  # noqa: BLE001 - terminating after a failure must not mask it
-                pass
+        terminate_all(self.adapters[n] for n in self.order)
+
+
+def terminate_all(adapters) -> None:
+    """Terminate every adapter; one refusing to terminate does not stop the others."""
+    for a in adapters:
+        try:
+            a.terminate()
+        except Exception:  # noqa: BLE001 - terminating after a failure must not mask it
+            pass
+
+
+@contextmanager
+def terminating(adapters: dict[str, Any]) -> Iterator[dict[str, Any]]:
+    """Terminate every adapter in ``adapters`` if the block raises (or is interrupted), then re-raise.
+
+    ``adapters`` may be filled inside the block: those present when it fails are terminated.
+    """
+    try:
+        yield adapters
+    except BaseException:
+        terminate_all(list(adapters.values()))
+        raise

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import platform
 import sys
 from pathlib import Path
@@ -17,7 +16,7 @@ from sains.bodies import get_body
 from sains.geodesy import radii_of_curvature
 
 __all__ = ["RECORD", "Recorder", "derive", "write_timeseries", "write_json", "versions", "plot_position_errors",
-           "read_timeseries", "analytic_floor"]
+           "read_timeseries", "new_figure", "save_figure"]
 
 #: (component, port) pairs recorded at each record time
 RECORD = (
@@ -203,42 +202,11 @@ def versions() -> dict[str, str]:
     return out
 
 
-def analytic_floor(body_name: str, lat_rad: float, h_m: float, f_mps2: float, accel_bias_sigma_mps2: float,
-                   accel_nonorth_sigma_rad: float = 0.0, star_bias_sigma: float = 0.0,
-                   star_nonorth_sigma_rad: float = 0.0, pck: str = "pck00008.tpc") -> dict[str, float]:
-    """The stationary filter's floor: errors it cannot tell from tilt.
-
-    A horizontal accelerometer bias ``b`` is indistinguishable from a tilt
-    ``b/g``, which the star fix turns into a position error ``R b / g`` per
-    horizontal axis (``sqrt(2)`` of it horizontally).  The generalised floor
-    adds the other tilt-like constants of a stationary, zenith-pointing
-    system: the accelerometer non-orthogonality that couples g into the
-    horizontal axes (``R nu``) and the star camera's bias and
-    non-orthogonality, which rotate the star field like a misalignment.
-    """
-    body = get_body(body_name, pck)
-    rm, rp = radii_of_curvature(body, lat_rad)
-    radii = {"north": rm + h_m, "east": rp + h_m}
-    tilt = accel_bias_sigma_mps2 / f_mps2
-    tilt_gen = math.sqrt(tilt**2 + accel_nonorth_sigma_rad**2 + star_bias_sigma**2 + star_nonorth_sigma_rad**2)
-    out: dict[str, float] = {"specific_force_mps2": f_mps2}
-    for axis, r in radii.items():
-        out[f"{axis}_m"] = r * tilt
-        out[f"generalised_{axis}_m"] = r * tilt_gen
-    out["sigma_horizontal_m"] = math.hypot(out["north_m"], out["east_m"])
-    out["generalised_sigma_horizontal_m"] = math.hypot(out["generalised_north_m"], out["generalised_east_m"])
-    return out
-
-
 def plot_position_errors(path: Path, table: dict[str, np.ndarray], title: str) -> None:
     """Errors with +-1 sigma envelopes per axis, in the form of the paper's Figures 2-6."""
-    os.environ.setdefault("MPLBACKEND", "Agg")
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     t = table["time_s"]
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig = new_figure((8, 8))
+    axes = fig.subplots(3, 1, sharex=True)
     for ax, axis in zip(axes, ("north", "east", "up")):
         e, s = table[f"error_{axis}_m"], table[f"sigma_{axis}_m"]
         ax.plot(t, e, color="C0", lw=1.0, label="error")
@@ -255,7 +223,21 @@ def plot_position_errors(path: Path, table: dict[str, np.ndarray], title: str) -
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(title)
     fig.tight_layout()
+    save_figure(fig, path)
+
+
+def new_figure(figsize: tuple[float, float]):
+    """A matplotlib Figure on the Agg canvas (no pyplot: no global figure registry, no GUI backend)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig, path: Path, dpi: int = 110) -> None:
+    """Write ``fig`` as a PNG, atomically."""
     tmp = Path(str(path) + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    fig.savefig(tmp, dpi=dpi)
     tmp.replace(path)

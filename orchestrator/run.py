@@ -1,8 +1,10 @@
-"""Run one scenario: system description, backend, master, recording, outputs."""
+"""Run one scenario: start (or resume), advance with checkpoints, finish with the recorded outputs.
+
+The system it runs is assembled by :mod:`orchestrator.system`.
+"""
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -11,15 +13,17 @@ from pathlib import Path
 import numpy as np
 
 from sains.errors import SainsInputError
+from sains.floors import floors, site_gravity
 
-from .master import ComponentError, InProcessComponent, Master, RunStatus
-from .results import (Recorder, analytic_floor, derive, make_writable_dir, plot_position_errors, versions, write_json,
-                      write_timeseries)
-from .scenario import COMPONENTS, Scenario, imu_spec, resolve, step_multiples
-from .ssp import read_ssd, standard_system, write_ssd
+from .master import ComponentError, Master, RunStatus, terminating
+from .results import Recorder, derive, make_writable_dir, plot_position_errors, versions, write_json, write_timeseries
+from .scenario import Scenario, imu_spec, resolve
+from .ssp import read_ssd, write_ssd
+# the system assembly, also importable from here (tests, export and benchmarks import it from orchestrator.run)
+from .system import build_system, fmu_sources, make_adapters, required_interface, swap_component
 
-__all__ = ["RunResult", "run_scenario", "resume_run", "ScenarioRun", "prepare_out_dir", "build_system", "SensorLog",
-           "swap_component"]
+__all__ = ["RunResult", "run_scenario", "resume_run", "ScenarioRun", "prepare_out_dir", "SensorLog",
+           "build_system", "fmu_sources", "make_adapters", "required_interface", "swap_component"]
 
 
 @dataclass
@@ -46,126 +50,10 @@ def prepare_out_dir(out: Path | None, scenario_name: str, results_root: Path = P
     return make_writable_dir(out)
 
 
-def make_adapters(system, backend: str) -> dict:
-    """One adapter per component of the system, for the chosen backend."""
-    if backend == "inprocess":
-        from sains.blocks import BLOCKS
-        return {c.name: InProcessComponent(c.name, BLOCKS[c.name]) for c in system.components}
-    if backend == "fmu":
-        from .fmu_backend import FmuComponent
-        base = system.path.parent if system.path is not None else Path.cwd()
-        adapters = {}
-        try:
-            for c in system.components:
-                src = Path(c.source)
-                adapters[c.name] = FmuComponent(c.name, src if src.is_absolute() else base / src)
-        except BaseException:
-            for a in adapters.values():
-                a.terminate()
-            raise
-        return adapters
-    raise SainsInputError("backend", backend, "allowed values are fmu, inprocess")
-
-
-def required_interface(component: str) -> dict[str, tuple[str, str]]:
-    """The variables a component slot must offer: those its connections use."""
-    from sains.blocks import BLOCKS
-
-    from .ssp import STANDARD_CONNECTIONS, expand_connections
-
-    types = {s.name: s.port.type for s in BLOCKS[component].scalars()}
-    need: dict[str, tuple[str, str]] = {}
-    for a, pa, b, pb in expand_connections(BLOCKS, STANDARD_CONNECTIONS):
-        if a == component:
-            need[pa] = (types[pa], "output")
-        if b == component:
-            need[pb] = (types[pb], "input")
-    return need
-
-
-def fmu_sources(scn: Scenario, build_dir: Path | None = None) -> dict[str, str]:
-    """Absolute FMU path of every component: built (if out of date) or the scenario's swap.
-
-    A swapped FMU is checked before the run: it must exist, be a safe FMI 2.0
-    co-simulation FMU, and offer every variable the slot's connections use.
-    """
-    from fmus import build as fbuild
-    from fmus.build import build_fmu
-
-    from .fmu_backend import check_interface, open_fmu
-
-    build_dir = Path(build_dir or fbuild.build_dir())
-    base = Path(scn.source).parent if scn.source != "built-in" else Path.cwd()
-    out = {}
-    for comp in COMPONENTS:
-        swap = scn["components"].get(comp)
-        if swap is None:
-            out[comp] = str(build_fmu(comp, build_dir).resolve())
-            continue
-        p = Path(swap)
-        p = p if p.is_absolute() else (base / p)
-        try:
-            md = open_fmu(p)
-        except SainsInputError as exc:
-            raise SainsInputError(f"scenario components.{comp}", swap, exc.allowed) from None
-        check_interface(comp, md, required_interface(comp))
-        out[comp] = str(p.resolve())
-    return out
-
-
-def _fmi_value(where: str, value, typ: str, fmu_name: str):
-    """``value`` as a value of FMI type ``typ``, or a SainsInputError naming ``where``."""
-    ok = {"Real": isinstance(value, (int, float)) and not isinstance(value, bool),
-          "Integer": isinstance(value, int) and not isinstance(value, bool),
-          "Boolean": isinstance(value, bool), "String": isinstance(value, str)}.get(typ, False)
-    if not ok:
-        raise SainsInputError(where, value, f"must be a {typ} value (its type in {fmu_name})")
-    return float(value) if typ == "Real" else value
-
-
-def swap_component(spec, scn: Scenario, md, fmu_path: str) -> None:
-    """Fit a system component to the FMU swapped into its slot.
-
-    Its connectors become the FMU's variables; of the scenario's parameter values
-    for the slot, only those the FMU has as parameters are kept; then the
-    scenario's ``[component_parameters.<slot>]`` values are added (each must be a
-    parameter of the FMU, of its type).
-    """
-    from .ssp import Connector
-
-    name = Path(fmu_path).name
-    params = {v.name: v for v in md.modelVariables if v.causality == "parameter"}
-    spec.connectors = [Connector(v.name, v.causality, v.type, getattr(v, "unit", None) or "")
-                       for v in md.modelVariables if v.causality in ("parameter", "input", "output")]
-    kept = {}
-    for k, v in spec.parameters.items():
-        if k in params:
-            kept[k] = _fmi_value(f"{spec.name}.{k}", v, params[k].type, name)
-    for k, v in scn["component_parameters"].get(spec.name, {}).items():
-        where = f"scenario component_parameters.{spec.name}.{k}"
-        if k not in params:
-            known = ", ".join(sorted(params)) or "none"
-            raise SainsInputError(where, v, f"is not a parameter of {name} (its parameters: {known})")
-        kept[k] = _fmi_value(where, v, params[k].type, name)
-    spec.parameters = kept
-
-
-def build_system(scn: Scenario, sources: dict[str, str] | None = None, interfaces=None):
-    """The scenario's system; with ``sources`` (from :func:`fmu_sources`), swapped slots fit their FMUs."""
-    params = resolve(scn)
-    mult = step_multiples(scn)
-    system = standard_system(scn.name, params, mult, sources=sources, interfaces=interfaces)
-    if sources:
-        from .fmu_backend import open_fmu
-
-        for comp in scn["components"]:
-            swap_component(system.component(comp), scn, open_fmu(Path(sources[comp])), sources[comp])
-    return system
-
-
 def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, backend: str, ssd_path: Path | None,
              extra: dict | None = None) -> dict:
     s = scn["scenario"]
+    params = resolve(scn)
     final = {}
     if len(table.get("time_s", [])):
         k = -1
@@ -177,22 +65,8 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
                     "n_zupt_accepted", "n_zupt_rejected", "n_invalid_input", "filter_ok"):
             if key in table:
                 final[key] = int(table[key][k])
-    label, spec = imu_spec(scn)
-    lat = scn["site"]["lat_deg"] * math.pi / 180
-    from sains.bodies import get_body
-    from sains.gravity import GravityModel
-    body = get_body(s["body"], s["pck"])
-    gkey = scn["gravity"]["truth_field"]
-    grav = GravityModel(body, body.default_gravity if gkey == "default" else gkey, scn["gravity"]["truth_degree"])
-    from sains.ins import specific_force_l_stationary
-    f = float(np.linalg.norm(specific_force_l_stationary(
-        body, grav.gravitation_l(lat, scn["site"]["lon_deg"] * math.pi / 180, scn["site"]["h_m"]), lat,
-        scn["site"]["h_m"])))
-    st = scn["star_sensor"]
-    floor = analytic_floor(s["body"], lat, scn["site"]["h_m"], f, spec["accel_bias_sigma_mps2"],
-                           spec["accel_nonorth_sigma_rad"] if scn["imu"]["errors_enabled"] else 0.0,
-                           st["bias_arcsec"] * math.pi / 648000 if st["errors_enabled"] else 0.0,
-                           st["nonorth_arcsec"] * math.pi / 648000 if st["errors_enabled"] else 0.0, s["pck"])
+    label, _ = imu_spec(scn)
+    grav = site_gravity(params)
     out = {
         "scenario": scn.name,
         "scenario_source": scn.source,
@@ -204,13 +78,13 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
         "coupling": s["coupling"],
         "backend": backend,
         "body": s["body"],
-        "rotation_model": body.model,
+        "rotation_model": grav.body.model,
         "imu": label,
         "gravity": {"truth": grav.describe(), "filter_field": scn["gravity"]["filter_field"],
                     "filter_degree": scn["gravity"]["filter_degree"]},
         "final": final,
         "paper": {"figure": s.get("paper_figure", ""), "sigma_horizontal_m": s.get("paper_sigma_horizontal_m")},
-        "analytic_floor": floor,
+        "analytic_floor": floors(params, grav),
         "wall_s": status.wall_s,
         "real_time_factor": (status.t_s / status.wall_s) if status.wall_s > 0 else None,
         "completed": status.error is None and abs(status.t_s - s["duration_s"]) < 1e-6,
@@ -297,6 +171,7 @@ class ScenarioRun:
         self.status = RunStatus()
         self.failed_initialising = False  # a component's initialisation failed (nothing was stepped)
         self.ssd_path: Path | None = None
+        self.adapters: dict = {}  # filled by _build; terminated if the run fails (see terminating)
         self._t_created = time.perf_counter()
 
     # -- set-up -------------------------------------------------------------------------------
@@ -323,8 +198,8 @@ class ScenarioRun:
                     "record_sensors": self.record_sensors, "checkpoint_every_s": self.checkpoint_every_s,
                     "realtime_factor": self.realtime_factor})
         self.system = system
-        self.master, self.adapters = _make_master(system, self.backend, s["coupling"], self.dt,
-                                                  self.adapters_factory)
+        self.master, adapters = _make_master(system, self.backend, s["coupling"], self.dt, self.adapters_factory)
+        self.adapters.update(adapters)
         self.rec = Recorder(self.adapters)
         self.sensor_log = SensorLog(self.master) if self.record_sensors else None
 
@@ -436,12 +311,8 @@ def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess"
     """Run a scenario end to end and (if ``write``) store its outputs in ``out_dir``."""
     run = ScenarioRun(scn, out_dir, backend, progress, adapters_factory, realtime_factor, plot, write,
                       checkpoint_every_s, record_sensors, fmu_paths)
-    try:
+    with terminating(run.adapters):
         run.start().advance()
-    except BaseException:
-        if hasattr(run, "master"):
-            run.master.terminate()
-        raise
     return run.finish()
 
 
@@ -470,10 +341,6 @@ def resume_run(out_dir: Path, duration_s: float | None = None, progress: bool = 
     if run.n_total < ckpt["master"]["step_index"]:
         raise SainsInputError("duration-s", scn["scenario"]["duration_s"],
                               f"must be at least the checkpoint's time ({ckpt['time_s']:g} s)")
-    try:
+    with terminating(run.adapters):
         run.resume(ckpt).advance()
-    except BaseException:
-        if hasattr(run, "master"):
-            run.master.terminate()
-        raise
     return run.finish()
