@@ -13,9 +13,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
-__all__ = ["ensemble_seeds", "anees_band", "consistency", "AXES", "run_one"]
+__all__ = ["ensemble_seeds", "chi2_quantile", "anees_band", "consistency", "AXES", "run_one"]
 
 AXES = ("north", "east", "up")
 
@@ -26,11 +26,20 @@ def ensemble_seeds(scenario_seed: int, n: int) -> list[int]:
             for c in np.random.SeedSequence(scenario_seed).spawn(n)]
 
 
+def chi2_quantile(p: float, k: float) -> float:
+    """Quantile ``p`` of the chi-square distribution with ``k`` degrees of freedom: ``2 P^-1(k/2, p)``.
+
+    ``P`` is the regularised lower incomplete gamma function (chi-square with ``k`` degrees of
+    freedom is Gamma(k/2, scale 2)).
+    """
+    return 2.0 * float(gammaincinv(0.5 * k, p))
+
+
 def anees_band(n_runs: int, dof: int = 3, probability: float = 0.95) -> tuple[float, float]:
     """Two-sided band of the average NEES of ``n_runs`` consistent runs."""
     a = (1.0 - probability) / 2.0
     k = dof * n_runs
-    return float(chi2.ppf(a, k) / n_runs), float(chi2.ppf(1.0 - a, k) / n_runs)
+    return chi2_quantile(a, k) / n_runs, chi2_quantile(1.0 - a, k) / n_runs
 
 
 def run_one(scenario: str, seed: int, duration_s: float | None = None, backend: str = "inprocess",

@@ -30,7 +30,8 @@ import numpy as np
 from sains.errors import SainsInputError
 
 from .ensemble import AXES, consistency, ensemble_seeds
-from .results import make_writable_dir, read_timeseries, versions, write_json, write_timeseries
+from .results import (make_writable_dir, new_figure, read_timeseries, save_figure, versions, write_json,
+                      write_timeseries)
 from .scenario import Scenario, load_scenario, parse_scenario
 
 __all__ = ["run_study", "RUN_COLUMNS", "connect"]
@@ -155,7 +156,7 @@ def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int
         _probe(scheduler)
     fmu_paths = None
     if backend == "fmu":
-        from .run import fmu_sources
+        from .system import fmu_sources
         fmu_paths = fmu_sources(scn, build_dir)  # build once, on the client, before any worker starts
     t0 = time.perf_counter()
     n_workers = None
@@ -233,13 +234,9 @@ def summarize(out_dir: Path, scn: Scenario, n_runs: int, seeds: list[int], wall_
 
 
 def _plots(out_dir: Path, name: str, runs: list[dict], c: dict) -> None:
-    os.environ.setdefault("MPLBACKEND", "Agg")
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     t = c["time_s"]
-    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    fig = new_figure((8, 9))
+    axes = fig.subplots(3, 1, sharex=True)
     for ax, a in zip(axes, AXES):
         for r in runs:
             ax.plot(t, r[f"error_{a}_m"], color="0.7", lw=0.4)
@@ -257,9 +254,9 @@ def _plots(out_dir: Path, name: str, runs: list[dict], c: dict) -> None:
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(f"{name}: {len(runs)} Monte Carlo runs")
     fig.tight_layout()
-    fig.savefig(out_dir / "ensemble_errors.png", dpi=110)
-    plt.close(fig)
-    fig, ax = plt.subplots(figsize=(8, 4))
+    save_figure(fig, out_dir / "ensemble_errors.png")
+    fig = new_figure((8, 4))
+    ax = fig.subplots()
     ax.plot(t, c["anees"], "C0", lw=1.0, label="ANEES (position, 3 dof)")
     ax.axhline(c["anees_95_lower"], color="C3", ls="--", label="95% chi-square band")
     ax.axhline(c["anees_95_upper"], color="C3", ls="--")
@@ -270,5 +267,4 @@ def _plots(out_dir: Path, name: str, runs: list[dict], c: dict) -> None:
     ax.grid(True, alpha=0.3)
     ax.set_title(f"{name}: average NEES over {len(runs)} runs")
     fig.tight_layout()
-    fig.savefig(out_dir / "anees.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out_dir / "anees.png")
