@@ -9,10 +9,9 @@ from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
 
+from orchestrator.cases import paper_cases
 from orchestrator.run import run_scenario
 from orchestrator.scenario import load_scenario
-
-CASES = ["mars_mimu", "mars_ln100s", "moon_mimu", "moon_ln100s", "mars_ln100s_bias_div10"]
 
 
 def one(name: str) -> dict:
@@ -22,8 +21,9 @@ def one(name: str) -> dict:
 def main() -> None:
     print("| scenario | paper | floor R*b/g | generalised floor | sains sigma_H | vs floor | sigma_up | error N / E |")
     print("|---|---|---|---|---|---|---|---|")
+    names = [c.name for c in paper_cases()]
     with ProcessPoolExecutor(2) as ex:
-        for name, s in zip(CASES, ex.map(one, CASES)):
+        for name, s in zip(names, ex.map(one, names)):
             f, fl = s["final"], s["analytic_floor"]
             print(f"| {name} | {s['paper']['sigma_horizontal_m']:g} m | {fl['sigma_horizontal_m']:.0f} m | "
                   f"{fl['generalised_sigma_horizontal_m']:.0f} m | {f['sigma_horizontal_m']:.0f} m | "

@@ -23,24 +23,18 @@ from sains.errors import SainsInputError
 
 from .scenario import list_scenarios, load_scenario
 
-SUBCOMMANDS = ("build", "export", "resume", "budget", "report")
-
-
-_Parser = OneLineParser
-_positive_float = positive_float
 _seed = nonnegative_int("seed")
-_count = positive_int
 
 
 def _run_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="orchestrate", description=(
+    p = OneLineParser(prog="orchestrate", description=(
         "Run a SAINS co-simulation scenario: the vehicle, IMU, star camera, altimeter, odometer and EKF "
         "stepped together. SCENARIO is a built-in name (see --list) or a path to a scenario TOML file. "
         "Other commands: 'orchestrate build', 'orchestrate export SCENARIO --out DIR', "
         "'orchestrate resume DIR', 'orchestrate budget SCENARIO', 'orchestrate report' (each with --help)."))
     p.add_argument("scenario", nargs="?", help="scenario name or TOML file")
     p.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
-    p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None,
+    p.add_argument("--duration-s", type=positive_float("duration-s"), default=None,
                    help="simulated time in seconds (default: the scenario's, 1000)")
     p.add_argument("--seed", type=_seed, default=None, help="scenario seed (default: the scenario's)")
     p.add_argument("--out", type=Path, default=None,
@@ -50,25 +44,24 @@ def _run_parser() -> argparse.ArgumentParser:
                         "when its sources change; inprocess: the same blocks called directly")
     p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default=None,
                    help="master coupling order (default: the scenario's, gauss-seidel)")
-    p.add_argument("--realtime", nargs="?", type=_positive_float("realtime"), const=1.0, default=None,
+    p.add_argument("--realtime", nargs="?", type=positive_float("realtime"), const=1.0, default=None,
                    metavar="FACTOR", help="pace the master to the wall clock (FACTOR times real time, default 1); "
                                           "overruns are reported in summary.json")
-    p.add_argument("--checkpoint-every-s", type=_positive_float("checkpoint-every-s"), default=None,
+    p.add_argument("--checkpoint-every-s", type=positive_float("checkpoint-every-s"), default=None,
                    help="save every component's serialized state every N simulated seconds "
                         "(DIR/checkpoints; continue with 'orchestrate resume DIR')")
     p.add_argument("--record-sensors", action="store_true",
                    help="write DIR/sensor_log.csv: every step's sensor outputs, for replay into the filter")
     p.add_argument("--no-plot", action="store_true", help="skip position_errors.png")
     mc = p.add_argument_group("Monte Carlo (Dask distributed)")
-    mc.add_argument("--monte-carlo", type=_count("monte-carlo"), default=None, metavar="N",
+    mc.add_argument("--monte-carlo", type=positive_int("monte-carlo"), default=None, metavar="N",
                     help="run N seeded co-simulations (seeds from SeedSequence(seed).spawn(N)); an interrupted "
                          "study started again with the same --out resumes")
-    mc.add_argument("--workers", type=_count("workers"), default=None, metavar="W",
+    mc.add_argument("--workers", type=positive_int("workers"), default=None, metavar="W",
                     help="worker processes of the local Dask cluster (default 2)")
     mc.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                     help="use an existing Dask cluster instead of a local one")
     return p
-
 
 
 def _print_list() -> None:
@@ -122,7 +115,7 @@ def cmd_run(argv: list[str]) -> int:
     if args.workers or args.scheduler:
         _run_parser().error("--workers and --scheduler need --monte-carlo N")
     if args.backend == "fmu":  # build or check every FMU, and the swaps' parameters, before anything is written
-        from .run import build_system, fmu_sources
+        from .system import build_system, fmu_sources
         build_system(scn, fmu_sources(scn))
     out = prepare_out_dir(args.out, scn.name)
     res = run_scenario(scn, out, backend=args.backend, progress=True, plot=not args.no_plot,
@@ -153,7 +146,7 @@ def _monte_carlo(scn, args) -> int:
 
 
 def cmd_build(argv: list[str]) -> int:
-    p = _Parser(prog="orchestrate build", description="Build every sains FMU (skipped when up to date).")
+    p = OneLineParser(prog="orchestrate build", description="Build every sains FMU (skipped when up to date).")
     p.add_argument("--out", type=Path, default=None, help="output directory (default build/fmus)")
     p.add_argument("--force", action="store_true", help="rebuild even if the sources did not change")
     args = p.parse_args(argv)
@@ -169,12 +162,12 @@ def cmd_build(argv: list[str]) -> int:
 
 
 def cmd_export(argv: list[str]) -> int:
-    p = _Parser(prog="orchestrate export", description=(
+    p = OneLineParser(prog="orchestrate export", description=(
         "Export a scenario as an SSP 1.0 package: DIR/<scenario>.ssp (SystemStructure.ssd with the scenario's "
         "parameter set, and resources/*.fmu) and DIR/experiment.json (step_size_s, stop_time_s, seed)."))
     p.add_argument("scenario", help="scenario name or TOML file")
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None)
+    p.add_argument("--duration-s", type=positive_float("duration-s"), default=None)
     p.add_argument("--seed", type=_seed, default=None)
     args = p.parse_args(argv)
     from .export import export_ssp
@@ -186,11 +179,11 @@ def cmd_export(argv: list[str]) -> int:
 
 
 def cmd_resume(argv: list[str]) -> int:
-    p = _Parser(prog="orchestrate resume", description=(
+    p = OneLineParser(prog="orchestrate resume", description=(
         "Continue a run from its last checkpoint (written with --checkpoint-every-s) to its duration, "
         "or to --duration-s."))
     p.add_argument("dir", type=Path, help="the run's output directory")
-    p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None)
+    p.add_argument("--duration-s", type=positive_float("duration-s"), default=None)
     args = p.parse_args(argv)
     from .run import resume_run
 
@@ -198,17 +191,71 @@ def cmd_resume(argv: list[str]) -> int:
     return _report(res, args.dir, True)
 
 
+def cmd_budget(argv: list[str]) -> int:
+    p = OneLineParser(prog="orchestrate budget", description=(
+        "Position error budget in the form of the paper's Tables 3 and 4: run the filter once in-process, store "
+        "its gains, and propagate each error source alone through the stored-gain filter. Writes "
+        "DIR/budget.json and DIR/budget.md."))
+    p.add_argument("scenario", help="scenario name or TOML file")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output directory (default results/budget-<scenario>-<UTC timestamp>)")
+    p.add_argument("--duration-s", type=positive_float("duration-s"), default=None,
+                   help="simulated time in seconds (default: the scenario's, 1000; the paper's budget is at 1000 s)")
+    p.add_argument("--seed", type=_seed, default=None, help="scenario seed (default: the scenario's)")
+    args = p.parse_args(argv)
+    from .budget import VKEYS, run_budget
+    from .run import prepare_out_dir
+
+    scn = load_scenario(args.scenario).with_overrides(seed=args.seed, duration_s=args.duration_s)
+    out = prepare_out_dir(args.out, f"budget-{scn.name}")
+    b = run_budget(scn, out, command="orchestrate budget " + " ".join(argv))
+    t, c = b["total"], b["sum_minus_total_relative"]
+    print(f"{b['scenario']}: error budget at {b['duration_s']:g} s, seed {b['seed']} "
+          f"({b['operations']['propagations']} propagations, {b['operations']['updates']} updates; "
+          f"run {b['wall_s']['run']:.1f} s, analysis {b['wall_s']['analysis']:.1f} s)")
+    print(f"  {'source':28s} {'lat %':>8s} {'lon %':>8s} {'h %':>8s}")
+    for r in b["rows"]:
+        if r["modelled"] and max(abs(r["pct_lat"]), abs(r["pct_lon"]), abs(r["pct_h"])) < 0.05:
+            continue
+        print(f"  {r['key']:28s} {r['pct_lat']:8.2f} {r['pct_lon']:8.2f} {r['pct_h']:8.2f}")
+    print(f"  total: lat {t['var_lat_rad2']:.4e} rad2, lon {t['var_lon_rad2']:.4e} rad2, h {t['var_h_m2']:.4e} m2; "
+          f"sum - total: {max(abs(c[k]) for k in VKEYS):.1e} relative")
+    print(f"  outputs: {out}/budget.json, budget.md")
+    return 0
+
+
+def cmd_report(argv: list[str]) -> int:
+    from .report import MONTE_CARLO_SCENARIO
+
+    p = OneLineParser(prog="orchestrate report", description=(
+        "Run the paper's five cases (Figures 2-6) and the mars_ln100s error budget (Tables 3-4), optionally a "
+        "Monte Carlo study, and write DIR/report.html (self-contained) and DIR/report.md beside the paper's "
+        "numbers."))
+    p.add_argument("--monte-carlo", type=positive_int("monte-carlo"), default=None, metavar="N",
+                   help=f"also run an N-run Monte Carlo consistency study of {MONTE_CARLO_SCENARIO} (2 workers)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default results/report-<UTC timestamp>)")
+    p.add_argument("--duration-s", type=positive_float("duration-s"), default=None,
+                   help="simulated time of every run (default: the scenarios', 1000 s, the paper's)")
+    p.add_argument("--backend", choices=("fmu", "inprocess"), default="fmu",
+                   help="backend of the five cases and the study (default fmu); the budget is in-process")
+    args = p.parse_args(argv)
+    from .report import run_report
+
+    html, md = run_report(args.out, argv, duration_s=args.duration_s, backend=args.backend,
+                          monte_carlo=args.monte_carlo)
+    print(f"report: {html}\n        {md}")
+    return 0
+
+
+COMMANDS = {"build": cmd_build, "export": cmd_export, "resume": cmd_resume, "budget": cmd_budget,
+            "report": cmd_report}
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        if argv and argv[0] in SUBCOMMANDS:
-            if argv[0] == "budget":
-                from .budget import cmd_budget
-                return cmd_budget(argv[1:])
-            if argv[0] == "report":
-                from .report import cmd_report
-                return cmd_report(argv[1:])
-            return {"build": cmd_build, "export": cmd_export, "resume": cmd_resume}[argv[0]](argv[1:])
+        if argv and argv[0] in COMMANDS:
+            return COMMANDS[argv[0]](argv[1:])
         return cmd_run(argv)
     except SainsInputError as exc:
         print(f"orchestrate: error: {exc}", file=sys.stderr)

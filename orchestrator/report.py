@@ -2,8 +2,8 @@
 
     orchestrate report [--monte-carlo N] [--out DIR] [--duration-s T] [--backend fmu|inprocess]
 
-Runs the paper's five cases (Figures 2-6: moon_mimu, moon_ln100s, mars_mimu,
-mars_ln100s, mars_ln100s_bias_div10) two at a time on two cores, the
+:func:`run_report` runs the paper's cases (:func:`orchestrator.cases.paper_cases`,
+Figures 2-6) two at a time on two cores, the
 mars_ln100s error budget (Tables 3 and 4; always the in-process filter, whose
 gains it stores), and with ``--monte-carlo N`` an N-run consistency study of
 mars_ln100s (:func:`orchestrator.montecarlo.run_study`, two workers).  Writes
@@ -20,25 +20,18 @@ from __future__ import annotations
 import inspect
 import math
 import shlex
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from sains.errors import SainsInputError
 
-from .budget import budget_blocks, render_html, render_markdown
+from .budget_doc import budget_blocks
+from .cases import paper_cases
+from .document import render_html, render_markdown
 
-__all__ = ["cmd_report", "CASES", "make_report", "report_blocks"]
+__all__ = ["run_report", "make_report", "report_blocks", "BUDGET_SCENARIO", "MONTE_CARLO_SCENARIO"]
 
-#: (scenario, paper figure, paper horizontal 1-sigma in m, as the paper prints it), in figure order
-CASES = (
-    ("moon_mimu", "Figure 2", 1400.0, "1.4 km"),
-    ("moon_ln100s", "Figure 3", 400.0, "400 m"),
-    ("mars_mimu", "Figure 4", 1200.0, "1.2 km"),
-    ("mars_ln100s", "Figure 5", 300.0, "300 m"),
-    ("mars_ln100s_bias_div10", "Figure 6", 50.0, "50 m"),
-)
 BUDGET_SCENARIO = "mars_ln100s"
 MONTE_CARLO_SCENARIO = "mars_ln100s"
 
@@ -84,7 +77,7 @@ def _mc_final(mc: dict, axis: str, key: str):
 
 
 def report_blocks(out: Path, summaries: dict, budget: dict | None, mc: dict | None, meta: dict) -> list:
-    """The report as document blocks (see :func:`orchestrator.budget.render_markdown`)."""
+    """The report as document blocks (see :mod:`orchestrator.document`)."""
     B: list = [("h", 1, "sains: reproduction of Malay, Gaylor & Davis, stellar-aided inertial navigation")]
     B.append(("p", f"Generated {meta['utc']} by `{meta['command']}` (wall time {meta['wall_s']:.0f} s). "
                    f"Simulated duration {meta['duration_text']}, backend `{meta['backend']}` for the five cases "
@@ -94,7 +87,8 @@ def report_blocks(out: Path, summaries: dict, budget: dict | None, mc: dict | No
     # -- the five cases
     B.append(("h", 2, "The five cases against the paper and the analytic floors"))
     rows = []
-    for name, fig, paper_m, paper_txt in CASES:
+    for case in paper_cases():
+        name, fig, paper_m, paper_txt = case.name, case.figure, case.sigma_horizontal_m, case.sigma_text
         s = summaries.get(name)
         if s is None:
             rows.append([fig, name, paper_txt] + ["not run"] * 8)
@@ -115,7 +109,8 @@ def report_blocks(out: Path, summaries: dict, budget: dict | None, mc: dict | No
                    "The generalised floor adds the other tilt-like constants of a stationary, zenith-pointing "
                    "system: the accelerometer non-orthogonality and the star camera's bias and non-orthogonality. "
                    "Both are summary['analytic_floor'] of each run. The paper's values are at 1000 s."))
-    for name, fig, paper_m, paper_txt in CASES:
+    for case in paper_cases():
+        name, fig, paper_txt = case.name, case.figure, case.sigma_text
         s = summaries.get(name)
         B.append(("h", 3, f"{fig} — {name}" + (f": {s['description']}" if s and s.get("description") else "")))
         if s is None:
@@ -171,7 +166,7 @@ def report_blocks(out: Path, summaries: dict, budget: dict | None, mc: dict | No
     B.append(("h", 2, "Reproducibility"))
     B.append(("p", "The report, and the equivalent single commands that make each part of it:"))
     cmds = [meta["command"]] + [_case_command(n, summaries[n], summaries[n]["backend"], out)
-                                for n, *_ in CASES if n in summaries]
+                                for n in (c.name for c in paper_cases()) if n in summaries]
     if budget is not None and budget.get("command"):
         cmds.append(budget["command"])
     if mc is not None:
@@ -180,7 +175,7 @@ def report_blocks(out: Path, summaries: dict, budget: dict | None, mc: dict | No
     from .scenario import component_seeds
 
     rows = []
-    for n, *_ in CASES:
+    for n in (c.name for c in paper_cases()):
         s = summaries.get(n)
         if s is None:
             continue
@@ -206,41 +201,31 @@ def make_report(out: Path, summaries: dict, budget: dict | None, mc: dict | None
     return html, md
 
 
-def cmd_report(argv: list[str]) -> int:
-    """``orchestrate report [--monte-carlo N] [--out DIR] [--duration-s T] [--backend fmu|inprocess]``."""
-    from sains.argtypes import positive_int
+def run_report(out: Path, argv: list[str], duration_s: float | None = None, backend: str = "fmu",
+               monte_carlo: int | None = None) -> tuple[Path, Path]:
+    """Run the cases, the budget and (with ``monte_carlo``) the study; write the report into ``out``.
 
-    from .cli import _Parser, _positive_float
+    ``argv`` is the report command's arguments, recorded in the report.
+    """
     from .results import versions
     from .run import prepare_out_dir
     from .scenario import load_scenario
 
-    p = _Parser(prog="orchestrate report", description=(
-        "Run the paper's five cases (Figures 2-6) and the mars_ln100s error budget (Tables 3-4), optionally a "
-        "Monte Carlo study, and write DIR/report.html (self-contained) and DIR/report.md beside the paper's "
-        "numbers."))
-    p.add_argument("--monte-carlo", type=positive_int("monte-carlo"), default=None, metavar="N",
-                   help=f"also run an N-run Monte Carlo consistency study of {MONTE_CARLO_SCENARIO} (2 workers)")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default results/report-<UTC timestamp>)")
-    p.add_argument("--duration-s", type=_positive_float("duration-s"), default=None,
-                   help="simulated time of every run (default: the scenarios', 1000 s, the paper's)")
-    p.add_argument("--backend", choices=("fmu", "inprocess"), default="fmu",
-                   help="backend of the five cases and the study (default fmu); the budget is in-process")
-    args = p.parse_args(argv)
     t0 = time.perf_counter()
-    scns = {name: load_scenario(name).with_overrides(duration_s=args.duration_s) for name, *_ in CASES}
-    if args.backend == "fmu":  # build or check every FMU once, before any worker starts
-        from .run import fmu_sources
+    names = [c.name for c in paper_cases()]
+    scns = {name: load_scenario(name).with_overrides(duration_s=duration_s) for name in names}
+    if backend == "fmu":  # build or check every FMU once, before any worker starts
+        from .system import fmu_sources
         for scn in scns.values():
             fmu_sources(scn)
     run_study = None
-    if args.monte_carlo:
+    if monte_carlo:
         try:
             from .montecarlo import run_study
         except ImportError as exc:
-            raise SainsInputError("monte-carlo", args.monte_carlo,
+            raise SainsInputError("monte-carlo", monte_carlo,
                                   f"orchestrator.montecarlo is not available ({exc})") from None
-    out = prepare_out_dir(args.out, "report")
+    out = prepare_out_dir(out, "report")
     command = "orchestrate report " + " ".join(shlex.quote(a) for a in argv)
     bscn = scns[BUDGET_SCENARIO]
     bdur = bscn["scenario"]["duration_s"]
@@ -248,7 +233,7 @@ def cmd_report(argv: list[str]) -> int:
                   f"--out {shlex.quote(str(out / 'budget'))}")
     summaries: dict = {}
     with ProcessPoolExecutor(2) as ex:
-        futs = {name: ex.submit(_run_case, scns[name], str(out / name), args.backend) for name, *_ in CASES}
+        futs = {name: ex.submit(_run_case, scns[name], str(out / name), backend) for name in names}
         fut_b = ex.submit(_run_budget, bscn, str(out / "budget"), budget_cmd)
         for name, fut in futs.items():
             summaries[name] = fut.result()
@@ -260,24 +245,14 @@ def cmd_report(argv: list[str]) -> int:
     mc_cmd = None
     if run_study is not None:
         params = inspect.signature(run_study).parameters
-        kw = {k: v for k, v in (("duration_s", args.duration_s), ("backend", args.backend)) if k in params}
-        mc_cmd = (f"orchestrate {MONTE_CARLO_SCENARIO} --monte-carlo {args.monte_carlo} --workers 2 "
-                  f"--backend {args.backend} "
-                  + (f"--duration-s {args.duration_s:g} " if args.duration_s else "")
+        kw = {k: v for k, v in (("duration_s", duration_s), ("backend", backend)) if k in params}
+        mc_cmd = (f"orchestrate {MONTE_CARLO_SCENARIO} --monte-carlo {monte_carlo} --workers 2 "
+                  f"--backend {backend} "
+                  + (f"--duration-s {duration_s:g} " if duration_s else "")
                   + f"--out {shlex.quote(str(out / 'montecarlo'))}")
-        mc = run_study(MONTE_CARLO_SCENARIO, args.monte_carlo, out / "montecarlo", workers=2, **kw)
+        mc = run_study(MONTE_CARLO_SCENARIO, monte_carlo, out / "montecarlo", workers=2, **kw)
     meta = {"utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "command": command,
-            "wall_s": time.perf_counter() - t0, "backend": args.backend,
-            "duration_text": f"{args.duration_s:g} s" if args.duration_s else "1000 s (the scenarios')",
+            "wall_s": time.perf_counter() - t0, "backend": backend,
+            "duration_text": f"{duration_s:g} s" if duration_s else "1000 s (the scenarios')",
             "versions": versions(), "mc_command": mc_cmd}
-    html, md = make_report(out, summaries, budget, mc, meta)
-    print(f"report: {html}\n        {md}")
-    return 0
-
-
-if __name__ == "__main__":
-    try:
-        sys.exit(cmd_report(sys.argv[1:]))
-    except SainsInputError as exc:
-        print(f"orchestrate: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    return make_report(out, summaries, budget, mc, meta)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from orchestrator.cases import paper_cases
 from orchestrator.results import read_timeseries
 from orchestrator.run import run_scenario
 from orchestrator.scenario import load_scenario
@@ -23,8 +24,9 @@ def orchestrate(*args: str, cwd: Path | None = None) -> subprocess.CompletedProc
 def test_list_names_the_five_paper_cases():
     r = orchestrate("--list")
     assert r.returncode == 0
-    for name in ("mars_mimu", "mars_ln100s", "moon_mimu", "moon_ln100s", "mars_ln100s_bias_div10"):
-        assert name in r.stdout
+    assert len(paper_cases()) == 5
+    for c in paper_cases():
+        assert c.name in r.stdout
 
 
 def test_short_run_writes_csv_json_png(tmp_path):

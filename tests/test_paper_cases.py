@@ -18,10 +18,13 @@ from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
+from orchestrator.cases import paper_cases
 from orchestrator.run import run_scenario
 from orchestrator.scenario import load_scenario
 
-CASES = ["mars_mimu", "mars_ln100s", "moon_mimu", "moon_ln100s", "mars_ln100s_bias_div10"]
+CASES = [c.name for c in paper_cases()]
+#: the case held to the generalised floor (see the module docstring)
+BIAS_DIV10 = "mars_ln100s_bias_div10"
 
 
 def _summary(name: str) -> dict:
@@ -34,7 +37,13 @@ def summaries():
         return dict(zip(CASES, ex.map(_summary, CASES)))
 
 
-@pytest.mark.parametrize("name", CASES[:4])
+def test_the_five_figures():
+    assert [(c.figure_number, c.sigma_horizontal_m) for c in paper_cases()] == [
+        (2, 1400.0), (3, 400.0), (4, 1200.0), (5, 300.0), (6, 50.0)]
+    assert BIAS_DIV10 in CASES
+
+
+@pytest.mark.parametrize("name", [n for n in CASES if n != BIAS_DIV10])
 def test_horizontal_sigma_within_15_percent_of_floor(summaries, name):
     s = summaries[name]
     sigma = s["final"]["sigma_horizontal_m"]
@@ -44,7 +53,7 @@ def test_horizontal_sigma_within_15_percent_of_floor(summaries, name):
 
 
 def test_bias_div10_against_generalised_floor(summaries):
-    s = summaries["mars_ln100s_bias_div10"]
+    s = summaries[BIAS_DIV10]
     sigma = s["final"]["sigma_horizontal_m"]
     fl = s["analytic_floor"]
     assert abs(sigma / fl["generalised_sigma_horizontal_m"] - 1.0) <= 0.15, (sigma, fl)

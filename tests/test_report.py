@@ -16,9 +16,13 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.report import CASES, cmd_report, make_report
+from orchestrator.cases import paper_cases
+from orchestrator.cli import cmd_report
+from orchestrator.report import make_report
 from sains.errors import SainsInputError
 
+CASES = paper_cases()
+#: the paper's horizontal 1-sigma as printed in Figures 2-6
 PAPER = ("1.4 km", "400 m", "1.2 km", "300 m", "50 m")
 
 
@@ -52,16 +56,16 @@ def test_report_files_hold_the_cases_and_the_paper_values(report):
     html = (out / "report.html").read_text()
     md = (out / "report.md").read_text()
     for text in (html, md):
-        for name, fig, *_ in CASES:
-            assert name in text and fig in text
+        for c in CASES:
+            assert c.name in text and c.figure in text
         for v in PAPER:
             assert v in text
         for s in ("floor R·σ_b/g", "generalised floor", "Table 3 form", "Table 4 form", "8.1780e-10", "85.3 %",
                   "orchestrate report --duration-s 60", "orchestrate mars_ln100s_bias_div10 --duration-s 60 --seed 1",
                   "numpy"):
             assert s in text, s
-    for name, *_ in CASES:
-        s = json.loads((out / name / "summary.json").read_text())
+    for c in CASES:
+        s = json.loads((out / c.name / "summary.json").read_text())
         assert s["final"]["time_s"] == pytest.approx(60.0)
         assert f"{s['analytic_floor']['north_m']:.0f} m north" in md
 
@@ -94,7 +98,7 @@ def test_monte_carlo_called_through_its_interface(report):
 
 def test_report_without_monte_carlo(report, tmp_path):
     out, _ = report
-    summaries = {n: json.loads((out / n / "summary.json").read_text()) for n, *_ in CASES}
+    summaries = {n: json.loads((out / n / "summary.json").read_text()) for n in (c.name for c in CASES)}
     budget = json.loads((out / "budget" / "budget.json").read_text())
     meta = {"utc": "2000-01-01T00:00:00Z", "command": "orchestrate report", "wall_s": 0.0,
             "backend": "inprocess", "duration_text": "60 s", "versions": {}, "mc_command": None}
