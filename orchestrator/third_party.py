@@ -26,7 +26,7 @@ and step every component at the base step; see the module docstring of
 ``tests/test_third_party.py`` for what that implies and the measured agreement.
 
 Process isolation: by default each run is a child process
-(``python -m orchestrator.third_party``), with ``TMPDIR`` pointing to a private
+(``python -m orchestrator.third_party_cli``, which is also the command line), with ``TMPDIR`` pointing to a private
 directory that is removed afterwards.  The FMUs are pythonfmu FMUs: they run
 inside the host's Python interpreter, so a Python host (libcosimpy, ecospy)
 needs nothing else; the child also keeps an FMU crash from taking the caller
@@ -40,7 +40,6 @@ Python: it needs :func:`native_host_env` (``LD_PRELOAD`` of libpython,
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -318,7 +317,7 @@ def run_master(master: str, ssp_path: Path, n_steps: int | None = None, step_siz
     tmp = Path(tempfile.mkdtemp(prefix=f"sains_{master}_"))
     try:
         result = tmp / "result.npz"
-        cmd = [sys.executable, "-m", "orchestrator.third_party", master, str(ssp_path), "--n-steps", str(n),
+        cmd = [sys.executable, "-m", "orchestrator.third_party_cli", master, str(ssp_path), "--n-steps", str(n),
                "--step-size-s", repr(dt), "--result", str(result),
                "--variables", ",".join(f"{c}.{v}" for c, v in variables)]
         if pset is not None:
@@ -381,48 +380,3 @@ def native_host_env(base: dict | None = None) -> dict[str, str]:
     paths = [str(_REPO)] + [p for p in sys.path if p.endswith("site-packages")]
     env["PYTHONPATH"] = os.pathsep.join(paths + [p for p in [env.get("PYTHONPATH")] if p])
     return env
-
-
-# -- the child process ------------------------------------------------------------------------------
-def _main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m orchestrator.third_party", description=(
-        "Run an exported SAINS SSP package in libcosim or ecos and print the final filter outputs "
-        "(or save every step's values with --result FILE.npz)."))
-    p.add_argument("master", choices=MASTERS)
-    p.add_argument("ssp", type=Path)
-    p.add_argument("--n-steps", type=int, default=None)
-    p.add_argument("--step-size-s", type=float, default=None)
-    p.add_argument("--parameter-set", default=None)
-    p.add_argument("--variables", default=None, help="comma-separated component.variable list")
-    p.add_argument("--result", type=Path, default=None)
-    args = p.parse_args(argv)
-    variables = DEFAULT_VARIABLES
-    if args.variables:
-        variables = tuple(tuple(x.split(".", 1)) for x in args.variables.split(","))
-    try:
-        if args.result is not None:  # the child of run_master: run here
-            ssp, dt, n, pset = _resolve_run(args.ssp, args.step_size_s, args.n_steps, args.parameter_set)
-            run = _run_here(args.master, ssp, dt, n, pset, variables)
-        else:  # from the command line: isolated, like run_master
-            run = run_master(args.master, args.ssp, args.n_steps, args.step_size_s, args.parameter_set, variables)
-    except SainsInputError as exc:
-        print(f"third_party: error: {exc}", file=sys.stderr)
-        return 2
-    except ThirdPartyError as exc:
-        print(f"third_party: {exc}", file=sys.stderr)
-        return 1
-    if args.result is not None:
-        meta = {"parameter_set": run.parameter_set, "parameters_checked": run.parameters_checked,
-                "wall_s": run.wall_s}
-        arrays = {f"v:{k}": v for k, v in run.values.items()}
-        np.savez(args.result, time_s=run.time_s, meta=np.array(json.dumps(meta)), **arrays)
-    else:
-        print(f"{run.master}: {run.n_steps} steps of {run.step_size_s:g} s in {run.wall_s:.2f} s, parameter set "
-              f"{run.parameter_set!r} ({run.parameters_checked} parameters verified)")
-        for k, v in run.values.items():
-            print(f"  {k:28s} {float(v[-1])!r}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(_main())
