@@ -1,9 +1,12 @@
 """The position error budget (the paper's Tables 3 and 4) by linear covariance analysis.
 
-* the rows sum to the total by linearity (measured: ~2e-13 relative for mars_ln100s at 1000 s; the
-  test allows 1%), and the total is the filter's own final covariance;
+* the rows sum to the covariance of an ordinary run of the same scenario (recorder off), by
+  linearity (measured: ~1e-13 relative for mars_ln100s at 1000 s; the test allows 1e-6);
 * for mars_ln100s the accelerometer-bias row dominates latitude and longitude and equals the floor
-  (R sigma_b / g)^2 within 15% (measured: 0.2%), and the altimeter row dominates height;
+  R sigma_b / g, written out here from the ellipsoid, the LN-100S bias (25 ug) and the equatorial
+  gravity GM/a^2 (1 + 3/2 J2) - omega^2 a, within 3 m of its ~220 m per axis; the altimeter row
+  dominates height;
+* a source switched off in the scenario (star-sensor errors, the altimeter) has a zero row;
 * the gravity-model row is exactly zero when truth and filter agree; with truth 20x20 and filter 5x5
   it is non-zero and equals the error of a noise-free run (the only error source left) within 2%;
 * the CLI writes budget.json and budget.md, and a bad scenario is one line, exit 2.
@@ -16,9 +19,12 @@ import math
 
 import pytest
 
-from orchestrator.budget import cmd_budget, run_budget
+from orchestrator.budget import run_budget
+from orchestrator.cli import cmd_budget
 from orchestrator.run import run_scenario
 from orchestrator.scenario import load_scenario
+from sains.bodies import get_body
+from sains.constants import G0_MPS2
 from sains.ekf import FilterConfig, SainsEkf
 from sains.errors import SainsInputError
 
@@ -49,6 +55,19 @@ init_perturb = false
 """
 
 
+SOURCES_OFF = """
+[scenario]
+name = "stars_errors_and_altimeter_off"
+body = "mars"
+imu_grade = "ln100s"
+duration_s = 60
+[star_sensor]
+errors_enabled = false
+[ekf]
+use_altimeter = false
+"""
+
+
 @pytest.fixture(scope="module")
 def ln100s():
     return run_budget("mars_ln100s", None)
@@ -67,25 +86,13 @@ def test_recorder_is_off_by_default():
     assert SainsEkf(get_body("mars"), None, cfg).recorder is None
 
 
-def test_rows_sum_to_total(ln100s):
+def test_rows_sum_to_an_ordinary_runs_covariance(ln100s):
+    """The sum of the rows against the filter of an ordinary run (recorder off), final sigmas in lat, lon, h."""
+    t = run_scenario(load_scenario("mars_ln100s"), None, write=False, plot=False).table
     b = ln100s
-    assert b["duration_s"] == pytest.approx(1000.0)
-    for k in VKEYS:
-        s = sum(r[k] for r in b["rows"] if r["modelled"])
-        assert s == pytest.approx(b["sum"][k], rel=1e-12)
-        assert abs(s / b["total"][k] - 1.0) < 0.01, (k, s, b["total"][k])
-    # measured ~1e-13: the recursion is linear, so it closes to rounding
-    assert max(abs(v) for v in b["sum_minus_total_relative"].values()) < 1e-9
-    assert sum(r["pct_lat"] for r in b["rows"] if r["modelled"]) == pytest.approx(100.0, abs=1e-6)
-
-
-def test_total_is_the_filters_final_covariance(ln100s):
-    """The total against an ordinary run (recorder off): the recorder changes nothing."""
-    f = run_scenario(load_scenario("mars_ln100s"), None, write=False, plot=False).summary["final"]
-    s = ln100s["final_sigma_m"]
-    assert s["north"] == pytest.approx(f["sigma_north_m"], rel=1e-9)
-    assert s["east"] == pytest.approx(f["sigma_east_m"], rel=1e-9)
-    assert s["up"] == pytest.approx(f["sigma_up_m"], rel=1e-9)
+    assert b["duration_s"] == pytest.approx(1000.0) and t["time_s"][-1] == pytest.approx(1000.0)
+    for k, col in zip(VKEYS, ("sigma_lat_rad", "sigma_lon_rad", "sigma_h_m")):
+        assert math.sqrt(b["sum"][k]) == pytest.approx(float(t[col][-1]), rel=1e-6), k
 
 
 def test_accel_bias_dominates_horizontal_and_equals_floor(ln100s):
@@ -94,10 +101,22 @@ def test_accel_bias_dominates_horizontal_and_equals_floor(ln100s):
     for k, pk in (("var_lat_rad2", "pct_lat"), ("var_lon_rad2", "pct_lon")):
         assert ba[k] == max(x[k] for x in ln100s["rows"])
         assert ba[pk] > 90.0
-    fl = ln100s["accel_bias_floor"]
-    assert fl["var_lat_rad2"] == pytest.approx((fl["north_m"] / ln100s["radii_m"]["north"]) ** 2)
-    assert abs(ba["var_lat_rad2"] / fl["var_lat_rad2"] - 1.0) <= 0.15
-    assert abs(ba["var_lon_rad2"] / fl["var_lon_rad2"] - 1.0) <= 0.15
+    # R sigma_b / g at 0 N, h = 0: R_m = b^2/a north, R_p = a east; J2 of GMM-3 (unnormalised)
+    body = get_body("mars")
+    a, gm, w = body.a_m, body.gm_m3ps2, body.omega_radps
+    g = gm / a**2 * (1.0 + 1.5 * 1.9566e-3) - w * w * a
+    sigma_b = 0.025e-3 * G0_MPS2  # LN-100S accelerometer bias, 0.025 mg (the paper's Table 2)
+    for k, radius in (("var_lat_rad2", body.b_m**2 / a), ("var_lon_rad2", a)):
+        assert abs(math.sqrt(ba[k]) * radius - radius * sigma_b / g) < 3.0, k  # metres
+
+
+def test_source_switched_off_has_a_zero_row(tmp_path):
+    p = tmp_path / "off.toml"
+    p.write_text(SOURCES_OFF)
+    r = _rows(run_budget(str(p), None))
+    for key in ("star_bs", "star_xs", "star_ns", "r_alt"):
+        assert all(r[key][k] == 0.0 for k in VKEYS), key
+    assert r["imu_ba"]["var_lat_rad2"] > 0.0 and r["r_star"]["var_lat_rad2"] > 0.0
 
 
 def test_altimeter_dominates_height(ln100s):
@@ -158,7 +177,6 @@ def test_bad_scenario_is_one_line(capsys):
     assert err.count("\n") == 1 and "duration-s" in err
     from orchestrator import cli
 
-    if "budget" in getattr(cli, "SUBCOMMANDS", ()):  # once the lead has wired it in
-        assert cli.main(["budget", "no_such_scenario"]) == 2
-        err = capsys.readouterr().err
-        assert err.count("\n") == 1 and err.startswith("orchestrate: error:")
+    assert cli.main(["budget", "no_such_scenario"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("orchestrate: error:")

@@ -69,7 +69,8 @@ def test_realtime_pacing_reports_overruns():
     wall = time.perf_counter() - t0
     assert wall >= 1.9  # paced to the wall clock
     rt = res.summary["realtime"]
-    assert rt["factor"] == 1.0 and rt["overruns"] >= 0 and rt["worst_lag_s"] >= 0.0
+    # achievable: each 0.1 s step has 0.1 s of wall time and takes about a millisecond, so none overruns
+    assert rt["factor"] == 1.0 and rt["overruns"] == 0 and rt["worst_lag_s"] == 0.0
     # far faster than the machine can go: every step overruns, and the lag is reported
     fast = run_scenario(scn.with_overrides(duration_s=20.0), None, backend="inprocess", write=False, plot=False,
                         realtime_factor=1e6)
