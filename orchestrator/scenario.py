@@ -48,6 +48,7 @@ class Scenario:
     source: str  # "built-in" or the file path
     values: dict[str, dict[str, Any]] = field(default_factory=dict)
     text: str = ""
+    _params: dict | None = field(default=None, repr=False, compare=False)  # resolve()'s result, once
 
     def __getitem__(self, section: str) -> dict[str, Any]:
         given = self.values[section]
@@ -242,6 +243,12 @@ def resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
     world's models (:func:`orchestrator.truth.resolve_truth`) and the filter's
     ``"auto"`` sigmas (:func:`orchestrator.truth.auto_sigmas`).
     """
+    if scn._params is None:
+        scn._params = _resolve(scn)
+    return copy.deepcopy(scn._params)
+
+
+def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
     from .truth import auto_sigmas, resolve_truth
 
     s = scn["scenario"]

@@ -67,21 +67,21 @@ AUTO = "auto|number"
 def _port_field(p, default=Ellipsis) -> Field:
     """The scenario key of one port."""
     key = user_key(p.name, p.unit, p.user_unit)
-        f = _factor(p)
-        unit = p.user_unit or p.unit
-        conv = USER_UNITS[p.user_unit].to_si if p.user_unit else None
-        lo = None if p.min is None else p.min / f
-        hi = None if p.max is None else p.max / f
-        if p.type == "Boolean":
-            typ = bool
-        elif p.type == "Integer":
-            typ = int
-        elif p.type == "String":
-            typ = str
-        elif p.shape:
-            typ = list
-        else:
-            typ = NUM
+    f = _factor(p)
+    unit = p.user_unit or p.unit
+    conv = USER_UNITS[p.user_unit].to_si if p.user_unit else None
+    lo = None if p.min is None else p.min / f
+    hi = None if p.max is None else p.max / f
+    if p.type == "Boolean":
+        typ = bool
+    elif p.type == "Integer":
+        typ = int
+    elif p.type == "String":
+        typ = str
+    elif p.shape:
+        typ = list
+    else:
+        typ = NUM
     return Field(key, typ, user_default(p) if default is Ellipsis else default, lo, hi, tuple(p.choices),
                  p.size if p.shape else 0, "" if unit == "1" else unit, p.description, p.name, conv, p.origin)
 

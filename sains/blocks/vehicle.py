@@ -26,6 +26,7 @@ import numpy as np
 from ..attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
 from ..geodesy import cross3, mat_lm, r_l
 from ..block import Block
+from ..constants import ARCSEC
 from ..errors import SainsInputError
 from .common import body_ports, gravity_ports, make_gravity, real, resolve_body, seed_port, string, unit_quaternion
 
@@ -76,6 +77,9 @@ class Vehicle(Block):
         real("q_lc_true", "output", [0.0, 0.0, 0.0, 1.0], "1", "true attitude quaternion q_lc (scalar last)",
              shape=(4,)),
         real("t_tdb_s", "output", 0.0, "s", "TDB seconds past J2000 of the current time"),
+        real("astro_lat_true_rad", "output", 0.0, "rad",
+             "true astronomic latitude: of the plumb line of the true gravity (field plus deflection error)"),
+        real("astro_lon_true_rad", "output", 0.0, "rad", "true astronomic longitude"),
     )
 
     def setup(self) -> None:
@@ -120,7 +124,9 @@ class Vehicle(Block):
             xi, eta = self.deflection_error_rad
             if xi or eta:  # the horizontal gravity of a zenith tilted by (xi north, eta east)
                 g = g + np.array([g[2] * eta, g[2] * xi, 0.0])
-            self._g_cache = (key, g)
+            xi_f, eta_f = self.gravity.deflection(lat, lon, h)  # arcsec, of gravity (centrifugal included)
+            astro = (lat + xi_f * ARCSEC + xi, lon + (eta_f * ARCSEC + eta) / math.cos(lat))
+            self._g_cache = (key, g, astro)
         return self._g_cache[1]
 
     def _omega_m(self, t_s: float) -> np.ndarray:
@@ -161,6 +167,8 @@ class Vehicle(Block):
         self.out("omega_ic_c_radps")[:] = w_c
         self.out("v_true_l_mps")[:] = v
         self.out("q_lc_true")[:] = quat_normalize(q)
+        self._gravitation_l(lat, lon, h)
+        self.out("astro_lat_true_rad")[0], self.out("astro_lon_true_rad")[0] = self._g_cache[2]
         for name, val in (("lat_true_rad", lat), ("lon_true_rad", lon), ("h_true_m", h),
                           ("speed_true_mps", float(np.linalg.norm(v))), ("t_tdb_s", self.epoch_tdb_s + t_s)):
             self.out(name)[0] = val
