@@ -102,7 +102,7 @@ def block_fields(block_cls) -> dict[str, Field]:
 
 #: filter parameters whose scenario default is "auto": what the filter should carry for the
 #: difference between its models and the world's, worked out from both
-AUTO_PORTS = {"ekf": ("deflection_sigma_rad", "pf_rotation_sigma_rad", "time_tag_bias_sigma_s",
+AUTO_PORTS = {"ekf": ("deflection_sigma_rad", "gravity_disturbance_sigma_mps2", "pf_rotation_sigma_rad", "time_tag_bias_sigma_s",
                       "time_tag_jitter_sigma_s", "catalogue_sigma_rad")}
 
 

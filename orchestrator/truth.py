@@ -112,29 +112,42 @@ def resolve_truth(scn, ekf: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return {blk: {p: world[p] for p in ports} for blk, ports in _TRUTH_BLOCK_PORTS.items()}
 
 
-def _omitted_deflection_sigma_rad(body: str, world: dict, ekf: dict, seed: int) -> float:
-    """RMS per axis of the deflection the filter's field omits from the world's (global)."""
+def _omitted_field_sigmas(body: str, world: dict, ekf: dict, seed: int) -> tuple[float, float]:
+    """Global RMS of what the filter's field omits from the world's: the deflection per axis (rad)
+    and the vertical gravity disturbance (m/s^2).
+
+    Per degree n the horizontal disturbance has variance ``g^2 n(n+1) sigma_n^2`` and the radial
+    one ``g^2 (n+1)^2 sigma_n^2`` (Heiskanen & Moritz 1967, eqs. 2-142 and 2-151 in spectral
+    form), so the vertical variance is the deflection's per-degree terms times ``g^2 (n+1)/n``.
+    """
     if world["deflection_error_sigma_rad"] > 0.0:
-        return world["deflection_error_sigma_rad"]
+        return world["deflection_error_sigma_rad"], 0.0
     truth_key = _field_key(body, world["gravity_field"])
     filt_key = _field_key(body, ekf["gravity_field"])
     if truth_key == "normal":
-        return 0.0
+        return 0.0, 0.0
+    import numpy as np
+
     from sains.gravity import load_field
-    from sains.gravity_spectrum import auto_deflection_sigma_rad, field_with_tail, make_tail
+    from sains.gravity_spectrum import field_with_tail, make_tail, omitted_deflection_rms_rad
 
     field = load_field(truth_key, world["gravity_degree"])
     if world["gravity_tail"] == "kaula":
         from sains.blocks.common import TAIL_DEGREE
         field = field_with_tail(field, make_tail(field, TAIL_DEGREE, seed))
     if filt_key == "normal":
-        return auto_deflection_sigma_rad(field, 0)  # a normal field omits every degree but 0 (and J2's shape)
-    if filt_key != truth_key:
-        # a different file: its own degrees differ too; count the truth's degrees above 1 as omitted
-        return auto_deflection_sigma_rad(field, 1)
-    if ekf["gravity_degree"] >= world["gravity_degree"] and world["gravity_tail"] == "none":
-        return 0.0
-    return auto_deflection_sigma_rad(field, ekf["gravity_degree"])
+        degree = 1  # normal gravity keeps only degree 0 and the ellipsoid's shape
+    elif filt_key != truth_key:
+        degree = 1  # a different file: its own degrees differ too; count the truth's degrees above 1
+    elif ekf["gravity_degree"] >= world["gravity_degree"] and world["gravity_tail"] == "none":
+        return 0.0, 0.0
+    else:
+        degree = ekf["gravity_degree"]
+    om = omitted_deflection_rms_rad(field, degree)
+    n = np.arange(len(om.per_degree_rad2), dtype=float)
+    ratio = np.divide(n + 1.0, n, out=np.zeros_like(n), where=n > 0)
+    g = field.gm_m3ps2 / field.r_ref_m**2
+    return om.north_rad, g * float(np.sqrt(np.sum(om.per_degree_rad2 * ratio)))
 
 
 def _rotation_sigma_rad(body: str, world_pck: str, filter_pck: str, epoch_utc: str) -> float:
@@ -168,8 +181,10 @@ def auto_sigmas(scn, world: dict[str, dict[str, Any]], ekf: dict[str, Any], seed
     """The filter's ``"auto"`` sigmas: the sizes of the differences between its models and the world's."""
     s = scn["scenario"]
     v, st = world["vehicle"], world["star_sensor"]
+    defl, dgu = _omitted_field_sigmas(s["body"], v, ekf, seeds["vehicle"])
     out = {
-        "deflection_sigma_rad": _omitted_deflection_sigma_rad(s["body"], v, ekf, seeds["vehicle"]),
+        "deflection_sigma_rad": defl,
+        "gravity_disturbance_sigma_mps2": dgu,
         "pf_rotation_sigma_rad": _rotation_sigma_rad(s["body"], v["pck"], ekf["pck"], s["epoch_utc"]),
         "time_tag_bias_sigma_s": abs(st["time_tag_bias_s"]),
         "time_tag_jitter_sigma_s": st["time_tag_jitter_s"],
@@ -191,6 +206,7 @@ def models(scn, params: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
              "time_tag_jitter_s": st["time_tag_jitter_s"]}
     filt = {"gravity_field": _field_key(body, e["gravity_field"]), "gravity_degree": e["gravity_degree"],
             "pck": e["pck"], "deflection_sigma_rad": e["deflection_sigma_rad"],
+            "gravity_disturbance_sigma_mps2": e["gravity_disturbance_sigma_mps2"],
             "pf_rotation_sigma_rad": e["pf_rotation_sigma_rad"], "time_tag_bias_sigma_s": e["time_tag_bias_sigma_s"],
             "time_tag_jitter_sigma_s": e["time_tag_jitter_sigma_s"], "catalogue_sigma_rad": e["catalogue_sigma_rad"]}
     return {"truth": truth, "filter": filt}

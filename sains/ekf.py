@@ -1,9 +1,9 @@
 """The SAINS extended Kalman filter, error-state (multiplicative quaternion) form.
 
 State (the paper's eq. 12, extended).  The nominal state is the navigation
-state (lat, lon, h, ENU velocity, ``q_lc``) and 41 model parameters: the
-paper's 36 instrument errors and 5 errors of the filter's own models of the
-world.  The filter's error state has 50 components, in this order:
+state (lat, lon, h, ENU velocity, ``q_lc``) and 42 model parameters: the
+paper's 36 instrument errors and 6 errors of the filter's own models of the
+world.  The filter's error state has 51 components, in this order:
 
 ====  ==========  ===================================================
 idx   name        meaning (true minus estimate)
@@ -22,14 +22,17 @@ idx   name        meaning (true minus estimate)
 39-44 ns          star-camera non-orthogonality (rad)
 45-46 dfl         deflection of the vertical the filter's gravity field omits,
                   [xi north, eta east] (rad; truth minus the filter's field)
-47-49 rot         rotation of the true planet-fixed frame from the filter's
+47    dgu         vertical gravity disturbance the field omits: true minus filter
+                  up component of the gravity vector (m/s^2)
+48-50 rot         rotation of the true planet-fixed frame from the filter's
                   (rotation model, time tags), ``s_m_true = s_m + rot x s_m`` (rad)
 ====  ==========  ===================================================
 
 The two deflection states are what the stars and accelerometers cannot tell
 from a position error for a stationary vehicle (they act as a horizontal
-accelerometer bias ``g * deflection``); their prior sigma is the RMS of the
-omitted degrees of the field.  The rotation states carry the rotation-model
+accelerometer bias ``g * deflection``), and the vertical disturbance acts as a
+vertical accelerometer bias; their prior sigmas are the RMS of the omitted
+degrees of the field.  The rotation states carry the rotation-model
 difference and the star-camera time-tag bias (a rotation about the spin axis
 of ``omega * dt``).  With zero prior sigma (the paper's assumption that the
 filter's models are the world's) they stay exactly zero and change nothing.
@@ -66,16 +69,16 @@ __all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_p
            "mat_lm_partials", "inject", "SENSOR_NAMES", "MIN_STAR_SIGMA_RAD",
            "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS"]
 
-N_ERR = 50
+N_ERR = 51
 IDX = {
     "pos": slice(0, 3), "vel": slice(3, 6), "att": slice(6, 9),
     "ba": slice(9, 12), "bg": slice(12, 15), "bs": slice(15, 18),
     "xa": slice(18, 21), "xg": slice(21, 24), "xs": slice(24, 27),
     "na": slice(27, 33), "ng": slice(33, 39), "ns": slice(39, 45),
-    "dfl": slice(45, 47), "rot": slice(47, 50),
+    "dfl": slice(45, 47), "dgu": slice(47, 48), "rot": slice(48, 51),
 }
-#: the 41 model parameters, in error-state order (indices 9..49)
-SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns", "dfl", "rot")
+#: the 42 model parameters, in error-state order (indices 9..50)
+SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns", "dfl", "dgu", "rot")
 N_SENS = N_ERR - 9
 _S = {k: slice(IDX[k].start - 9, IDX[k].stop - 9) for k in SENSOR_NAMES}
 
@@ -122,6 +125,7 @@ class FilterConfig:
     instrument_q_fraction_per_s: float
     # the filter's knowledge of its own models (zero: its models are the world's)
     deflection_sigma_rad: float
+    gravity_disturbance_sigma_mps2: float
     pf_rotation_sigma_rad: float
     time_tag_bias_sigma_s: float
     time_tag_jitter_sigma_s: float
@@ -231,6 +235,7 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
     g_up = float(_total_gravity_l(body, gravity, lat, lon, h)[2])
     F[3, IDX["dfl"].start + 1] = g_up
     F[4, IDX["dfl"].start] = g_up
+    F[5, IDX["dgu"].start] = 1.0
     # --- attitude (eq. 20)
     F[6:9, 0] = -(dwim_dlat + dwml_dlat)
     F[6:9, 2] = -dwml_dh
@@ -350,12 +355,13 @@ class SainsEkf:
         return sig
 
     def instrument_sigmas(self) -> np.ndarray:
-        """Prior 1-sigma of the 41 model parameters, in error-state order (indices 9..49)."""
+        """Prior 1-sigma of the 42 model parameters, in error-state order (indices 9..50)."""
         c = self.cfg
         per_group = {"ba": c.accel_bias_sigma_mps2, "bg": c.gyro_bias_sigma_radps, "bs": c.star_bias_sigma,
                      "xa": c.accel_scale_sigma, "xg": c.gyro_scale_sigma, "xs": c.star_scale_sigma,
                      "na": c.accel_nonorth_sigma_rad, "ng": c.gyro_nonorth_sigma_rad, "ns": c.star_nonorth_sigma_rad,
-                     "dfl": c.deflection_sigma_rad, "rot": c.pf_rotation_sigma_rad}
+                     "dfl": c.deflection_sigma_rad, "dgu": c.gravity_disturbance_sigma_mps2,
+                     "rot": c.pf_rotation_sigma_rad}
         sig = np.zeros(N_SENS)
         for key, value in per_group.items():
             sig[_S[key]] = value
@@ -386,9 +392,10 @@ class SainsEkf:
         return q
 
     def _sync_models(self) -> None:
-        """Give the mechanization the current estimate of the omitted deflection."""
+        """Give the mechanization the current estimate of what the field omits."""
         d = self.sens[_S["dfl"]]
         self.mech.deflection_rad = (float(d[0]), float(d[1]))
+        self.mech.dg_up_mps2 = float(self.sens[_S["dgu"]][0])
 
     # -- propagation ---------------------------------------------------------------
     def correct_increments(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float):

@@ -133,6 +133,8 @@ class Mechanization:
         #: horizontal gravity becomes g_up * (eta, xi) more (the filter's estimate of what its
         #: field omits)
         self.deflection_rad = (0.0, 0.0)
+        #: and a vertical gravity disturbance (m/s^2) added to the up component
+        self.dg_up_mps2 = 0.0
 
     def gravitation_l(self, lat: float, lon: float, h: float) -> np.ndarray:
         return self._g(lat, lon, h)
@@ -173,8 +175,9 @@ class Mechanization:
         dv = _qrot(q_mid, tuple(float(x) for x in dv_c))
         g = self._g(lat, lon, h)
         xi, eta = self.deflection_rad
-        if xi or eta:
-            g = (g[0] + g[2] * eta, g[1] + g[2] * xi, g[2])
+        dgu = self.dg_up_mps2
+        if xi or eta or dgu:
+            g = (g[0] + g[2] * eta, g[1] + g[2] * xi, g[2] + dgu)
         # centrifugal -W_im x (W_im x r_l) with r_l of eq. (19)
         rn = -body.a_m * e2 * cl * sl / wr
         ru = body.a_m * wr + h

@@ -72,6 +72,11 @@ def deg_per_rth_to_radps_per_rthz(x: float) -> float:
     return x * DEG / math.sqrt(HOUR_S)
 
 
+def mgal_to_mps2(x_mgal: float) -> float:
+    """Milligal to m/s^2 (1 Gal = 1 cm/s^2)."""
+    return x_mgal * 1e-5
+
+
 def deg_to_rad(x_deg: float) -> float:
     """Degrees to radians."""
     return x_deg * DEG
@@ -105,6 +110,7 @@ USER_UNITS = {
     "deg": UserUnit("_deg", ("rad",), deg_to_rad),
     "arcsec": UserUnit("_arcsec", ("rad", "1"), arcsec_to_rad),
     "ppm": UserUnit("_ppm", ("1",), ppm_to_ratio),
+    "mGal": UserUnit("_mgal", ("m/s2",), mgal_to_mps2),
 }
 
 

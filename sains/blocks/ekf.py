@@ -48,6 +48,7 @@ SENSOR_PORTS = (
     ("ng", "gyro_nonorth_rad", "rad", 6, "gyro non-orthogonality"),
     ("ns", "star_nonorth_rad", "rad", 6, "star-camera non-orthogonality"),
     ("dfl", "deflection_rad", "rad", 2, "deflection of the vertical the filter's field omits [xi north, eta east]"),
+    ("dgu", "gravity_disturbance_mps2", "m/s2", 1, "vertical gravity disturbance the filter's field omits"),
     ("rot", "pf_rotation_rad", "rad", 3, "rotation of the true planet-fixed frame from the filter's (m axes)"),
 )
 
@@ -98,6 +99,9 @@ class SainsEkfBlock(Block):
         real("deflection_sigma_rad", "parameter", 0.0, "rad",
              "prior 1-sigma per axis of the deflection of the vertical the filter's field omits", min=0.0,
              max=0.01, user_unit="arcsec"),
+        real("gravity_disturbance_sigma_mps2", "parameter", 0.0, "m/s2",
+             "prior 1-sigma of the vertical gravity disturbance the filter's field omits", min=0.0, max=1.0,
+             user_unit="mGal"),
         real("pf_rotation_sigma_rad", "parameter", 0.0, "rad",
              "prior 1-sigma per axis of the rotation of the true planet-fixed frame from the filter's "
              "(rotation-model difference)", min=0.0, max=0.01, user_unit="arcsec"),
