@@ -21,7 +21,7 @@ from pathlib import Path
 from sains.argtypes import EXIT_USAGE, OneLineParser, nonnegative_int, positive_float, positive_int
 from sains.errors import SainsInputError
 
-from .scenario import list_scenarios, load_scenario
+from .scenario import resolve, list_scenarios, load_scenario
 
 _seed = nonnegative_int("seed")
 
@@ -123,6 +123,7 @@ def cmd_run(argv: list[str]) -> int:
 
     scn = load_scenario(args.scenario)
     scn = scn.with_overrides(seed=args.seed, duration_s=args.duration_s, coupling=args.coupling)
+    resolve(scn)  # every model and parameter checked before anything is written
     if args.monte_carlo is not None:
         return _monte_carlo(scn, args)
     if args.workers or args.scheduler:

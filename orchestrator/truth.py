@@ -29,7 +29,8 @@ __all__ = ["resolve_truth", "auto_sigmas", "models", "COMPLETE_FIELD", "NEWEST_P
 #: the body's most complete gravity field in sains/data
 COMPLETE_FIELD = {"mars": "gmm3", "moon": "lp165p"}
 #: the newest rotation model for the body in sains/data
-NEWEST_PCK = {"mars": "pck00011.tpc", "moon": "pck00011.tpc"}
+#: (the Moon's: the DE421 libration ephemeris in the mean-Earth frame, 18" closer to the truth than IAU_MOON)
+NEWEST_PCK = {"mars": "pck00011.tpc", "moon": "moon_de421"}
 #: a typical star tracker's time-tag accuracy (bias) and jitter, s
 INDEPENDENT_TIME_TAG_BIAS_S = 1e-3
 INDEPENDENT_TIME_TAG_JITTER_S = 1e-4
@@ -57,8 +58,9 @@ def field_max_degree(field_key: str) -> int:
 def _check_pck(where: str, pck: str) -> None:
     from sains.rotation import PCK_MODELS
 
-    if pck not in PCK_MODELS and not Path(pck).is_file():
-        raise SainsInputError(where, pck, "unknown PCK; allowed are " + ", ".join(PCK_MODELS) + " or a file path")
+    if pck not in PCK_MODELS and pck != "moon_de421" and not Path(pck).is_file():
+        raise SainsInputError(where, pck, "unknown PCK; allowed are " + ", ".join(PCK_MODELS)
+                              + ", moon_de421 (the Moon) or a file path")
 
 
 def _check_degree(where: str, field_key: str, degree: int) -> None:

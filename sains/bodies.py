@@ -105,4 +105,19 @@ def get_body(name: str, pck: str | Path = "pck00008.tpc") -> Body:
     key = str(name).strip().lower() if isinstance(name, str) else name
     if key not in _BODY_FACTS:
         raise SainsInputError("body", name, "allowed values are " + ", ".join(BODY_NAMES))
+    if str(pck) == "moon_de421":  # sains.orientation.DE421_MOON_PCK: the DE421 lunar orientation
+        if key != "moon":
+            raise SainsInputError("pck", str(pck), "is the Moon's DE421 orientation, not a model of " + key)
+        return _moon_de421()
     return _get_body(key, str(pck))
+
+
+@lru_cache(maxsize=None)
+def _moon_de421() -> Body:
+    """The Moon with its constants from pck00011 and its orientation from DE421 (mean-Earth)."""
+    import dataclasses
+
+    from .orientation import DE421MoonRotation
+
+    base = _get_body("moon", "pck00011.tpc")
+    return dataclasses.replace(base, rotation=DE421MoonRotation(base.rotation))

@@ -179,3 +179,38 @@ class MoonOrientationDE421:
         if rot.body_id != 301:
             raise SainsInputError("rotation", rot.body_id, "must be a lunar rotation model (301)")
         return rotation_vector(rot.mat_mj(t_tdb_s) @ self.mat_me_j(t_tdb_s).T)
+
+
+class DE421MoonRotation:
+    """The DE421 lunar orientation (mean-Earth frame) behind the interface of a
+    :class:`~sains.rotation.RotationModel`, for a truth world that knows the Moon better than
+    the IAU model does.  The mean spin rate (the filter's constant) is the IAU model's.
+
+    ``mat_mj`` is :meth:`MoonOrientationDE421.mat_me_j`; the angular velocity comes from
+    the central difference of ``mat_mj`` over +-1 s (the librations change over days, so the
+    difference is exact to ~1e-16 rad/s).
+    """
+
+    def __init__(self, iau: RotationModel, orientation: MoonOrientationDE421 | None = None):
+        self.iau = iau
+        self.orientation = orientation or MoonOrientationDE421()
+        self.body_id = iau.body_id
+        self.source = DE421_MOON_PCK
+        self.model = "DE421 lunar librations (NAIF moon_pa_de421_1900-2050.bpc) in the mean-Earth frame"
+
+    @property
+    def spin_rate_radps(self) -> float:
+        return self.iau.spin_rate_radps
+
+    def mat_mj(self, t_tdb_s: float) -> np.ndarray:
+        return self.orientation.mat_me_j(t_tdb_s)
+
+    def mat_mj_and_omega(self, t_tdb_s: float) -> tuple[np.ndarray, np.ndarray]:
+        m = self.mat_mj(t_tdb_s)
+        dm = (self.mat_mj(t_tdb_s + 1.0) - self.mat_mj(t_tdb_s - 1.0)) / 2.0
+        w = -dm @ m.T  # [omega_m x] for d(mat_mj)/dt = -[omega_m x] mat_mj
+        return m, np.array([0.5 * (w[2, 1] - w[1, 2]), 0.5 * (w[0, 2] - w[2, 0]), 0.5 * (w[1, 0] - w[0, 1])])
+
+
+#: the name under which a Body takes the DE421 lunar orientation (``get_body("moon", DE421_MOON_PCK)``)
+DE421_MOON_PCK = "moon_de421"
