@@ -25,8 +25,8 @@ constant parameters), the star noise R_s (camera noise and almanac term), the
 altimeter R_h, the zero-velocity and speed updates R_v, the six IMU
 instrument errors and three star-sensor errors (their parts of ``P0``), the
 initial position, velocity and attitude errors, and the truth-minus-filter
-gravity model.  The last is not in the filter's covariance: when ``[gravity]``
-truth and filter differ, ``delta g = g_truth - g_filter`` along the
+gravity model.  The last is not in the filter's covariance: when the world's
+gravity (``[truth]``) and the filter's (``[ekf]``) differ, ``delta g = g_truth - g_filter`` along the
 trajectory forces the same stored-gain error dynamics as a deterministic
 error ``e- = Phi e+ + (Phi + I)/2 B delta g dt``, ``e+ = (I - K H) e-``, and
 its square is the row's variance.  It is reported beside, not inside, the
@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sains.ekf import IDX, N_ERR
 from sains.errors import SainsInputError
 
 __all__ = ["run_budget", "compute_budget", "record_run", "analyse", "PAPER_TABLE3", "PAPER_TABLE4", "SOURCES",
@@ -63,16 +64,15 @@ PAPER_TABLE4 = {
     "IMU": (1.1, 1.4, 0.0),
 }
 
-# error-state slices (sains.ekf.IDX), spelled out to keep the table below readable
-_POS, _VEL, _ATT = slice(0, 3), slice(3, 6), slice(6, 9)
-_I = {"ba": slice(9, 12), "bg": slice(12, 15), "bs": slice(15, 18), "xa": slice(18, 21), "xg": slice(21, 24),
-      "xs": slice(24, 27), "na": slice(27, 33), "ng": slice(33, 39), "ns": slice(39, 45)}
+# error-state slices
+_POS, _VEL, _ATT = IDX["pos"], IDX["vel"], IDX["att"]
+_I = IDX
 
 #: (key, label, paper group, kind, what): kind "p0" -> slice of D; "q" -> slice of Qc; "r" -> update kinds
 SOURCES = (
     ("q_vel", "Q: velocity white noise (accelerometer)", "Q", "q", _VEL),
     ("q_att", "Q: attitude white noise (gyro)", "Q", "q", _ATT),
-    ("q_instr", "Q_e: instrument-error random walks", "Q", "q", slice(9, 45)),
+    ("q_instr", "Q_e: instrument-error random walks", "Q", "q", slice(9, N_ERR)),
     ("r_star", "R_s: star measurement noise (camera + almanac)", "R_s", "r", ("star",)),
     ("r_alt", "R_h: altimeter noise", "R_h", "r", ("alt",)),
     ("r_vel", "R_v: zero-velocity and speed updates", "R_v", "r", ("zupt", "speed")),
@@ -85,6 +85,9 @@ SOURCES = (
     ("star_bs", "Star sensor: bias", "star sensor", "p0", _I["bs"]),
     ("star_xs", "Star sensor: scale factor", "star sensor", "p0", _I["xs"]),
     ("star_ns", "Star sensor: non-orthogonality", "star sensor", "p0", _I["ns"]),
+    ("model_dfl", "Model: deflection of the vertical the filter's field omits", "models", "p0", _I["dfl"]),
+    ("model_dgu", "Model: vertical gravity disturbance the filter's field omits", "models", "p0", _I["dgu"]),
+    ("model_rot", "Model: planet-fixed frame rotation (rotation model, time tags)", "models", "p0", _I["rot"]),
     ("ic_pos", "Initial position error", "initial conditions", "p0", _POS),
     ("ic_vel", "Initial velocity error", "initial conditions", "p0", _VEL),
     ("ic_att", "Initial attitude error", "initial conditions", "p0", _ATT),
@@ -145,10 +148,10 @@ def record_run(scn) -> dict:
 def analyse(rec: dict) -> dict:
     """Propagate each source alone through the stored-gain filter.
 
-    Returns ``{"P": (n_sources, 45, 45) final covariances in SOURCES order, "P_details": {...},
-    "e_gravity": (45,) deterministic error, "n_prop", "n_update"}``.
+    Returns ``{"P": (n_sources, N_ERR, N_ERR) final covariances in SOURCES order, "P_details": {...},
+    "e_gravity": (N_ERR,) deterministic error, "n_prop", "n_update"}``.
     """
-    n = 45
+    n = N_ERR
     ops = rec["ops"]
     T, D = rec["T"], rec["D"]
     f = rec["filter"]
@@ -264,7 +267,7 @@ def compute_budget(scn) -> dict:
     check["max_abs_matrix_diff_over_max_abs"] = float(np.max(np.abs(P_sum - pf)) / np.max(np.abs(pf)))
     # the paper's grouping (Tables 3, 4): Q = all process noise, IMU = all six IMU instrument errors
     groups = {}
-    for g in ("Q", "R_s", "R_h", "IMU", "R_v", "star sensor", "initial conditions"):
+    for g in ("Q", "R_s", "R_h", "IMU", "R_v", "star sensor", "models", "initial conditions"):
         v = {k: sum(r[k] for r in rows if r["group"] == g and r["modelled"]) for k in VKEYS}
         groups[g] = _row(g, g, g, v, total, True, radii)
     details = [_row(k, lab, "R_s", _pos_vars(an["P_details"][k]), total, True, radii)
@@ -296,8 +299,8 @@ def compute_budget(scn) -> dict:
         "radii_m": {"north": radii[0], "east": radii[1]},
         "run_final_error_m": {"north": s["final"].get("error_north_m"), "east": s["final"].get("error_east_m"),
                               "up": s["final"].get("error_up_m"), "note": "estimate minus truth, the run's own"},
-        "star_noise": {"noise_arcsec": scn["star_sensor"]["noise_arcsec"],
-                       "almanac_error_arcsec": scn["star_sensor"]["almanac_error_arcsec"]},
+        "star_noise": {"noise_sigma_arcsec": scn["star_sensor"]["noise_sigma_arcsec"],
+                       "almanac_error_sigma_arcsec": scn["star_sensor"]["almanac_error_sigma_arcsec"]},
         "final_sigma_m": {"north": math.sqrt(total["var_lat_rad2"]) * radii[0],
                           "east": math.sqrt(total["var_lon_rad2"]) * radii[1], "up": math.sqrt(total["var_h_m2"])},
         "operations": {"propagations": an["n_prop"], "updates": an["n_update"],
@@ -305,7 +308,7 @@ def compute_budget(scn) -> dict:
                        "rejected": {k: int(f.counts.get(f"{k}_rejected", 0)) for k in _KINDS}},
         "notes": {
             "Q": "process noise is split into the velocity white noise (accelerometer), the attitude white "
-                 "noise (gyro), and Q_e, the small random walks the filter gives its 36 instrument "
+                 "noise (gyro), and Q_e, the small random walks the filter gives its 42 model "
                  "parameters (instrument_q_fraction_per_s of their prior variance per second); the paper-form "
                  "group Q is all three",
             "IMU": "the six IMU rows are the parts of P0 of the accelerometer and gyro biases, scale factors "

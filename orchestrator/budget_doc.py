@@ -78,7 +78,7 @@ def budget_blocks(b: dict, level: int = 1, command: str | None = None) -> list:
               + ("" if paper_case else " (the paper's values are for mars_ln100s at 1000 s)")))
     rows = [[k] + _vars(g[k]) + _vars(t3[k]) for k in ("Q", "R_s", "R_h", "IMU")]
     rows += [[f"{k} (not in the paper's budget)"] + _vars(g[k]) + ["—"] * 3
-             for k in ("R_v", "star sensor", "initial conditions")]
+             for k in ("R_v", "star sensor", "models", "initial conditions")]
     rows.append(["**Sum**"] + _vars(b["sum"]) + _vars(t3["Sum"]))
     rows.append(["**Total** (the filter's P)"] + _vars(b["total"]) + _vars(t3["Total"]))
     gr = b["rows"][-1]
@@ -96,7 +96,7 @@ def budget_blocks(b: dict, level: int = 1, command: str | None = None) -> list:
     B.append(("h", level + 1, "Table 4 form: percentages of the total"))
     rows = [[k] + _pcts(g[k]) + [f"{t4[k][pk]:.1f} %" for pk in ("pct_lat", "pct_lon", "pct_h")]
             for k in ("Q", "R_s", "R_h", "IMU")]
-    rows += [[k] + _pcts(g[k]) + ["—"] * 3 for k in ("R_v", "star sensor", "initial conditions")]
+    rows += [[k] + _pcts(g[k]) + ["—"] * 3 for k in ("R_v", "star sensor", "models", "initial conditions")]
     rows.append(["gravity model (unmodelled)"] + _pcts(gr) + ["—"] * 3)
     B.append(("table", ["Source", "φ", "λ", "h", "paper φ", "paper λ", "paper h"], rows))
     B.append(("h", level + 1, "Every row"))
@@ -155,7 +155,7 @@ def _explanation(b: dict, paper_case: bool) -> list[str]:
                      miss_lon=f"{t3['Sum']['var_lon_rad2'] / pt['var_lon_rad2'] - 1:+.0%}"))
     out.append(_text("star_noise", rs_var=f"{g['R_s']['var_lat_rad2']:.2e}", rs_m=f"{g['R_s']['sigma_north_m']:.1f}",
                      p_rs_var=f"{t3['R_s']['var_lat_rad2']:.2e}", p_rs_m=f"{p_rs_sigma * rn:.0f}",
-                     noise=f"{sn['noise_arcsec']:g}", almanac=f"{sn['almanac_error_arcsec']:g}",
+                     noise=f"{sn['noise_sigma_arcsec']:g}", almanac=f"{sn['almanac_error_sigma_arcsec']:g}",
                      n_star=b["operations"]["accepted"].get("star", 0), p_rs_arcsec=f"{p_rs_sigma / ARCSEC:.1f}",
                      imu_noise=_text("imu_noise_paper" if paper_case else "imu_noise_scenario")))
     txt = _text("height", total_h=f"{b['total']['var_h_m2']:.2e}", pt_h=f"{pt['var_h_m2']:.2e}",

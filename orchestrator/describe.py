@@ -15,7 +15,7 @@ from .schema import SCHEMA, block_fields, user_default
 
 __all__ = ["describe_block"]
 
-_ORIGINS = {"scenario": "[scenario]", "site": "[site]", "gravity": "[gravity]", "seed": "[scenario] seed"}
+_ORIGINS = {"scenario": "[scenario]", "site": "[site]", "truth": "[truth]", "seed": "[scenario] seed"}
 
 
 def _num(x) -> str:

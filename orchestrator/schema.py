@@ -8,7 +8,7 @@ name with the user unit's suffix: ``accel_bias_sigma_mps2`` in mg is
 ``accel_bias_sigma_mg``).  A filter parameter that mirrors another block's
 (``origin = "imu.accel_bias_sigma_mps2"``) defaults to that block's value and
 may be overridden in ``[ekf]``.  The remaining sections (``[scenario]``,
-``[site]``, ``[gravity]``, component swaps) describe the whole system and are
+``[site]``, ``[truth]``, component swaps) describe the whole system and are
 declared here.
 """
 

@@ -117,7 +117,7 @@ def _moon_de421() -> Body:
     """The Moon with its constants from pck00011 and its orientation from DE421 (mean-Earth)."""
     import dataclasses
 
-    from .orientation import DE421MoonRotation
+    from .lunar_orientation import DE421MoonRotation
 
     base = _get_body("moon", "pck00011.tpc")
     return dataclasses.replace(base, rotation=DE421MoonRotation(base.rotation))

@@ -252,6 +252,7 @@ def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[n
     c_lc = quat_to_mat(nav.q_lc)
     c_lm = mat_lm(nav.lat_rad, nav.lon_rad)
     rot = sens[_S["rot"]]
+    s_m0 = s_m
     if rot.any():  # the estimated rotation of the true planet-fixed frame (zero: exactly s_m)
         s_m = s_m + np.cross(rot, s_m)
     s_l = c_lm @ s_m
@@ -269,7 +270,7 @@ def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[n
     H[:, IDX["bs"]] = m_s
     H[:, IDX["xs"]] = np.diag(u)
     H[:, IDX["ns"]] = nonorthogonality_jacobian(u)
-    H[:, IDX["rot"]] = -mct @ c_lm @ skew(s_m)
+    H[:, IDX["rot"]] = -mct @ c_lm @ skew(s_m0)
     return y, H
 
 

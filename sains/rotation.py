@@ -28,11 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .constants import DAYS_PER_JULIAN_CENTURY, DEG, SECONDS_PER_DAY
+from .constants import ARCSEC, DAYS_PER_JULIAN_CENTURY, DEG, SECONDS_PER_DAY
 from .errors import SainsInputError
 from .kernels import read_text_kernel, resolve_kernel
 
-__all__ = ["RotationModel", "load_rotation_model", "rot1", "rot2", "rot3", "PCK_MODELS"]
+__all__ = ["RotationModel", "load_rotation_model", "rot1", "rot2", "rot3", "PCK_MODELS", "PA_TO_ME_ARCSEC",
+           "mat_me_pa"]
 
 #: The report behind each NAIF generic PCK we ship.
 PCK_MODELS = {
@@ -192,3 +193,30 @@ def load_rotation_model(body_id: int, pck: str | Path = "pck00008.tpc") -> Rotat
                                   f"{pre}NUT_PREC_* use {need} angles, BODY{bary}_NUT_PREC_ANGLES has {len(angles)}")
     model = PCK_MODELS.get(path.name, f"IAU rotation elements from {path.name}")
     return RotationModel(body_id, src, model, ra, dec, pm, nra, ndec, npm, angles)
+
+
+# --- PA -> ME rotation angles (arcsec about axes 3, 2, 1; SPICE TKFRAME ANGLES) -------------------
+PA_TO_ME_ARCSEC = {
+    "DE421": (67.92, 78.56, 0.30),  # NAIF moon_080317.tf TKFRAME_31007 (MOON_ME_DE421 rel. MOON_PA_DE421); Williams, Boggs & Folkner 2008, JPL IOM 335-JW,DB,WF-20080314-001
+    "DE430": (67.573, 78.58, 0.285),  # Williams, Boggs & Folkner 2013, "DE430 Lunar Orbit, Physical Librations, and Surface Coordinates" (NAIF de430_moon_coord.pdf)
+    "DE403": (63.8986, 79.0768, 0.1462),  # NAIF moon_060721.tf TKFRAME_31003 (MOON_ME_DE403 rel. MOON_PA_DE403)
+}
+
+
+def mat_me_pa(angles_arcsec: tuple[float, float, float] = PA_TO_ME_ARCSEC["DE421"]) -> np.ndarray:
+    """Lunar principal-axes to mean-Earth rotation, ``x_ME = mat_me_pa @ x_PA``.
+
+    ``mat_me_pa = R1(-a3) R2(-a2) R3(-a1)`` for SPICE TK-frame angles
+    ``(a1, a2, a3)`` about axes ``(3, 2, 1)`` (the frame kernel's matrix
+    ``[a1]_3 [a2]_2 [a3]_1`` maps ME to PA; this is its transpose).  ``Ri``
+    are frame rotations as SPICE's ROTATE.  Verified against
+    ``spiceypy.pxform('MOON_PA_DE421'-like, 'MOON_ME_DE421'-like)`` and the
+    worked example of NAIF moon_080317.tf.
+
+    Parameters
+    ----------
+    angles_arcsec : three floats
+        ``TKFRAME_..._ANGLES`` in arcseconds; default DE421 (moon_080317.tf).
+    """
+    a1, a2, a3 = (float(x) * ARCSEC for x in angles_arcsec)
+    return rot1(-a3) @ rot2(-a2) @ rot3(-a1)

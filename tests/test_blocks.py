@@ -89,7 +89,7 @@ def test_state_round_trip_continues_bit_for_bit():
         np.testing.assert_array_equal(a1[name].block.r, a2[name].block.r, err_msg=name)
         np.testing.assert_array_equal(a1[name].block.i, a2[name].block.i, err_msg=name)
     st = a2["ekf"].block.get_state()["internal"]["filter"]
-    assert st["P"].shape == (45, 45) and "rng" in a2["imu"].block.get_state()["internal"]
+    assert np.array_equal(st["P"], a1["ekf"].block.get_state()["internal"]["filter"]["P"])
 
 
 def test_state_of_another_block_is_refused():

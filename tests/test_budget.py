@@ -25,7 +25,8 @@ from orchestrator.run import run_scenario
 from orchestrator.scenario import load_scenario
 from sains.bodies import get_body
 from sains.constants import G0_MPS2
-from sains.ekf import FilterConfig, SainsEkf
+from sains.blocks.ekf import default_config
+from sains.ekf import SainsEkf
 from sains.errors import SainsInputError
 
 VKEYS = ("var_lat_rad2", "var_lon_rad2", "var_h_m2")
@@ -36,16 +37,20 @@ name = "grav20_noise_free"
 body = "mars"
 imu_grade = "ln100s"
 duration_s = 200
-[gravity]
-truth_degree = 20
-filter_degree = 5
+[truth]
+gravity_field = "gmm3"
+gravity_degree = 20
+pck = "pck00008.tpc"
+catalogue_errors = false
+time_tag_bias_s = 0.0
+time_tag_jitter_s = 0.0
 [imu]
 errors_enabled = false
 noise_enabled = false
 [star_sensor]
 errors_enabled = false
 noise_enabled = false
-almanac_error_arcsec = 0
+almanac_error_sigma_arcsec = 0
 [altimeter]
 noise_enabled = false
 [odometer]
@@ -81,8 +86,8 @@ def test_recorder_is_off_by_default():
     from sains.bodies import get_body
     from sains.instruments import IMU_GRADES
 
-    imu = {k: v for k, v in IMU_GRADES["ln100s"].as_dict().items() if k != "name"}
-    cfg = FilterConfig(**imu, star_bias_sigma=0.0, star_scale_sigma=0.0, star_nonorth_sigma_rad=0.0)
+    cfg = default_config(**IMU_GRADES["ln100s"].values(), star_bias_sigma=0.0, star_scale_sigma=0.0,
+                         star_nonorth_sigma_rad=0.0)
     assert SainsEkf(get_body("mars"), None, cfg).recorder is None
 
 

@@ -19,12 +19,12 @@ from scipy.linalg import expm
 
 from sains.attitude import quat_conj, quat_mult, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from sains.bodies import get_body
-from sains.constants import ARCMIN
-from sains.ekf import N_ERR, FilterConfig, SainsEkf, error_jacobian, inject, star_prediction
+from sains.constants import ARCMIN, ARCSEC
+from sains.ekf import IDX, N_ERR, N_SENS, SainsEkf, error_jacobian, inject, star_prediction
 from sains.geodesy import mat_lm
 from sains.gravity import GravityModel
 from sains.ins import Mechanization, NavState
-from sains.blocks.ekf import SainsEkfBlock
+from sains.blocks.ekf import default_config
 from sains.instruments import IMU_GRADES, TriadErrors, remove_errors
 
 
@@ -37,7 +37,7 @@ def mars():
 def _nominal(rng):
     nav = NavState(math.radians(30.0), math.radians(40.0), 1500.0, np.array([5.0, -3.0, 0.2]),
                    rotvec_to_quat(np.array([0.1, -0.2, 0.7])))
-    sens = rng.standard_normal(36) * 1e-4
+    sens = rng.standard_normal(N_SENS) * 1e-4
     return nav, sens
 
 
@@ -53,6 +53,8 @@ def _correct(sens, dv, dth, dt):
 
 def _propagate(body, grav, nav, sens, f_meas, omega_meas, t_s, n):
     mech = Mechanization(body, grav)
+    d, g = IDX["dfl"].start - 9, IDX["dgu"].start - 9  # the field's omitted part, as the filter applies it
+    mech.deflection_rad, mech.dg_up_mps2 = (sens[d], sens[d + 1]), sens[g]
     dt = t_s / n
     for _ in range(n):
         dv, dth = _correct(sens, f_meas * dt, omega_meas * dt, dt)
@@ -82,6 +84,7 @@ def test_transition_matrix_matches_nonlinear_mechanization(mars):
     scale = np.full(N_ERR, 1e-6)
     scale[2], scale[3:6] = 1.0, 1e-3
     scale[9:12], scale[12:15], scale[18:27], scale[27:45] = 1e-4, 1e-7, 1e-4, 1e-5
+    scale[IDX["dfl"]], scale[IDX["dgu"]] = 1e-5, 1e-4
     checked = 0
     for k in range(N_ERR):
         d0 = np.zeros(N_ERR)
@@ -105,7 +108,8 @@ def test_star_measurement_jacobian_matches_finite_differences(mars):
     s_m = np.array([0.3, -0.5, 0.8])
     s_m /= np.linalg.norm(s_m)
     y0, H = star_prediction(nav, sens, s_m)
-    for k in list(range(9)) + list(range(15, 18)) + list(range(24, 27)) + list(range(39, 45)):
+    for k in list(range(9)) + list(range(15, 18)) + list(range(24, 27)) + list(range(39, 45)) + list(
+            range(IDX["rot"].start, IDX["rot"].stop)):
         eps = 1e-7
         d = np.zeros(N_ERR)
         d[k] = eps
@@ -113,8 +117,8 @@ def test_star_measurement_jacobian_matches_finite_differences(mars):
         d[k] = -eps
         ym, _ = star_prediction(*inject(nav, sens, d), s_m)
         np.testing.assert_allclose((yp - ym) / (2 * eps), H[:, k], atol=1e-7, err_msg=f"column {k}")
-    for k in list(range(9, 15)) + list(range(18, 24)) + list(range(27, 39)):
-        assert np.all(H[:, k] == 0.0)  # IMU errors do not enter the star measurement
+    for k in list(range(9, 15)) + list(range(18, 24)) + list(range(27, 39)) + list(range(45, 48)):
+        assert np.all(H[:, k] == 0.0)  # IMU errors and the gravity field do not enter the star measurement
 
 
 def test_star_model_without_errors_is_the_paper_rotation(mars):
@@ -129,10 +133,10 @@ def test_star_model_without_errors_is_the_paper_rotation(mars):
 
 
 def _config(**kw):
-    """The EKF block's defaults with the LN-100S, and ``kw``."""
-    values = {p.name: p.start for p in SainsEkfBlock.ports("parameter")}
-    values.update(IMU_GRADES["ln100s"].values(), **kw)
-    return FilterConfig.from_values(values.__getitem__)
+    """The EKF block's defaults with the LN-100S, model-error states switched on, and ``kw``."""
+    models = dict(deflection_sigma_rad=20 * ARCSEC, gravity_disturbance_sigma_mps2=1e-3,
+                  pf_rotation_sigma_rad=10 * ARCSEC)
+    return default_config(**{**IMU_GRADES["ln100s"].values(), **models, **kw})
 
 
 def _stationary_filter(body, grav, cov_dt_s):

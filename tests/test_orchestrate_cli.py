@@ -77,6 +77,8 @@ h_m = 1000.0
 heading_deg = 30.0
 pitch_deg = 2.0
 roll_deg = -3.0
+[truth]
+mode = "filter"
 [vehicle]
 rotation = "uniform"
 [imu]

@@ -151,6 +151,10 @@ def test_an_edit_of_one_parameter_per_block_in_an_exported_ssd_takes_effect(tmp_
 @pytest.mark.parametrize("section,old", sorted(RENAMED))
 def test_a_renamed_key_names_its_new_name(section, old):
     new = RENAMED[(section, old)]
+    if " " in new:  # retired, replaced by keys of other sections
+        with pytest.raises(SainsInputError, match="was retired: use the " + re.escape(new)):
+            parse_scenario({section: {old: 1.0}}, "t", "test")
+        return
     assert new in SCHEMA[section]
     with pytest.raises(SainsInputError, match=rf"use {section}\.{new}"):
         parse_scenario({section: {old: 1.0}}, "t", "test")
@@ -162,8 +166,10 @@ def test_every_block_parameter_is_in_the_schema_or_set_by_the_assembly():
         keys = {f.port for f in SCHEMA[name].values()}
         resolved = resolve(parse_scenario({}, "d", "test"))[name]
         for p in cls.ports("parameter"):
-            assert p.name in keys or p.origin in ("scenario", "site", "gravity", "seed"), (name, p.name)
-            if p.origin in ("scenario", "site", "gravity", "seed"):
+            truth_ports = {f.port for f in SCHEMA["truth"].values()}
+            assert p.name in keys or p.origin in ("scenario", "site", "seed") or (
+                p.origin == "truth" and p.name in truth_ports), (name, p.name)
+            if p.origin in ("scenario", "site", "truth", "seed"):
                 assert p.name in resolved, (name, p.name)
 
 

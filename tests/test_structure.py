@@ -14,8 +14,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("sains", "orchestrator")
 MAX_LINES = 400
-#: temporary: orchestrator/scenario.py is being cut down with the parameter declarations (issue 8)
-LINE_LIMIT_EXCEPTIONS = {"orchestrator/scenario.py"}
 
 
 def _modules() -> dict[str, Path]:
@@ -110,7 +108,5 @@ def test_core_does_not_import_the_orchestrator():
 @pytest.mark.parametrize("path", sorted((ROOT / "orchestrator").rglob("*.py")), ids=lambda p: p.name)
 def test_orchestrator_modules_are_at_most_400_lines(path):
     rel = path.relative_to(ROOT).as_posix()
-    if rel in LINE_LIMIT_EXCEPTIONS:
-        pytest.skip(f"{rel}: documented temporary exception")
     n = len(path.read_text().splitlines())
     assert n <= MAX_LINES, f"{rel} has {n} lines"

@@ -31,7 +31,7 @@ from .imu import Imu
 from .odometer import Odometer
 from .star_sensor import N_SLOTS, StarSensor
 
-__all__ = ["SainsEkfBlock", "SENSOR_PORTS"]
+__all__ = ["SainsEkfBlock", "SENSOR_PORTS", "default_config"]
 
 #: the star-camera parameters the filter models (mirrored as ``star_<name>``)
 STAR_MODEL = ("bias_sigma", "scale_sigma", "nonorth_sigma_rad", "noise_sigma_rad", "almanac_error_sigma_rad")
@@ -303,3 +303,14 @@ class SainsEkfBlock(Block):
         self.last = dict(st["last"])
         self._p_written = -1
 
+
+
+def default_config(**overrides) -> FilterConfig:
+    """The filter's configuration from the EKF block's parameter defaults, with ``overrides``
+    (port name -> SI value): a filter set up outside a co-simulation (tests, analyses)."""
+    values = {p.name: p.start for p in SainsEkfBlock.ports("parameter")}
+    unknown = set(overrides) - set(values)
+    if unknown:
+        raise KeyError(f"not parameters of the EKF: {sorted(unknown)}")
+    values.update(overrides)
+    return FilterConfig.from_values(values.__getitem__)
