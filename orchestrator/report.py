@@ -109,6 +109,7 @@ def report_blocks(out: Path, summaries: dict, budget: dict | None, mc: dict | No
                    "The generalised floor adds the other tilt-like constants of a stationary, zenith-pointing "
                    "system: the accelerometer non-orthogonality and the star camera's bias and non-orthogonality. "
                    "Both are summary['analytic_floor'] of each run. The paper's values are at 1000 s."))
+    B.extend(_realistic_blocks(summaries))
     for case in paper_cases():
         name, fig, paper_txt = case.name, case.figure, case.sigma_text
         s = summaries.get(name)
@@ -193,6 +194,38 @@ def _num(x, fmt: str = ".2f") -> str:
     return format(x, fmt) if isinstance(x, (int, float)) and math.isfinite(x) else "—"
 
 
+def _realistic_blocks(summaries: dict) -> list:
+    """The paper's assumption (the world is the filter's models) beside an independent world."""
+    rows = []
+    for case in paper_cases():
+        p, r = summaries.get(case.name), summaries.get(case.name + REALISTIC)
+        if p is None or r is None:
+            continue
+        fp, fr = p["final"], r["final"]
+        astro_s = math.hypot(fr.get("sigma_astro_north_m", math.nan), fr.get("sigma_astro_east_m", math.nan))
+        astro_e = math.hypot(fr.get("astro_error_north_m", math.nan), fr.get("astro_error_east_m", math.nan))
+        rows.append([case.figure, f"`{case.name}`", case.sigma_text, _fmt_m(fp.get("sigma_horizontal_m")),
+                     _fmt_m(fp.get("error_horizontal_m")), _fmt_m(fr.get("sigma_horizontal_m")),
+                     _fmt_m(fr.get("error_horizontal_m")), f"{fr.get('nees_pos', math.nan):.2f}",
+                     _fmt_m(astro_s), _fmt_m(astro_e)])
+    if not rows:
+        return []
+    return [("h", 2, "The paper's assumption against an independent world"),
+            ("table", ["Paper", "scenario", "paper σ_H", "paper-mode σ_H", "error_H", "realistic σ_H", "error_H",
+                       "NEES", "astronomic σ_H", "astronomic error_H"], rows),
+            ("p", "Paper mode (`[truth] mode = \"filter\"`) is the paper's assumption: the simulated world uses "
+                  "the filter's own gravity field (5×5), rotation model, catalogue and clock. The `_realistic` "
+                  "twin gives the world its own models (GMM-3 degree 120 / LP165P degree 165, IAU 2015 / DE421 "
+                  "rotation, Hipparcos 2 catalogue errors, star-camera time-tag errors), and the filter carries "
+                  "what it does not know: the deflection of the vertical and the vertical gravity its field "
+                  "omits and the rotation between the two planet-fixed frames (orchestrator/truth.py). The "
+                  "astronomic solution (the plumb line's direction, what stars and accelerometers measure) "
+                  "does not contain the deflection error.")]
+
+
+REALISTIC = "_realistic"
+
+
 def make_report(out: Path, summaries: dict, budget: dict | None, mc: dict | None, meta: dict) -> tuple[Path, Path]:
     blocks = report_blocks(out, summaries, budget, mc, meta)
     md, html = out / "report.md", out / "report.html"
@@ -213,6 +246,7 @@ def run_report(out: Path, argv: list[str], duration_s: float | None = None, back
 
     t0 = time.perf_counter()
     names = [c.name for c in paper_cases()]
+    names += [n + REALISTIC for n in names]  # each paper case's twin with an independent world
     scns = {name: load_scenario(name).with_overrides(duration_s=duration_s) for name in names}
     if backend == "fmu":  # build or check every FMU once, before any worker starts
         from .system import fmu_sources

@@ -101,6 +101,12 @@ class Vehicle(Block):
         self._g_cache: tuple | None = None
         self._w_nodes = None
         self._static = self.param("attitude_profile") == "static" and type(self).site_at is Vehicle.site_at
+        if type(self).site_at is not Vehicle.site_at and self.gravity.degree and self.gravity.degree > 20:
+            # a moving vehicle on a high-degree field: evaluate it on a local grid and interpolate
+            # (sains.gravity_cache: below 3e-8 m/s^2 on a 500 m grid, against 0.3-5 ms per direct call)
+            from ..gravity_cache import CachedGravity
+
+            self.gravity = CachedGravity(self.gravity)
         f, w = self._sense(0.0)
         self._write(0.0, f, w)
 
