@@ -24,10 +24,10 @@ import numpy as np
 
 from sains.bodies import get_body
 from sains.constants import ARCSEC, DEG
-from sains.geodesy import pf_to_geodetic
 from sains.gravity import GravityModel, load_field
 from sains.gravity_cache import CachedGravity
-from sains.gravity_spectrum import field_with_tail, make_tail, omitted_deflection_rms_rad
+from sains.gravity_spectrum import (field_with_tail, make_tail, omitted_deflection_rms_rad,
+                                    quadrature_omitted_deflection_rms_arcsec)
 
 
 def _median_s(fn, n: int) -> float:
@@ -84,20 +84,9 @@ def omitted() -> None:
     mars = get_body("mars")
     fld = load_field("gmm3")
     lf, lt = 5, 120
-    x, w = np.polynomial.legendre.leggauss(lt + 1)
     nlon = 2 * lt + 2
-    mt, mf = GravityModel(mars, fld, lt), GravityModel(mars, fld, lf)
-    sn = se = 0.0
     t0 = time.perf_counter()
-    for t, wt in zip(x, w):
-        u = math.sqrt(1.0 - t * t)
-        for k in range(nlon):
-            lam = 2.0 * math.pi * k / nlon
-            lat, lon, h = pf_to_geodetic(mars, fld.r_ref_m * np.array([u * math.cos(lam), u * math.sin(lam), t]))
-            a, b = mt.deflection(lat, lon, h), mf.deflection(lat, lon, h)
-            sn += wt * (a[0] - b[0]) ** 2
-            se += wt * (a[1] - b[1]) ** 2
-    n_as, e_as = math.sqrt(sn / (2 * nlon)), math.sqrt(se / (2 * nlon))
+    n_as, e_as = quadrature_omitted_deflection_rms_arcsec(mars, "gmm3", lf, lt)
     o = omitted_deflection_rms_rad(fld, lf, lt)
     print(f"GMM-3 degree {lf} vs {lt}, Gauss-Legendre grid {lt + 1} x {nlon} on r = R_ref "
           f"({time.perf_counter() - t0:.0f} s)")

@@ -973,12 +973,7 @@ class GravityModel:
         return gx, gy, gz
 
     def _geodetic(self, lat_rad, lon_rad, h_m):
-        lat = check_range("lat_rad", lat_rad, -0.5 * math.pi, 0.5 * math.pi)
-        lon = check_finite("lon_rad", lon_rad)
-        h = check_finite("h_m", h_m)
-        if h <= -0.5 * self.body.a_m:
-            raise SainsInputError("h_m", h_m, f"allowed range is ({-0.5 * self.body.a_m:g}, inf)")
-        return lat, lon, h
+        return check_geodetic(self.body, lat_rad, lon_rad, h_m)
 
     def _normal_up(self, lat: float, h: float) -> float:
         a, b = self.body.a_m, self.body.b_m
@@ -1074,6 +1069,16 @@ class GravityModel:
                 "gm_m3ps2": fld.gm_m3ps2, "r_ref_m": fld.r_ref_m, "frame": fld.frame,
                 "pa_to_me": fld.pa_to_me, "file_sha256": fld.file_sha256,
                 "omega_radps": self.body.omega_radps}
+
+
+def check_geodetic(body: Body, lat_rad, lon_rad, h_m) -> tuple[float, float, float]:
+    """A checked planetodetic point: |lat| <= 90 deg, finite longitude, height above -a/2."""
+    lat = check_range("lat_rad", lat_rad, -0.5 * math.pi, 0.5 * math.pi)
+    lon = check_finite("lon_rad", lon_rad)
+    h = check_finite("h_m", h_m)
+    if h <= -0.5 * body.a_m:
+        raise SainsInputError("h_m", h_m, f"allowed range is ({-0.5 * body.a_m:g}, inf)")
+    return lat, lon, h
 
 
 def deflection_of_vertical(body: Body, field, lat_rad: float, lon_rad: float, h_m: float,

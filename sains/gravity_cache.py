@@ -39,9 +39,9 @@ import math
 
 import numpy as np
 
-from .errors import SainsInputError, check_finite, check_range
+from .errors import SainsInputError, check_finite
 from .geodesy import geodetic_to_pf, mat_lm, pf_to_geodetic
-from .gravity import GravityModel
+from .gravity import GravityModel, check_geodetic
 
 __all__ = ["CachedGravity", "DEFAULT_MAX_MOVE_M", "DEFAULT_REFERENCE_DEGREE"]
 
@@ -167,12 +167,7 @@ class CachedGravity:
         return r, g
 
     def _check(self, lat_rad, lon_rad, h_m):
-        lat = check_range("lat_rad", lat_rad, -0.5 * math.pi, 0.5 * math.pi)
-        lon = check_finite("lon_rad", lon_rad)
-        h = check_finite("h_m", h_m)
-        if h <= -0.5 * self.body.a_m:
-            raise SainsInputError("h_m", h_m, f"allowed range is ({-0.5 * self.body.a_m:g}, inf)")
-        return lat, lon, h
+        return check_geodetic(self.body, lat_rad, lon_rad, h_m)
 
     # --- the GravityModel interface --------------------------------------------------------------
     def gravitation_l(self, lat_rad: float, lon_rad: float, h_m: float) -> np.ndarray:

@@ -398,3 +398,31 @@ def field_with_tail(field: GravityField | str, tail: TailCoefficients) -> Gravit
                    source=(f"{fld.source}; synthetic tail degrees {tail.degree_min}-{L}, "
                            f"sigma_n^2 = {tail.law.k:.4g} n^-{tail.law.beta:.4g} ({tail.law.source}), "
                            f"seed {seed}"))
+
+
+def quadrature_omitted_deflection_rms_arcsec(body, key, lf: int, lt: int) -> tuple[float, float]:
+    """RMS over the sphere r = R_ref of (deflection at lt - deflection at lf), north and east (arcsec).
+
+    The direct method, beside the closed form of :func:`omitted_deflection_rms_rad`: a
+    Gauss-Legendre x uniform-longitude quadrature, exact for the degrees involved, of the
+    deflections that :class:`~sains.gravity.GravityModel` computes at the two degrees (slow:
+    O(lt^2) evaluations).
+    """
+    from .geodesy import pf_to_geodetic
+    from .gravity import GravityModel
+
+    fld = load_field(key)
+    nlat, nlon = lt + 1, 2 * lt + 2
+    x, w = np.polynomial.legendre.leggauss(nlat)
+    mt, mf = GravityModel(body, fld, lt), GravityModel(body, fld, lf)
+    sn = se = 0.0
+    for t, wt in zip(x, w):
+        u = math.sqrt(1.0 - t * t)
+        for k in range(nlon):
+            lam = 2.0 * math.pi * k / nlon
+            lat, lon, h = pf_to_geodetic(body, fld.r_ref_m * np.array([u * math.cos(lam), u * math.sin(lam), t]))
+            a, b = mt.deflection(lat, lon, h), mf.deflection(lat, lon, h)
+            sn += wt * (a[0] - b[0]) ** 2
+            se += wt * (a[1] - b[1]) ** 2
+    norm = 2.0 * nlon  # the Gauss-Legendre weights sum to 2, times nlon longitudes
+    return math.sqrt(sn / norm), math.sqrt(se / norm)

@@ -23,36 +23,16 @@ from sains import gravity_spectrum as gs
 from sains.bodies import get_body
 from sains.constants import ARCSEC
 from sains.errors import SainsInputError
-from sains.geodesy import pf_to_geodetic
 from sains.gravity import GravityModel, load_field
 
 MARS = get_body("mars")
 MOON = get_body("moon")
 
 
-def _grid_rms_arcsec(body, key, lf, lt):
-    """RMS over the sphere r = R_ref of (deflection at lt - deflection at lf), north and east (arcsec)."""
-    fld = load_field(key)
-    nlat, nlon = lt + 1, 2 * lt + 2
-    x, w = np.polynomial.legendre.leggauss(nlat)
-    mt, mf = GravityModel(body, fld, lt), GravityModel(body, fld, lf)
-    sn = se = 0.0
-    for t, wt in zip(x, w):
-        u = math.sqrt(1.0 - t * t)
-        for k in range(nlon):
-            lam = 2.0 * math.pi * k / nlon
-            lat, lon, h = pf_to_geodetic(body, fld.r_ref_m * np.array([u * math.cos(lam), u * math.sin(lam), t]))
-            a, b = mt.deflection(lat, lon, h), mf.deflection(lat, lon, h)
-            sn += wt * (a[0] - b[0]) ** 2
-            se += wt * (a[1] - b[1]) ** 2
-    norm = 2.0 * nlon  # the Gauss-Legendre weights sum to 2, times nlon longitudes
-    return math.sqrt(sn / norm), math.sqrt(se / norm)
-
-
 @pytest.mark.parametrize("body, key, lf, lt", [(MARS, "gmm3", 5, 40), (MOON, "lp165p", 5, 40),
                                                (MOON, "grgm1200l", 5, 20), (MARS, "gmm3", 20, 40)])
 def test_closed_form_matches_grid_average_of_gravity_model(body, key, lf, lt):
-    n_as, e_as = _grid_rms_arcsec(body, key, lf, lt)
+    n_as, e_as = gs.quadrature_omitted_deflection_rms_arcsec(body, key, lf, lt)
     o = gs.omitted_deflection_rms_rad(key, lf, lt)
     total_as = math.hypot(n_as, e_as)
     # measured: agreement to 0.1 %; allowed 2 % (centrifugal term in g, geodetic vs radial normal)
