@@ -1,39 +1,65 @@
 """Build the sains FMUs (pythonfmu), rebuilding only when their sources change.
 
 Each FMU bundles its slave script, the ``sains_fmi`` shell and the whole
-``sains`` package (code and run-time data) in ``resources/``.  Its binary is
+``sains`` package (code and run-time data) in ``resources/``, all three under
+names suffixed with the build's tag (the first 12 hex digits of the content
+hash): ``sains_<tag>``, ``sains_fmi_<tag>``, ``<slave>_<tag>``.  FMUs share one
+``sys.modules`` per process, so this is what makes every FMU run the code it
+carries: two builds of different sources never share a module, a host with
+``sains`` installed never replaces an FMU's copy, and two FMUs of the same
+sources share identical code.  Its binary is
 the status shim of ``fmus/shim`` (compiled here with the system C compiler)
 in front of pythonfmu's library, which is shipped beside it as
 ``<modelIdentifier>_pythonfmu.so``.  A content hash of everything that goes
 into an FMU (sources, data, shim, pythonfmu version) is stored in
 ``resources/sains_build.json`` and beside the FMU; a build is skipped when it
-matches.  Builds take a lock on the output directory, so concurrent runs (a
+matches.  The GUID is a hash of what the FMU carries (every entry, the model
+description without its GUID and generation time), so two builds of the same
+sources have the same GUID.
+
+Also written into each FMU: ``resources/requirements.txt`` (the third-party
+distributions its code imports, at the versions installed here, for
+``pythonfmu deploy`` or ``pip install -r``), ``resources/sains_fmu.txt`` (the
+build tag and the Python interpreter that built it, read by the shim when a
+native host has no Python) and ``documentation/index.html``.  Builds take a lock on the output directory, so concurrent runs (a
 Monte Carlo's workers) build once.
 """
 
 from __future__ import annotations
 
+import ast
 import fcntl
 import hashlib
+import html
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
+import uuid
 import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 
 from sains.errors import SainsInputError
 
-__all__ = ["build_dir", "FMU_SCRIPTS", "build_fmu", "build_all", "source_hash", "DEFAULT_BUILD_DIR", "FMUS_DIR"]
+__all__ = ["build_dir", "FMU_SCRIPTS", "build_fmu", "build_all", "source_hash", "build_tag", "content_guid",
+           "requirements", "DEFAULT_BUILD_DIR", "FMUS_DIR", "PYTHON_LOOKUP"]
 
 FMUS_DIR = Path(__file__).resolve().parent
 REPO_DIR = FMUS_DIR.parent
 SAINS_DIR = REPO_DIR / "sains"
 SHIM_C = FMUS_DIR / "shim" / "sains_fmi_shim.c"
 SHELL = FMUS_DIR / "sains_fmi.py"
+BUILD_PY = Path(__file__).resolve()
+#: how the FMU binary finds a Python when the host process has none (also in documentation/index.html)
+PYTHON_LOOKUP = (
+    "the environment variable SAINS_FMU_PYTHON (the path of a python executable); else",
+    "the interpreter that built the FMU (python= in resources/sains_fmu.txt), if it still exists; else",
+    "python3 on PATH.",
+)
 DEFAULT_BUILD_DIR = Path("build") / "fmus"  #: default; SAINS_BUILD_DIR overrides
 
 
@@ -72,13 +98,210 @@ def source_hash(name: str) -> str:
     h = hashlib.sha256()
     script = FMU_SCRIPTS[name]
     extra = [p for p in _files(script.parent) if p != script]
-    for p in [script, SHELL, SHIM_C, *extra, *_files(SAINS_DIR)]:
+    for p in [script, SHELL, SHIM_C, BUILD_PY, *extra, *_files(SAINS_DIR)]:
         rel = p.relative_to(REPO_DIR) if p.is_relative_to(REPO_DIR) else p.relative_to(script.parent.parent)
         h.update(str(rel).encode())
         h.update(hashlib.sha256(p.read_bytes()).digest())
     h.update(md.version("pythonfmu").encode())
     h.update(sys.version.split()[0].encode())
     return h.hexdigest()
+
+
+def build_tag(digest: str) -> str:
+    """The module-name suffix of one build: 12 hex digits of its source hash."""
+    return digest[:12]
+
+
+_IMPORT = re.compile(r"^(?P<indent>[ \t]*)(?P<kw>from|import)[ \t]+(?P<mod>sains_fmi|sains)(?P<sub>(?:\.\w+)*)"
+                     r"(?P<rest>[ \t].*)?$", re.M)
+
+
+def _rename_imports(text: str, tag: str, where: str) -> str:
+    """Point absolute imports of ``sains``/``sains_fmi`` at the build's tagged names."""
+    def sub(m: re.Match) -> str:
+        kw, mod, subm, rest = m["kw"], m["mod"], m["sub"], m["rest"] or ""
+        new = f"{mod}_{tag}{subm}"
+        if kw == "from":
+            return f"{m['indent']}from {new}{rest}"
+        if rest.strip().startswith("as "):
+            return f"{m['indent']}import {new}{rest}"
+        if not subm and not rest.strip():
+            return f"{m['indent']}import {new} as {mod}"
+        raise ValueError(f"{where}: cannot rename the import {m.group(0).strip()!r}: "
+                         f"write 'import {mod}{subm} as NAME' or 'from {mod}{subm} import NAME'")
+    return _IMPORT.sub(sub, text)
+
+
+def _stale_module_guard(tag: str) -> str:
+    """Lines put first in the slave script: forget this build's modules if their files are gone.
+
+    fmpy's simulate_fmu unzips into a temporary directory and deletes it afterwards; the next
+    FMU of the same build in the process must import its own fresh copy, not the first one's
+    modules whose data directory no longer exists.
+    """
+    return (f"import os as _os, sys as _sys\n"
+            f"for _m in [_k for _k, _v in list(_sys.modules.items()) if (_k in ('sains_{tag}', 'sains_fmi_{tag}') "
+            f"or _k.startswith('sains_{tag}.')) and not _os.path.exists(getattr(_v, '__file__', None) or '')]:\n"
+            f"    del _sys.modules[_m]\n")
+
+
+def _stage(name: str, tag: str, into: Path) -> tuple[Path, list[Path]]:
+    """Copy the slave script, the shell and sains under the build's tagged names into ``into``."""
+    script = FMU_SCRIPTS[name]
+    pkg = into / f"sains_{tag}"
+    for p in _files(SAINS_DIR):
+        dest = pkg / p.relative_to(SAINS_DIR)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if p.suffix == ".py":
+            dest.write_text(_rename_imports(p.read_text(), tag, str(p)))
+        else:
+            shutil.copyfile(p, dest)
+    shell = into / f"sains_fmi_{tag}.py"
+    shell.write_text(_rename_imports(SHELL.read_text(), tag, str(SHELL)))
+    slave = into / f"{script.stem}_{tag}.py"
+    text = _rename_imports(script.read_text(), tag, str(script))
+    lines = text.splitlines(keepends=True)
+    at = 0  # after the docstring and any __future__ import
+    tree = ast.parse(text)
+    for node in tree.body:
+        if (isinstance(node, ast.Expr) and isinstance(getattr(node, "value", None), ast.Constant)
+                and node is tree.body[0]) or (isinstance(node, ast.ImportFrom) and node.module == "__future__"):
+            at = node.end_lineno
+        else:
+            break
+    slave.write_text("".join(lines[:at]) + _stale_module_guard(tag) + "".join(lines[at:]))
+    return slave, [pkg, shell]
+
+
+def _imports_of(path: Path) -> set[str]:
+    """Every module an import statement of ``path`` names (function-level imports included), absolute."""
+    tree = ast.parse(path.read_text())
+    rel = path.relative_to(SAINS_DIR.parent).with_suffix("").parts if path.is_relative_to(SAINS_DIR) else ()
+    package = list(rel[:-1])
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[: len(package) - node.level + 1]
+                mod = ".".join([*base, *([node.module] if node.module else [])])
+                out.add(mod)
+                out.update(f"{mod}.{a.name}" for a in node.names)
+            else:
+                out.add(node.module)
+                out.update(f"{node.module}.{a.name}" for a in node.names)
+    return out
+
+
+def _sains_files(parts: list[str]) -> list[Path]:
+    """The files importing ``sains.<parts>`` runs: the package __init__s and the longest module prefix."""
+    out = []
+    for k in range(len(parts) + 1):
+        cand = SAINS_DIR.joinpath(*parts[:k])
+        if (cand / "__init__.py").is_file():
+            out.append(cand / "__init__.py")
+        elif k and cand.with_suffix(".py").is_file():
+            out.append(cand.with_suffix(".py"))
+            break
+        else:
+            break
+    return out
+
+
+def requirements(name: str) -> list[str]:
+    """``dist==version`` for every third-party distribution the FMU's code can import.
+
+    The closure of import statements (module- and function-level) from the slave script
+    through ``sains_fmi`` and ``sains``; pythonfmu is left out (the FMU carries its own copy).
+    """
+    import importlib.metadata as md
+
+    dists = md.packages_distributions()
+    todo = [FMU_SCRIPTS[name], SHELL]
+    seen: set[Path] = set()
+    third: set[str] = set()
+    while todo:
+        p = todo.pop()
+        if p in seen:
+            continue
+        seen.add(p)
+        for mod in _imports_of(p):
+            top = mod.split(".")[0]
+            if top == "sains":
+                todo.extend(_sains_files(mod.split(".")[1:]))
+            elif top in ("sains_fmi", "pythonfmu") or top in sys.stdlib_module_names:
+                continue
+            elif top in dists:
+                third.update(dists[top])
+    return sorted(f"{d}=={md.version(d)}" for d in third)
+
+
+def _fmu_record(tag: str) -> str:
+    """resources/sains_fmu.txt: read by the shim (one key=value a line)."""
+    return (f"tag={tag}\npython={sys.executable}\n"
+            f"python_version={sys.version_info.major}.{sys.version_info.minor}\n")
+
+
+def content_guid(entries: dict[str, bytes]) -> str:
+    """A GUID from what the FMU carries: every entry, the model description without its GUID and time."""
+    h = hashlib.sha256()
+    for n in sorted(entries):
+        data = entries[n]
+        if n == "modelDescription.xml":
+            data = re.sub(rb'(guid|generationDateAndTime)="[^"]*"', rb'\1=""', data)
+        h.update(n.encode() + b"\0" + hashlib.sha256(data).digest())
+    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
+
+
+def _documentation(md_xml: bytes, reqs: list[str], name: str, tag: str) -> str:
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(md_xml)
+    e = html.escape
+    rows = []
+    for sv in root.iter("ScalarVariable"):
+        typ = next(iter(sv))
+        rows.append("<tr>" + "".join(f"<td>{e(x or '')}</td>" for x in (
+            sv.get("name"), typ.tag, sv.get("causality", "local"), sv.get("variability", "continuous"),
+            typ.get("unit"), typ.get("start"), sv.get("description"))) + "</tr>")
+    req = "".join(f"<li><code>{e(r)}</code></li>" for r in reqs) or "<li>none beyond the standard library</li>"
+    lookup = "".join(f"<li>{e(x)}</li>" for x in PYTHON_LOOKUP)
+    ident = root.find("CoSimulation").get("modelIdentifier")
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{e(root.get("modelName"))}</title>
+<style>body{{font-family:sans-serif;max-width:70em}} td,th{{border:1px solid #ccc;padding:2px 6px}}
+table{{border-collapse:collapse}}</style></head><body>
+<h1>{e(root.get("modelName"))} ({e(name)})</h1>
+<p>{e(root.get("description") or "")}</p>
+<p>FMI 2.0 co-simulation FMU of the sains project (stellar-aided inertial navigation), version
+{e(root.get("version") or "")}, GUID <code>{e(root.get("guid"))}</code>, build tag <code>{e(tag)}</code>.
+The model is Python code (pythonfmu 0.7) carried in <code>resources/</code> under the build-tagged names
+<code>sains_{e(tag)}</code> and <code>sains_fmi_{e(tag)}</code>: it never uses another copy of sains
+installed in the host or loaded by another FMU.</p>
+<h2>Platforms</h2>
+<p><code>binaries/linux64/{e(ident)}.so</code> (tested: fmpy, libcosim, ecos and a plain C host).
+<code>binaries/win64</code> holds pythonfmu's stock DLL only, untested: it needs the host to provide Python.
+No darwin64 binary.</p>
+<h2>Runtime needs</h2>
+<p>A CPython {sys.version_info.major}.{sys.version_info.minor} with these distributions
+(<code>resources/requirements.txt</code>; <code>pip install -r resources/requirements.txt</code> or
+<code>pythonfmu deploy -f {e(name)}.fmu</code>):</p><ul>{req}</ul>
+<h2>Hosting</h2>
+<p>In a Python host (fmpy, libcosimpy, ecospy...) the FMU runs in the host's interpreter, which must have the
+distributions above. In a native host (C, C++), the FMU starts its own interpreter when the process has none:
+it loads that Python's shared library (libpython, with RTLD_GLOBAL) and its <code>sys.path</code>.
+The Python is looked up in this order:</p><ol>{lookup}</ol>
+<p>It must be built with a shared libpython (<code>sysconfig.get_config_var("Py_ENABLE_SHARED")</code> is 1, or
+Debian's <code>libpython3.X</code> package installed). Every failure (no Python, no libpython, a missing
+distribution) is reported through the FMI logger callback and <code>fmi2Instantiate</code> returns NULL.
+The interpreter the FMU starts is never finalised (it lives until the process exits).</p>
+<h2>Variables</h2>
+<table><tr><th>name</th><th>type</th><th>causality</th><th>variability</th><th>unit</th><th>start</th>
+<th>description</th></tr>
+{chr(10).join(rows)}
+</table></body></html>
+"""
 
 
 @contextmanager
@@ -129,34 +352,63 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
             return dest
         from pythonfmu import FmuBuilder
 
-        script = FMU_SCRIPTS[name]
-        for p in (str(FMUS_DIR), str(script.parent)):
-            if p not in sys.path:
-                sys.path.insert(0, p)
+        tag = build_tag(digest)
         with tempfile.TemporaryDirectory(prefix=f"sains_{name}_") as tmp:
             tmp = Path(tmp)
-            raw = FmuBuilder.build_FMU(script, dest=tmp / "raw.fmu", project_files=[SAINS_DIR, SHELL],
-                                       canGetAndSetFMUstate=True, canSerializeFMUstate=True,
-                                       needsExecutionTool=True, canHandleVariableCommunicationStepSize=True)
+            src = tmp / "src"
+            src.mkdir()
+            script, project = _stage(name, tag, src)
+            sys.path.insert(0, str(src))
+            dont_write = sys.dont_write_bytecode
+            sys.dont_write_bytecode = True
+            try:
+                raw = FmuBuilder.build_FMU(script, dest=tmp / "raw.fmu", project_files=project,
+                                           canGetAndSetFMUstate=True, canSerializeFMUstate=True,
+                                           needsExecutionTool=True, canHandleVariableCommunicationStepSize=True)
+            finally:
+                sys.dont_write_bytecode = dont_write
+                sys.path.remove(str(src))
+                for mod in [m for m in sys.modules if m.endswith(f"_{tag}") or f"_{tag}." in m]:
+                    del sys.modules[mod]  # the staged copy is about to be deleted
             shim = tmp / "shim.so"
             _compile_shim(shim)
             final = tmp / f"{name}.fmu"
-            with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(final, "w", zipfile.ZIP_DEFLATED) as zout:
-                md_xml = zin.read("modelDescription.xml").decode()
-                ident = md_xml.split('modelIdentifier="', 1)[1].split('"', 1)[0]
+            with zipfile.ZipFile(raw) as zin:
+                md_xml = zin.read("modelDescription.xml")
+                ident = md_xml.decode().split('modelIdentifier="', 1)[1].split('"', 1)[0]
                 if f"binaries/linux64/{ident}.so" not in zin.namelist():  # never stamp an FMU without binaries
                     import pythonfmu
                     raise RuntimeError(f"pythonfmu imported from {Path(pythonfmu.__file__).parent} has no "
                                        "binaries (a copy bundled in an FMU?): build in a fresh process")
+                entries: dict[str, bytes] = {}
                 for item in zin.infolist():
+                    if "__pycache__/" in item.filename or item.is_dir():
+                        continue
                     data = zin.read(item.filename)
                     if item.filename == f"binaries/linux64/{ident}.so":
-                        zout.writestr(f"binaries/linux64/{ident}_pythonfmu.so", data)
-                        zout.write(shim, f"binaries/linux64/{ident}.so")
+                        entries[f"binaries/linux64/{ident}_pythonfmu.so"] = data
+                        entries[item.filename] = shim.read_bytes()
                     else:
-                        zout.writestr(item, data)
-                zout.writestr("resources/sains_build.json", json.dumps(
-                    {"component": name, "model_identifier": ident, "source_sha256": digest}, indent=1))
+                        entries[item.filename] = data
+            reqs = requirements(name)
+            entries["resources/requirements.txt"] = "".join(r + "\n" for r in reqs).encode()
+            entries["resources/sains_fmu.txt"] = _fmu_record(tag).encode()
+            entries["resources/sains_build.json"] = json.dumps(
+                {"component": name, "model_identifier": ident, "source_sha256": digest, "tag": tag,
+                 "packages": {"sains": f"sains_{tag}", "sains_fmi": f"sains_fmi_{tag}",
+                              "slave": script.stem}}, indent=1).encode()
+            entries["documentation/index.html"] = b""  # hashed as a placeholder: it quotes the GUID
+            guid = content_guid(entries)
+            md_xml = re.sub(rb'guid="[^"]*"', f'guid="{guid}"'.encode(), md_xml, count=1)
+            entries["modelDescription.xml"] = md_xml
+            entries["documentation/index.html"] = _documentation(md_xml, reqs, name, tag).encode()
+            order = ["modelDescription.xml"] + sorted(n for n in entries if n != "modelDescription.xml")
+            with zipfile.ZipFile(final, "w", zipfile.ZIP_DEFLATED) as zout:
+                for n in order:
+                    info = zipfile.ZipInfo(n, date_time=(1980, 1, 1, 0, 0, 0))
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info.external_attr = 0o644 << 16
+                    zout.writestr(info, entries[n])
             tmp_dest = dest.with_suffix(".fmu.tmp")
             shutil.copyfile(final, tmp_dest)
             tmp_dest.replace(dest)
