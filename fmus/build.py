@@ -323,7 +323,7 @@ def _compile_shim(out: Path) -> None:
     if not cc:
         raise SainsInputError("C compiler", "gcc", "is needed to build the FMU binaries (the status shim); "
                               "install gcc or set CC")
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}", str(SHIM_C), "-o", str(out), "-ldl"]
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Wno-format-truncation", f"-I{headers}", str(SHIM_C), "-o", str(out), "-ldl", "-lpthread"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode:
         raise RuntimeError(f"compiling the FMU shim failed: {' '.join(cmd)}\n{res.stderr}")

@@ -10,15 +10,43 @@
  * fmi2Error.  It also gives the host logger a category when pythonfmu passes
  * NULL, and reports fatal log messages with the error status.
  *
+ * Native hosts.  pythonfmu's library does not link libpython: it expects the
+ * host process to contain an initialised Python.  When the process has none
+ * (no Py_IsInitialized visible through RTLD_DEFAULT, or it returns 0), the shim
+ * starts one before it loads pythonfmu's library:
+ *   1. the interpreter: $SAINS_FMU_PYTHON (a python executable), else the one
+ *      that built the FMU (python= in resources/sains_fmu.txt) if it exists,
+ *      else python3 on PATH;
+ *   2. it runs that interpreter once (-c) to learn its shared libpython, its
+ *      sys.path and whether the distributions of resources/requirements.txt
+ *      are installed;
+ *   3. dlopen(libpython, RTLD_NOW | RTLD_GLOBAL), so that pythonfmu's library
+ *      resolves its Py* symbols; Py_SetProgramName(that executable) (a venv is
+ *      found through its pyvenv.cfg), Py_InitializeEx(0) (no signal handlers),
+ *      sys.path set to the probed list, and the GIL released.
+ * That interpreter is never finalised: pythonfmu sees it initialised and does
+ * not finalise it either, and finalising an interpreter with numpy/scipy loaded
+ * from a library destructor crashed hosts at exit.  Every failure is reported
+ * through the host's FMI logger (one sentence, fmi2Error) and fmi2Instantiate
+ * returns NULL.  In a Python host nothing of this runs.
+ *
  * Build (done by `orchestrate build`):
  *   gcc -shared -fPIC -O2 -I<fmi2 headers> sains_fmi_shim.c -o <modelIdentifier>.so -ldl
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <errno.h>
+#include <spawn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <wchar.h>
+
+extern char **environ;
 
 #include "fmi2Functions.h"
 
@@ -45,26 +73,31 @@ DECL(fmi2GetDirectionalDerivative) DECL(fmi2SetRealInputDerivatives) DECL(fmi2Ge
 DECL(fmi2DoStep) DECL(fmi2CancelStep) DECL(fmi2GetStatus) DECL(fmi2GetRealStatus) DECL(fmi2GetIntegerStatus)
 DECL(fmi2GetBooleanStatus) DECL(fmi2GetStringStatus)
 
-static int load_inner(void)
+static int load_inner(char *err, size_t errlen)
 {
     if (inner) return 1;
     Dl_info info;
-    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) return 0;
+    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
+        snprintf(err, errlen, "sains shim: cannot find the FMU binary's own path (dladdr failed)");
+        return 0;
+    }
     size_t n = strlen(info.dli_fname);
     char *path = malloc(n + sizeof(INNER_SUFFIX) + 1);
-    if (!path) return 0;
+    if (!path) { snprintf(err, errlen, "sains shim: out of memory"); return 0; }
     strcpy(path, info.dli_fname);
     char *dot = strrchr(path, '.');
     if (dot && strcmp(dot, ".so") == 0) *dot = '\0';
     strcat(path, INNER_SUFFIX);
     inner = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!inner) {
-        fprintf(stderr, "sains shim: cannot load %s: %s\n", path, dlerror());
+        snprintf(err, errlen, "cannot load pythonfmu's library %s (%s): the FMU's Python is not usable; "
+                 "set SAINS_FMU_PYTHON to a python executable with a shared libpython", path, dlerror());
         free(path);
         return 0;
     }
     free(path);
-#define RESOLVE(name) p_##name = (name##TYPE *)dlsym(inner, #name); if (!p_##name) return 0;
+#define RESOLVE(name) p_##name = (name##TYPE *)dlsym(inner, #name); \
+    if (!p_##name) { snprintf(err, errlen, "pythonfmu's library lacks %s", #name); dlclose(inner); inner = NULL; return 0; }
     RESOLVE(fmi2GetTypesPlatform) RESOLVE(fmi2GetVersion) RESOLVE(fmi2SetDebugLogging) RESOLVE(fmi2Instantiate)
     RESOLVE(fmi2FreeInstance) RESOLVE(fmi2SetupExperiment) RESOLVE(fmi2EnterInitializationMode)
     RESOLVE(fmi2ExitInitializationMode) RESOLVE(fmi2Terminate) RESOLVE(fmi2Reset) RESOLVE(fmi2GetReal)
@@ -76,6 +109,274 @@ static int load_inner(void)
     RESOLVE(fmi2CancelStep) RESOLVE(fmi2GetStatus) RESOLVE(fmi2GetRealStatus) RESOLVE(fmi2GetIntegerStatus)
     RESOLVE(fmi2GetBooleanStatus) RESOLVE(fmi2GetStringStatus)
     return 1;
+}
+
+/* ---- starting Python in a process that has none (native hosts) ------------------------------ */
+
+#include <pthread.h>
+
+static pthread_mutex_t py_lock = PTHREAD_MUTEX_INITIALIZER;
+static int py_ready = 0; /* 1: the process has an initialised Python */
+
+/* The probe: run once in the chosen interpreter (argv[1]: requirements.txt, may be absent). */
+static const char PROBE[] =
+    "import os, sys, sysconfig\n"
+    "v = sysconfig.get_config_var\n"
+    "libs = []\n"
+    "names = [n for n in (v('LDLIBRARY'), v('INSTSONAME')) if n and '.so' in n]\n"
+    "dirs = [v('LIBDIR'), v('LIBPL'), os.path.join(sys.base_prefix, 'lib')]\n"
+    "if v('MULTIARCH'): dirs += [os.path.join('/usr/lib', v('MULTIARCH')), os.path.join('/lib', v('MULTIARCH'))]\n"
+    "for d in dirs:\n"
+    "    for n in names:\n"
+    "        if d and os.path.isfile(os.path.join(d, n)): libs.append(os.path.join(d, n))\n"
+    "libs += names\n"
+    "print('version=%d.%d' % sys.version_info[:2])\n"
+    "print('shared=%s' % v('Py_ENABLE_SHARED'))\n"
+    "for l in dict.fromkeys(libs): print('lib=' + l)\n"
+    "print('exe=' + sys.executable)\n"
+    "for p in sys.path[1:]:\n"
+    "    if p and '\\n' not in p: print('path=' + p)\n"
+    "import importlib.metadata as md\n"
+    "try:\n"
+    "    reqs = open(sys.argv[1]).read().split()\n"
+    "except (IndexError, OSError):\n"
+    "    reqs = []\n"
+    "for r in reqs:\n"
+    "    name = r.split('==')[0].split('>=')[0].strip()\n"
+    "    try: md.version(name)\n"
+    "    except md.PackageNotFoundError: print('missing=' + name)\n"
+    "print('end=1')\n";
+
+#define MAXLIBS 8
+#define OUTMAX 65536
+typedef struct {
+    char exe[4096];
+    char version[32];
+    char *libs[MAXLIBS];
+    int nlibs;
+    char paths[OUTMAX]; /* sys.path, '\n'-separated */
+    char missing[1024];
+    int complete;
+} Probe;
+
+static int is_executable(const char *p) {
+    struct stat st;
+    return p && *p && stat(p, &st) == 0 && S_ISREG(st.st_mode) && access(p, X_OK) == 0;
+}
+
+/* file:///a/b, file:/a/b, file://localhost/a/b -> /a/b (percent-decoded) */
+static void uri_to_path(const char *uri, char *out, size_t n) {
+    const char *p = uri ? uri : "";
+    if (strncmp(p, "file://localhost/", 17) == 0) p += 16;
+    else if (strncmp(p, "file:///", 8) == 0) p += 7;
+    else if (strncmp(p, "file:/", 6) == 0) p += 5;
+    size_t j = 0;
+    for (; *p && j + 1 < n; p++) {
+        if (*p == '%' && p[1] && p[2]) {
+            char hex[3] = {p[1], p[2], 0};
+            out[j++] = (char)strtol(hex, NULL, 16);
+            p += 2;
+        } else out[j++] = *p;
+    }
+    while (j > 1 && out[j - 1] == '/') j--;
+    out[j] = '\0';
+}
+
+/* python= from resources/sains_fmu.txt */
+static int recorded_python(const char *res, char *out, size_t n) {
+    char path[4200];
+    snprintf(path, sizeof path, "%s/sains_fmu.txt", res);
+    FILE *f = fopen(path, "r");
+    if (!f) return 0;
+    char line[4200];
+    int ok = 0;
+    while (fgets(line, sizeof line, f)) {
+        if (strncmp(line, "python=", 7) == 0) {
+            line[strcspn(line, "\r\n")] = '\0';
+            snprintf(out, n, "%s", line + 7);
+            ok = 1;
+        }
+    }
+    fclose(f);
+    return ok;
+}
+
+static int python_on_path(char *out, size_t n) {
+    const char *path = getenv("PATH");
+    if (!path) return 0;
+    const char *p = path;
+    while (*p) {
+        size_t len = strcspn(p, ":");
+        if (len) {
+            snprintf(out, n, "%.*s/python3", (int)len, p);
+            if (is_executable(out)) return 1;
+        }
+        p += len;
+        if (*p == ':') p++;
+    }
+    return 0;
+}
+
+/* Run the probe; 1 on success.  err gets one sentence on failure. */
+static int run_probe(const char *python, const char *res, Probe *pr, char *err, size_t errlen) {
+    char reqs[4200];
+    snprintf(reqs, sizeof reqs, "%s/requirements.txt", res);
+    int fd[2];
+    if (pipe(fd)) { snprintf(err, errlen, "cannot create a pipe to run %s (%s)", python, strerror(errno)); return 0; }
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_adddup2(&fa, fd[1], 1);
+    posix_spawn_file_actions_adddup2(&fa, fd[1], 2);
+    posix_spawn_file_actions_addclose(&fa, fd[0]);
+    char *argv[] = {(char *)python, "-c", (char *)PROBE, reqs, NULL};
+    pid_t pid;
+    int rc = posix_spawn(&pid, python, &fa, NULL, argv, environ);
+    posix_spawn_file_actions_destroy(&fa);
+    close(fd[1]);
+    if (rc) {
+        close(fd[0]);
+        snprintf(err, errlen, "cannot run the Python %s (%s): set SAINS_FMU_PYTHON to a working python executable",
+                 python, strerror(rc));
+        return 0;
+    }
+    static char buf[OUTMAX];
+    size_t used = 0;
+    ssize_t got;
+    while ((got = read(fd[0], buf + used, sizeof buf - 1 - used)) > 0 || (got < 0 && errno == EINTR))
+        if (got > 0) used += (size_t)got;
+    close(fd[0]);
+    buf[used] = '\0';
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {}
+    memset(pr, 0, sizeof *pr);
+    char other[600] = "";
+    size_t pl = 0;
+    for (char *line = strtok(buf, "\n"); line; line = strtok(NULL, "\n")) {
+        if (strncmp(line, "lib=", 4) == 0 && pr->nlibs < MAXLIBS) pr->libs[pr->nlibs++] = strdup(line + 4);
+        else if (strncmp(line, "exe=", 4) == 0) snprintf(pr->exe, sizeof pr->exe, "%s", line + 4);
+        else if (strncmp(line, "version=", 8) == 0) snprintf(pr->version, sizeof pr->version, "%s", line + 8);
+        else if (strncmp(line, "path=", 5) == 0) {
+            size_t l = strlen(line + 5);
+            if (pl + l + 2 < sizeof pr->paths) { memcpy(pr->paths + pl, line + 5, l); pl += l; pr->paths[pl++] = '\n'; }
+        } else if (strncmp(line, "missing=", 8) == 0) {
+            size_t m = strlen(pr->missing);
+            snprintf(pr->missing + m, sizeof pr->missing - m, "%s%s", m ? ", " : "", line + 8);
+        } else if (strcmp(line, "end=1") == 0) pr->complete = 1;
+        else if (strncmp(line, "shared=", 7) != 0) snprintf(other, sizeof other, "%s", line); /* last stray line */
+    }
+    pr->paths[pl] = '\0';
+    if (!WIFEXITED(status) || WEXITSTATUS(status) || !pr->complete) {
+        snprintf(err, errlen, "the Python %s failed to describe itself (%s%s): set SAINS_FMU_PYTHON to a working "
+                 "python3 executable", python, other[0] ? "last output: " : "exit status ", other[0] ? other : "nonzero");
+        return 0;
+    }
+    if (!pr->exe[0]) snprintf(pr->exe, sizeof pr->exe, "%s", python);
+    return 1;
+}
+
+typedef int (*IntVoidFn)(void);
+typedef void (*InitExFn)(int);
+typedef void (*SetNameFn)(const wchar_t *);
+typedef wchar_t *(*DecodeFn)(const char *, size_t *);
+typedef int (*RunFn)(const char *);
+typedef void *(*SaveFn)(void);
+
+/* Make sure the process has an initialised Python; 1 if so.  err: one sentence on failure. */
+static int ensure_python(const char *resources_uri, char *err, size_t errlen) {
+    pthread_mutex_lock(&py_lock);
+    if (py_ready) { pthread_mutex_unlock(&py_lock); return 1; }
+    int ok = 0;
+    IntVoidFn is_init = (IntVoidFn)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (is_init && is_init()) { py_ready = 1; pthread_mutex_unlock(&py_lock); return 1; } /* a Python host */
+
+    char res[4096], python[4096], via[64];
+    uri_to_path(resources_uri, res, sizeof res);
+    const char *env = getenv("SAINS_FMU_PYTHON");
+    if (env && *env) {
+        if (!is_executable(env)) {
+            snprintf(err, errlen, "SAINS_FMU_PYTHON=%s is not an executable file: set it to a python executable "
+                     "that has the packages of %s/requirements.txt, or unset it", env, res);
+            goto out;
+        }
+        snprintf(python, sizeof python, "%s", env);
+        snprintf(via, sizeof via, "SAINS_FMU_PYTHON");
+    } else if (recorded_python(res, python, sizeof python) && is_executable(python)) {
+        snprintf(via, sizeof via, "the interpreter that built the FMU");
+    } else if (python_on_path(python, sizeof python)) {
+        snprintf(via, sizeof via, "python3 on PATH");
+    } else {
+        snprintf(err, errlen, "this FMU needs a Python and the host process has none: set SAINS_FMU_PYTHON to a "
+                 "python executable that has the packages of %s/requirements.txt, or put such a python3 on PATH", res);
+        goto out;
+    }
+    static Probe pr;
+    if (!run_probe(python, res, &pr, err, errlen)) goto out;
+    if (pr.missing[0]) {
+        snprintf(err, errlen, "the Python %s (%s) lacks %s, listed in %s/requirements.txt: run '%s -m pip install -r "
+                 "%s/requirements.txt', or set SAINS_FMU_PYTHON to a python executable that has them",
+                 python, via, pr.missing, res, python, res);
+        goto out;
+    }
+    void *lib = NULL;
+    if (is_init) lib = RTLD_DEFAULT; /* libpython is loaded (e.g. preloaded) but not initialised */
+    else {
+        char tried[2048] = "";
+        for (int i = 0; i < pr.nlibs && !lib; i++) {
+            lib = dlopen(pr.libs[i], RTLD_NOW | RTLD_GLOBAL);
+            if (!lib) {
+                size_t t = strlen(tried);
+                snprintf(tried + t, sizeof tried - t, "%s%s", t ? ", " : "", pr.libs[i]);
+            }
+        }
+        if (!lib) {
+            snprintf(err, errlen, "the Python %s (%s, version %s) has no loadable shared libpython (tried: %s): use a "
+                     "Python built with --enable-shared or install its libpython package (Debian: libpython%s), "
+                     "and point SAINS_FMU_PYTHON at it", python, via, pr.version, tried[0] ? tried : "none found",
+                     pr.version);
+            goto out;
+        }
+    }
+    InitExFn init = (InitExFn)dlsym(lib, "Py_InitializeEx");
+    SetNameFn set_name = (SetNameFn)dlsym(lib, "Py_SetProgramName");
+    DecodeFn decode = (DecodeFn)dlsym(lib, "Py_DecodeLocale");
+    RunFn run = (RunFn)dlsym(lib, "PyRun_SimpleString");
+    SaveFn save = (SaveFn)dlsym(lib, "PyEval_SaveThread");
+    is_init = (IntVoidFn)dlsym(lib, "Py_IsInitialized");
+    if (!init || !set_name || !decode || !run || !save || !is_init) {
+        snprintf(err, errlen, "the libpython of %s (version %s) lacks the embedding functions this FMU uses "
+                 "(Py_SetProgramName was removed in Python 3.13): set SAINS_FMU_PYTHON to a Python 3.11 or 3.12",
+                 python, pr.version);
+        goto out;
+    }
+    static wchar_t *program = NULL; /* must outlive the interpreter: never freed */
+    program = decode(pr.exe, NULL);
+    if (program) set_name(program);
+    init(0); /* no signal handlers: the host owns them */
+    if (!is_init()) {
+        snprintf(err, errlen, "Python %s (%s) failed to initialise", python, via);
+        goto out;
+    }
+    /* sys.path exactly as the interpreter has it (hex: no quoting problems) */
+    size_t n = strlen(pr.paths);
+    char *code = malloc(2 * n + 256);
+    if (code) {
+        int k = sprintf(code, "import os, sys\nsys.path[:] = [p for p in os.fsdecode(bytes.fromhex('");
+        for (size_t i = 0; i < n; i++) k += sprintf(code + k, "%02x", (unsigned char)pr.paths[i]);
+        sprintf(code + k, "')).split('\\n') if p]\n");
+        if (run(code)) {
+            free(code);
+            snprintf(err, errlen, "Python %s (%s) initialised but setting its sys.path failed", python, via);
+            save();
+            goto out;
+        }
+        free(code);
+    }
+    save(); /* release the GIL: pythonfmu takes it with PyGILState_Ensure on every call */
+    py_ready = 1;
+    ok = 1;
+out:
+    pthread_mutex_unlock(&py_lock);
+    return ok;
 }
 
 /* The instance: pythonfmu's component plus the host's callbacks. */
@@ -112,18 +413,40 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
+/* Report a failure of the shim itself through the host's logger (stderr if it has none). */
+static void report(const fmi2CallbackFunctions *cb, fmi2String name, const char *msg)
+{
+    if (cb && cb->logger) {
+        Shim tmp;
+        memset(&tmp, 0, sizeof tmp);
+        tmp.host = *cb;
+        shim_logger(&tmp, name ? name : "", fmi2Error, "logStatusError", msg);
+    } else {
+        fprintf(stderr, "%s: %s\n", name ? name : "FMU", msg);
+    }
+}
+
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
                               const fmi2CallbackFunctions *cb, fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    if (!load_inner()) return NULL;
+    char err[4096] = "";
+    if (!ensure_python(resources, err, sizeof err) || !load_inner(err, sizeof err)) {
+        report(cb, name, err);
+        return NULL;
+    }
     Shim *sh = calloc(1, sizeof(Shim));
-    if (!sh) return NULL;
+    if (!sh) { report(cb, name, "sains shim: out of memory"); return NULL; }
     if (cb) sh->host = *cb;
     sh->mine = sh->host;
     sh->mine.logger = shim_logger;
     sh->mine.componentEnvironment = sh;
     sh->py = p_fmi2Instantiate(name, type, guid, resources, &sh->mine, visible, loggingOn);
-    if (!sh->py) { free(sh); return NULL; }
+    if (!sh->py) {
+        free(sh);
+        report(cb, name, "pythonfmu could not instantiate the model (see its messages, if logging was on): "
+               "check that the FMU's Python has the packages of resources/requirements.txt");
+        return NULL;
+    }
     return sh;
 }
 
