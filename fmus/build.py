@@ -98,9 +98,11 @@ def source_hash(name: str) -> str:
     h = hashlib.sha256()
     script = FMU_SCRIPTS[name]
     extra = [p for p in _files(script.parent) if p != script]
-    for p in [script, SHELL, SHIM_C, BUILD_PY, *extra, *_files(SAINS_DIR)]:
-        rel = p.relative_to(REPO_DIR) if p.is_relative_to(REPO_DIR) else p.relative_to(script.parent.parent)
-        h.update(str(rel).encode())
+    named = [(f"fmus/{p.relative_to(script.parent.parent)}", p) for p in (script, *extra)]
+    named += [(f"fmus/{p.name}", p) for p in (SHELL, BUILD_PY)] + [("fmus/shim/" + SHIM_C.name, SHIM_C)]
+    named += [(f"sains/{p.relative_to(SAINS_DIR)}", p) for p in _files(SAINS_DIR)]
+    for rel, p in named:
+        h.update(rel.encode())
         h.update(hashlib.sha256(p.read_bytes()).digest())
     h.update(md.version("pythonfmu").encode())
     h.update(sys.version.split()[0].encode())

@@ -57,7 +57,7 @@ int main(int argc, char **argv)
     double t = 0.0;
     for (int k = 0; k < steps; k++) {
         CHECK(fmi2DoStep(c, t, h, fmi2True));
-        t += h;
+        t = (k + 1) * h; /* as fmpy does: no accumulated rounding */
     }
     for (const char *p = argc > 6 ? argv[6] : ""; *p;) {
         fmi2ValueReference vr = (fmi2ValueReference)strtoul(p, (char **)&p, 10);
