@@ -134,19 +134,6 @@ def _rename_imports(text: str, tag: str, where: str) -> str:
     return _IMPORT.sub(sub, text)
 
 
-def _stale_module_guard(tag: str) -> str:
-    """Lines put first in the slave script: forget this build's modules if their files are gone.
-
-    fmpy's simulate_fmu unzips into a temporary directory and deletes it afterwards; the next
-    FMU of the same build in the process must import its own fresh copy, not the first one's
-    modules whose data directory no longer exists.
-    """
-    return (f"import os as _os, sys as _sys\n"
-            f"for _m in [_k for _k, _v in list(_sys.modules.items()) if (_k in ('sains_{tag}', 'sains_fmi_{tag}') "
-            f"or _k.startswith('sains_{tag}.')) and not _os.path.exists(getattr(_v, '__file__', None) or '')]:\n"
-            f"    del _sys.modules[_m]\n")
-
-
 def _stage(name: str, tag: str, into: Path) -> tuple[Path, list[Path]]:
     """Copy the slave script, the shell and sains under the build's tagged names into ``into``."""
     script = FMU_SCRIPTS[name]
@@ -161,17 +148,7 @@ def _stage(name: str, tag: str, into: Path) -> tuple[Path, list[Path]]:
     shell = into / f"sains_fmi_{tag}.py"
     shell.write_text(_rename_imports(SHELL.read_text(), tag, str(SHELL)))
     slave = into / f"{script.stem}_{tag}.py"
-    text = _rename_imports(script.read_text(), tag, str(script))
-    lines = text.splitlines(keepends=True)
-    at = 0  # after the docstring and any __future__ import
-    tree = ast.parse(text)
-    for node in tree.body:
-        if (isinstance(node, ast.Expr) and isinstance(getattr(node, "value", None), ast.Constant)
-                and node is tree.body[0]) or (isinstance(node, ast.ImportFrom) and node.module == "__future__"):
-            at = node.end_lineno
-        else:
-            break
-    slave.write_text("".join(lines[:at]) + _stale_module_guard(tag) + "".join(lines[at:]))
+    slave.write_text(_rename_imports(script.read_text(), tag, str(script)))
     return slave, [pkg, shell]
 
 

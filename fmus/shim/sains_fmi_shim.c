@@ -182,18 +182,19 @@ static void uri_to_path(const char *uri, char *out, size_t n) {
     out[j] = '\0';
 }
 
-/* python= from resources/sains_fmu.txt */
-static int recorded_python(const char *res, char *out, size_t n) {
+/* KEY= from resources/sains_fmu.txt */
+static int fmu_record(const char *res, const char *key, char *out, size_t n) {
     char path[4200];
     snprintf(path, sizeof path, "%s/sains_fmu.txt", res);
     FILE *f = fopen(path, "r");
     if (!f) return 0;
     char line[4200];
+    size_t kl = strlen(key);
     int ok = 0;
     while (fgets(line, sizeof line, f)) {
-        if (strncmp(line, "python=", 7) == 0) {
+        if (strncmp(line, key, kl) == 0 && line[kl] == '=') {
             line[strcspn(line, "\r\n")] = '\0';
-            snprintf(out, n, "%s", line + 7);
+            snprintf(out, n, "%s", line + kl + 1);
             ok = 1;
         }
     }
@@ -300,7 +301,7 @@ static int ensure_python(const char *resources_uri, char *err, size_t errlen) {
         }
         snprintf(python, sizeof python, "%s", env);
         snprintf(via, sizeof via, "SAINS_FMU_PYTHON");
-    } else if (recorded_python(res, python, sizeof python) && is_executable(python)) {
+    } else if (fmu_record(res, "python", python, sizeof python) && is_executable(python)) {
         snprintf(via, sizeof via, "the interpreter that built the FMU");
     } else if (python_on_path(python, sizeof python)) {
         snprintf(via, sizeof via, "python3 on PATH");
@@ -413,6 +414,36 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
+
+typedef int (*GilEnsureFn)(void);
+typedef void (*GilReleaseFn)(int);
+
+/* Forget this build's modules whose files are gone (an earlier copy of the FMU, unzipped into a
+ * directory that was deleted, as fmpy's simulate_fmu does).  pythonfmu imports the slave module by
+ * name: without this, the next instance gets the stale modules, whose function-level imports then
+ * resolve to a mixture of old and new modules (measured: "body must be a sains.bodies.Body"). */
+static void purge_stale_modules(const char *resources_uri)
+{
+    char res[4096], tag[64];
+    uri_to_path(resources_uri, res, sizeof res);
+    if (!fmu_record(res, "tag", tag, sizeof tag)) return;
+    for (const char *p = tag; *p; p++)
+        if (!((*p >= '0' && *p <= '9') || (*p >= 'a' && *p <= 'f'))) return; /* a hex tag only */
+    GilEnsureFn ensure = (GilEnsureFn)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    GilReleaseFn release = (GilReleaseFn)dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    RunFn run = (RunFn)dlsym(RTLD_DEFAULT, "PyRun_SimpleString");
+    if (!ensure || !release || !run) return;
+    char code[1024];
+    snprintf(code, sizeof code,
+             "__import__('builtins').exec(\"import os, sys\\n"
+             "for k in [k for k, m in list(sys.modules.items()) if (k == 'sains_%s' or k.startswith('sains_%s.') "
+             "or k.endswith('_%s')) and not os.path.exists(getattr(m, '__file__', None) or '')]:\\n"
+             "    del sys.modules[k]\\n\", {})\n", tag, tag, tag);
+    int g = ensure();
+    run(code);
+    release(g);
+}
+
 /* Report a failure of the shim itself through the host's logger (stderr if it has none). */
 static void report(const fmi2CallbackFunctions *cb, fmi2String name, const char *msg)
 {
@@ -434,6 +465,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
         report(cb, name, err);
         return NULL;
     }
+    purge_stale_modules(resources);
     Shim *sh = calloc(1, sizeof(Shim));
     if (!sh) { report(cb, name, "sains shim: out of memory"); return NULL; }
     if (cb) sh->host = *cb;

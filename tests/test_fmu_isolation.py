@@ -1,0 +1,149 @@
+"""Each FMU runs the code it carries, whatever else is loaded in the process.
+
+* Two altimeter FMUs from different builds (one with a 1000 m offset patched into the altimeter's output,
+  built into a temporary directory) in one process each produce their own output, also when the host
+  has ``sains`` installed and imported (its Altimeter patched to fail: the FMUs must not use it).
+* fmpy.simulate_fmu of different FMUs one after another in one process all work, also the same FMU twice
+  (each run unzips into, and deletes, its own temporary directory).
+* Two builds of the same sources have the same GUID; a changed source changes it.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from fmus import build as fbuild
+
+REPO = Path(__file__).resolve().parents[1]
+BUILD_DIR = REPO / "build" / "fmus"
+OFFSET_M = 1000.0
+PATCH_FROM = 'self.out("h_meas_m")[0] = h + '
+PATCH_TO = f'self.out("h_meas_m")[0] = {OFFSET_M!r} + h + '
+
+
+def _guid(fmu: Path) -> str:
+    from fmpy import read_model_description
+    return read_model_description(str(fmu)).guid
+
+
+def _tag(fmu: Path) -> str:
+    with zipfile.ZipFile(fmu) as z:
+        return json.loads(z.read("resources/sains_build.json"))["tag"]
+
+
+@pytest.fixture(scope="module")
+def builds(tmp_path_factory):
+    """The standard altimeter, and one built from a copy of sains with the offset patched in."""
+    tmp = tmp_path_factory.mktemp("isolation")
+    standard = fbuild.build_fmu("altimeter", BUILD_DIR).resolve()
+    sains_copy = tmp / "src" / "sains"
+    shutil.copytree(fbuild.SAINS_DIR, sains_copy, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    alt = sains_copy / "blocks" / "altimeter.py"
+    text = alt.read_text()
+    assert PATCH_FROM in text, "the altimeter's output line changed: update PATCH_FROM"
+    alt.write_text(text.replace(PATCH_FROM, PATCH_TO))
+    mp = pytest.MonkeyPatch()
+    mp.setattr(fbuild, "SAINS_DIR", sains_copy)
+    try:
+        patched = fbuild.build_fmu("altimeter", tmp / "patched").resolve()
+    finally:
+        mp.undo()
+    return {"standard": standard, "patched": patched, "tmp": tmp}
+
+
+HOST = r"""
+import sys, tempfile
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+if sys.argv[1] == "with-installed-sains":   # the host has sains imported, and its altimeter is broken
+    import sains.blocks.altimeter as host_alt
+    def broken(self, *a, **k):
+        raise RuntimeError("the host's installed sains ran")
+    host_alt.Altimeter.do_step = broken
+
+tmp = tempfile.mkdtemp()
+out = []
+for i, path in enumerate(sys.argv[2:]):
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, f"{tmp}/{i}"),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=f"alt{i}")
+    s.instantiate()
+    s.setReal([vr["h_true_m"]], [100.0])
+    s.setBoolean([vr["noise_enabled"]], [False])
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    out.append((s, vr))
+for k in range(5):   # interleaved: both instances live at once
+    for s, vr in out:
+        s.doStep(k * 1.0, 1.0)
+print(" ".join(repr(s.getReal([vr["h_meas_m"]])[0]) for s, vr in out))
+for s, _ in out:
+    s.terminate()
+    s.freeInstance()
+"""
+
+
+def _run_host(mode: str, *fmus: Path) -> list[float]:
+    r = subprocess.run([sys.executable, "-c", HOST, mode, *map(str, fmus)], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return [float(x) for x in r.stdout.split()]
+
+
+def test_patched_and_standard_builds_have_different_tags_and_guids(builds):
+    assert _tag(builds["standard"]) != _tag(builds["patched"])
+    assert _guid(builds["standard"]) != _guid(builds["patched"])
+
+
+@pytest.mark.parametrize("mode", ["plain", "with-installed-sains"])
+def test_two_builds_in_one_process_each_run_their_own_code(builds, mode):
+    std, patched = _run_host(mode, builds["standard"], builds["patched"])
+    assert patched - std == pytest.approx(OFFSET_M, abs=1e-9)
+    # the other order: the first-loaded build does not win
+    patched2, std2 = _run_host(mode, builds["patched"], builds["standard"])
+    assert (std2, patched2) == (std, patched)
+
+
+def test_two_instances_of_one_build_share_its_code(builds):
+    a, b = _run_host("plain", builds["standard"], builds["standard"])
+    assert a == b
+
+
+SEQUENTIAL = r"""
+import sys
+from fmpy import simulate_fmu
+for path in sys.argv[1:]:
+    res = simulate_fmu(path, start_time=0.0, stop_time=2.0, step_size=0.1, output_interval=0.1)
+    print(path, len(res))
+"""
+
+
+def test_simulate_fmu_of_different_fmus_one_after_another_all_work(builds):
+    fmus = [fbuild.build_fmu(n, BUILD_DIR).resolve() for n in ("vehicle", "altimeter", "ekf")]
+    order = [fmus[0], fmus[1], builds["patched"], fmus[2], fmus[1], fmus[0]]
+    r = subprocess.run([sys.executable, "-c", SEQUENTIAL, *map(str, order)], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert [line.split()[1] for line in r.stdout.splitlines()] == ["21"] * len(order)
+
+
+def test_two_builds_of_the_same_sources_have_the_same_guid(builds):
+    again = fbuild.build_fmu("altimeter", builds["tmp"] / "again", force=True)
+    assert _guid(again) == _guid(builds["standard"])
+    assert _tag(again) == _tag(builds["standard"])
+    with zipfile.ZipFile(again) as a, zipfile.ZipFile(builds["standard"]) as b:
+        assert sorted(a.namelist()) == sorted(b.namelist())
+        for n in a.namelist():
+            if n != "modelDescription.xml":
+                assert a.read(n) == b.read(n), n
