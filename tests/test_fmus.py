@@ -222,3 +222,38 @@ def test_replay_fmu_with_a_bad_log_fails_initialisation_with_one_line(fmus, tmp_
     assert "\n" not in first
     f.terminate()
     f.freeInstance()
+
+
+# -- what each FMU declares about itself ------------------------------------------------------
+
+@pytest.mark.parametrize("name", [*STANDARD, *SWAPS])
+def test_requirements_documentation_and_build_record(fmus, name):
+    import importlib.metadata as md
+    import json
+
+    with zipfile.ZipFile(fmus[name]) as z:
+        names = set(z.namelist())
+        reqs = z.read("resources/requirements.txt").decode().split()
+        doc = z.read("documentation/index.html").decode()
+        record = dict(line.split("=", 1) for line in z.read("resources/sains_fmu.txt").decode().splitlines())
+        build = json.loads(z.read("resources/sains_build.json"))
+        slave = z.read("resources/slavemodule.txt").decode().strip()
+    # exact pins of what is installed here, for `pythonfmu deploy` / `pip install -r`
+    pins = dict(r.split("==") for r in reqs)
+    assert {"numpy", "scipy"} <= set(pins), reqs
+    for dist, version in pins.items():
+        assert md.version(dist) == version, dist
+    assert "pythonfmu" not in pins  # the FMU carries its own copy
+    # the code is carried under the build's tag
+    tag = build["tag"]
+    assert record["tag"] == tag and len(tag) == 12 and slave.endswith("_" + tag)
+    assert f"resources/sains_{tag}/__init__.py" in names and f"resources/sains_fmi_{tag}.py" in names
+    assert not any(n.startswith("resources/sains/") for n in names)
+    assert Path(record["python"]).name.startswith("python")
+    # the documentation lists every variable, the runtime needs and the lookup order
+    root = _model_description(fmus[name])
+    for sv in root.findall("ModelVariables/ScalarVariable"):
+        assert f"<td>{sv.get('name')}</td>" in doc, sv.get("name")
+    for r in reqs:
+        assert r in doc
+    assert "SAINS_FMU_PYTHON" in doc and "python3 on PATH" in doc and root.get("guid") in doc
