@@ -1,16 +1,84 @@
 """A Python host of several sains FMUs at once (fmpy's FMU2Slave), as a third-party user would write it.
 
     python benchmarks/fmpy_multi_host.py FMU [FMU ...] [--steps N] [--simulate]
+    python benchmarks/fmpy_multi_host.py --ssp SYSTEM.ssp [--steps N]
 
 Imports only fmpy (not sains, not scipy): the FMUs import numpy/scipy themselves.  Instantiates every FMU,
 sets up, initialises, steps them all N times (0.1 s), terminates and frees them, then exits; prints one
 line per FMU.  With ``--simulate``: ``fmpy.simulate_fmu`` on each FMU in turn instead (each unzipped
-into, and deleted from, its own temporary directory).  Used by benchmarks/native_host_soak.py and tests/test_native_host.py (exit status over
+into, and deleted from, its own temporary directory).  With ``--ssp`` (a package written by
+``orchestrate export``, or its unzipped folder): the whole connected system, its parameter set applied
+before initialisation, every connection copied after each step (Jacobi), all components at 0.1 s.  Used by benchmarks/native_host_soak.py and tests/test_native_host.py (exit status over
 repeated runs).
 """
 
 import sys
 import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+
+
+def run_ssp(ssp: str, steps: int, tmp: str) -> int:
+    """The connected system of an SSP, stepped with fmpy only (no sains in this process)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    root_dir = Path(ssp)
+    if zipfile.is_zipfile(ssp):
+        root_dir = Path(tmp) / "ssp"
+        with zipfile.ZipFile(ssp) as z:
+            z.extractall(root_dir)
+    ssd = ET.parse(root_dir / "SystemStructure.ssd").getroot()
+    comps = {}
+    for k, c in enumerate(ssd.iter(f"{{{NS['ssd']}}}Component")):
+        path = str(root_dir / c.get("source"))
+        md = read_model_description(path)
+        vars_ = {v.name: v for v in md.modelVariables}
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, f"{tmp}/c{k}"),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=c.get("name"))
+        s.instantiate()
+        for par in c.iter(f"{{{NS['ssv']}}}Parameter"):
+            typed = next(iter(par))
+            kind, raw = typed.tag.split("}")[1], typed.get("value")
+            vr = [vars_[par.get("name")].valueReference]
+            if kind == "Real":
+                s.setReal(vr, [float(raw)])
+            elif kind == "Integer":
+                s.setInteger(vr, [int(raw)])
+            elif kind == "Boolean":
+                s.setBoolean(vr, [raw in ("true", "1")])
+            else:
+                s.setString(vr, [raw])
+        comps[c.get("name")] = (s, vars_)
+    links = []
+    for con in ssd.iter(f"{{{NS['ssd']}}}Connection"):
+        a, b = comps[con.get("startElement")], comps[con.get("endElement")]
+        va, vb = a[1][con.get("startConnector")], b[1][con.get("endConnector")]
+        links.append((a[0], va.valueReference, b[0], vb.valueReference, va.type))
+    for s, _ in comps.values():
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+    get = {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean"}
+    put = {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean"}
+    t = 0.0
+    for n in range(steps):
+        values = [getattr(a, get[typ])([va])[0] for a, va, _, _, typ in links]
+        for (_, _, b, vb, typ), v in zip(links, values):
+            getattr(b, put[typ])([vb], [v])
+        for s, _ in comps.values():
+            s.doStep(t, 0.1)
+        t = (n + 1) * 0.1
+    for name, (s, vars_) in comps.items():
+        reals = [v.valueReference for v in vars_.values() if v.type == "Real" and v.causality == "output"][:3]
+        print(name, s.getReal(reals))
+        s.terminate()
+        s.freeInstance()
+    return 0
 
 
 def main(argv: list[str]) -> int:
@@ -22,6 +90,10 @@ def main(argv: list[str]) -> int:
         k = argv.index("--steps")
         steps = int(argv[k + 1])
         argv = argv[:k] + argv[k + 2:]
+    if "--ssp" in argv:
+        k = argv.index("--ssp")
+        with tempfile.TemporaryDirectory(prefix="fmpy_ssp_") as tmp:
+            return run_ssp(argv[k + 1], steps, tmp)
     if "--simulate" in argv:
         from fmpy import simulate_fmu
 
