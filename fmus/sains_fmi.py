@@ -21,7 +21,11 @@ are a small C shim (``fmus/shim``) in front of pythonfmu's library that
 reports it as fmi2Error instead, so a host can free the instance and go on.
 
 This module is bundled into each FMU's ``resources`` beside the ``sains``
-package; it is not part of ``sains`` itself (the science core has no FMI code).
+package, both under the build's tagged names (``sains_fmi_<tag>``,
+``sains_<tag>``: see ``fmus/build.py``), so that every FMU runs the code it
+carries; it is not part of ``sains`` itself (the science core has no FMI code).
+Its absolute imports of ``sains`` are rewritten at build time: write them as
+``import sains`` or ``from sains.x import y``.
 """
 
 from __future__ import annotations
