@@ -26,7 +26,11 @@
  *      sys.path set to the probed list, and the GIL released.
  * That interpreter is never finalised: pythonfmu sees it initialised and does
  * not finalise it either, and finalising an interpreter with numpy/scipy loaded
- * from a library destructor crashed hosts at exit.  Every failure is reported
+ * from a library destructor crashed hosts at exit (measured: 8 of 10 runs of
+ * the vehicle and EKF FMUs segfaulted at exit with libpython preloaded).
+ * After each instantiation the shim also resets pythonfmu's static interpreter
+ * guard, which pythonfmu's own exit code would otherwise release twice (see
+ * fmi2Instantiate).  Every failure is reported
  * through the host's FMI logger (one sentence, fmi2Error) and fmi2Instantiate
  * returns NULL.  In a Python host nothing of this runs.
  *
@@ -53,6 +57,8 @@ extern char **environ;
 #define INNER_SUFFIX "_pythonfmu.so"
 
 static void *inner = NULL;
+typedef void (*ResetFn)(void);
+static ResetFn p_reset_pystate = NULL; /* pythonfmu's finalizePythonInterpreter (optional) */
 
 /* Unload pythonfmu's library with the shim, as a host that unloads the FMU expects:
  * pythonfmu keeps per-load state that must not outlive the load. */
@@ -108,6 +114,7 @@ static int load_inner(char *err, size_t errlen)
     RESOLVE(fmi2SetRealInputDerivatives) RESOLVE(fmi2GetRealOutputDerivatives) RESOLVE(fmi2DoStep)
     RESOLVE(fmi2CancelStep) RESOLVE(fmi2GetStatus) RESOLVE(fmi2GetRealStatus) RESOLVE(fmi2GetIntegerStatus)
     RESOLVE(fmi2GetBooleanStatus) RESOLVE(fmi2GetStringStatus)
+    p_reset_pystate = (ResetFn)dlsym(inner, "finalizePythonInterpreter");
     return 1;
 }
 
@@ -473,6 +480,16 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     sh->mine.logger = shim_logger;
     sh->mine.componentEnvironment = sh;
     sh->py = p_fmi2Instantiate(name, type, guid, resources, &sh->mine, visible, loggingOn);
+    /* Exit-time heap corruption (measured: "corrupted double-linked list", rc 134, in 3 of 20 runs of
+     * a six-FMU fmpy script; valgrind: an invalid read in finalizePythonInterpreter at exit).  pythonfmu
+     * keeps its interpreter guard in a static std::shared_ptr.  Its library has GNU_UNIQUE symbols, so
+     * dlclose never unloads it; at process exit the C++ static destructor frees the guard first
+     * (__cxa_atexit), then the library's destructor finalizePythonInterpreter assigns to the destroyed
+     * shared_ptr, releasing the freed control block again.  Reset the guard now, while it is alive:
+     * the Python interpreter was initialised before (by the host or by ensure_python), so the guard
+     * owns nothing and its destructor only joins pythonfmu's idle worker thread; at exit both
+     * destructors then see an empty pointer.  pythonfmu makes a new guard at the next instantiation. */
+    if (p_reset_pystate) p_reset_pystate();
     if (!sh->py) {
         free(sh);
         report(cb, name, "pythonfmu could not instantiate the model (see its messages, if logging was on): "
