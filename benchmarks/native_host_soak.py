@@ -1,6 +1,7 @@
 """Exit-status soak of the sains FMUs in a native C host and in a multi-FMU Python host.
 
     python benchmarks/native_host_soak.py [--runs 10] [--python-runs 20] [--host-python PY] [--out DIR]
+                                          [--ssp SYSTEM.ssp] [--valgrind]
 
 * Native: tests/native_host.c (compiled here with gcc) loads each standard FMU with dlopen(RTLD_LOCAL), no
   libpython preloaded, an environment of PATH only, where the one Python is a ``python3`` wrapper around
@@ -10,6 +11,10 @@
 * Python: benchmarks/fmpy_multi_host.py with the six FMUs at once (100 steps), and with
   ``fmpy.simulate_fmu`` on each in turn, ``--python-runs`` processes each, run by ``--host-python``
   (default this interpreter; a fresh venv with only fmpy and the FMUs' requirements is the harder case).
+  With ``--ssp`` (from ``orchestrate export``), also the whole connected system, 300 steps.
+* ``--valgrind``: one six-FMU fmpy run (10 steps) under valgrind; counts the invalid reads/writes and
+  frees whose stack passes through an FMU's binaries (the exit-time use-after-free in pythonfmu's
+  interpreter guard showed there as an invalid read in ``finalizePythonInterpreter``).
 
 Prints, per case, the runs, the exit statuses seen and the mean wall time; exits 1 if any run exited
 non-zero.
@@ -58,6 +63,8 @@ def main() -> int:
     ap.add_argument("--python-runs", type=int, default=20, help="Python-host processes per case (default 20)")
     ap.add_argument("--host-python", default=sys.executable, help="interpreter of the Python-host cases")
     ap.add_argument("--out", type=Path, default=REPO / "build" / "fmus", help="FMU build directory")
+    ap.add_argument("--ssp", type=Path, help="also soak this exported system (fmpy_multi_host.py --ssp)")
+    ap.add_argument("--valgrind", action="store_true", help="one six-FMU run under valgrind")
     a = ap.parse_args()
     fmus = {n: build_fmu(n, a.out).resolve() for n in STANDARD}
     ok = True
@@ -80,6 +87,22 @@ def main() -> int:
             ok &= soak(label, lambda extra=extra: subprocess.run([a.host_python, str(multi), *paths, *extra],
                                                                  capture_output=True, text=True, cwd=tmp,
                                                                  timeout=600), a.python_runs)
+        if a.ssp:
+            ok &= soak("fmpy: connected system, 300 steps",
+                       lambda: subprocess.run([a.host_python, str(multi), "--ssp", str(a.ssp), "--steps", "300"],
+                                              capture_output=True, text=True, cwd=tmp, timeout=600), a.python_runs)
+        if a.valgrind:
+            import os
+            r = subprocess.run(["valgrind", "--error-limit=no", "--num-callers=30", a.host_python, str(multi),
+                                *paths, "--steps", "10"], capture_output=True, text=True, cwd=tmp, timeout=3000,
+                               env=dict(os.environ, PYTHONMALLOC="malloc"))
+            import re
+            blocks = re.split(r"(?m)^==\d+==\s*$", r.stderr)
+            bad = [b for b in blocks if ("Invalid" in b or "free'd" in b) and "binaries/linux64" in b]
+            print(f"valgrind: exit {r.returncode}, {len(bad)} invalid accesses through an FMU's binaries")
+            for b in bad[:3]:
+                print("   ", "\n    ".join(b.strip().splitlines()[:4]))
+            ok &= r.returncode == 0 and not bad
     return 0 if ok else 1
 
 
