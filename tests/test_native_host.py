@@ -163,3 +163,21 @@ def test_a_multi_fmu_python_host_exits_0_every_time(setup):
                            timeout=600, env=env, cwd=str(setup["tmp"]))
         assert r.returncode == 0, (args, r.returncode, r.stderr[-3000:])
         assert len(r.stdout.splitlines()) == len(fmus), r.stdout
+
+
+@pytest.mark.slow
+def test_no_invalid_memory_access_through_the_fmu_binaries_under_valgrind(setup):
+    """pythonfmu's exit-time double release of its interpreter guard (fixed in the shim) showed as an
+    invalid read in finalizePythonInterpreter; it crashed about 1 run in 7 with glibc's heap checks."""
+    import re
+
+    if not shutil.which("valgrind"):
+        pytest.skip("valgrind is not installed")
+    fmus = [str(setup["fmus"][n]) for n in ("altimeter", "odometer")]
+    r = subprocess.run(["valgrind", "--error-limit=no", "--num-callers=30", sys.executable, str(MULTI_HOST), *fmus,
+                        "--steps", "5"], capture_output=True, text=True, timeout=1800, cwd=str(setup["tmp"]),
+                       env=dict(os.environ, PYTHONMALLOC="malloc"))
+    assert r.returncode == 0, r.stderr[-3000:]
+    blocks = re.split(r"(?m)^==\d+==\s*$", r.stderr)
+    bad = [b for b in blocks if ("Invalid" in b or "free'd" in b) and "binaries/linux64" in b]
+    assert not bad, bad[0][:3000]
