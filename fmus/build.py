@@ -321,8 +321,10 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
             return dest
         # this process runs FMUs: its `pythonfmu` is the copy bundled in an FMU's resources,
         # which has no binaries; build with the installed pythonfmu in a fresh interpreter
-        res = subprocess.run([sys.executable, "-m", "fmus.build", name, str(out_dir.resolve())] + (["--force"] if force else []),
-                             capture_output=True, text=True, cwd=str(REPO_DIR))
+        # (passing on this process's slave script and sains directory, which a caller may have replaced)
+        res = subprocess.run([sys.executable, "-m", "fmus.build", name, str(out_dir.resolve()),
+                              "--script", str(FMU_SCRIPTS[name]), "--sains-dir", str(SAINS_DIR)]
+                             + (["--force"] if force else []), capture_output=True, text=True, cwd=str(REPO_DIR))
         if res.returncode:
             raise RuntimeError(f"building {name} in a subprocess failed:\n{res.stderr}")
         return dest
@@ -407,6 +409,18 @@ def build_all(out_dir: Path = DEFAULT_BUILD_DIR, names=STANDARD, force: bool = F
     return {n: build_fmu(n, out_dir, force) for n in names}
 
 
-if __name__ == "__main__":  # python -m fmus.build NAME OUT_DIR [--force]
-    _args = [a for a in sys.argv[1:] if a != "--force"]
-    build_fmu(_args[0], Path(_args[1]), force="--force" in sys.argv[1:])
+if __name__ == "__main__":  # python -m fmus.build NAME OUT_DIR [--force] [--script PATH] [--sains-dir DIR]
+    import argparse
+
+    _ap = argparse.ArgumentParser(prog="python -m fmus.build")
+    _ap.add_argument("name")
+    _ap.add_argument("out_dir", type=Path)
+    _ap.add_argument("--force", action="store_true")
+    _ap.add_argument("--script", type=Path, help="slave script to use instead of FMU_SCRIPTS[name]")
+    _ap.add_argument("--sains-dir", type=Path, help="sains package directory to bundle instead of ./sains")
+    _a = _ap.parse_args()
+    if _a.script:
+        FMU_SCRIPTS[_a.name] = _a.script.resolve()
+    if _a.sains_dir:
+        SAINS_DIR = _a.sains_dir.resolve()
+    build_fmu(_a.name, _a.out_dir, force=_a.force)

@@ -49,12 +49,14 @@ def builds(tmp_path_factory):
     text = alt.read_text()
     assert PATCH_FROM in text, "the altimeter's output line changed: update PATCH_FROM"
     alt.write_text(text.replace(PATCH_FROM, PATCH_TO))
-    mp = pytest.MonkeyPatch()
-    mp.setattr(fbuild, "SAINS_DIR", sains_copy)
-    try:
-        patched = fbuild.build_fmu("altimeter", tmp / "patched").resolve()
-    finally:
-        mp.undo()
+    # in a fresh interpreter: this one may have imported an FMU's bundled pythonfmu (other tests), and
+    # then build_fmu builds in a subprocess that would not see a patched SAINS_DIR
+    code = ("import sys; from pathlib import Path; import fmus.build as b; b.SAINS_DIR = Path(sys.argv[1]); "
+            "print(b.build_fmu('altimeter', Path(sys.argv[2])).resolve())")
+    r = subprocess.run([sys.executable, "-c", code, str(sains_copy), str(tmp / "patched")], capture_output=True,
+                       text=True, timeout=600, cwd=str(REPO))
+    assert r.returncode == 0, r.stderr[-3000:]
+    patched = Path(r.stdout.strip().splitlines()[-1])
     return {"standard": standard, "patched": patched, "tmp": tmp}
 
 
