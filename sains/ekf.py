@@ -61,7 +61,7 @@ from scipy.stats import chi2
 from .attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
 from .bodies import Body
 from .constants import ARCSEC
-from .geodesy import geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
+from .geodesy import cross3, geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
 from .ins import Mechanization, NavState, centrifugal_l
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 
@@ -254,7 +254,7 @@ def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[n
     rot = sens[_S["rot"]]
     s_m0 = s_m
     if rot.any():  # the estimated rotation of the true planet-fixed frame (zero: exactly s_m)
-        s_m = s_m + np.cross(rot, s_m)
+        s_m = s_m + cross3(rot, s_m)
     s_l = c_lm @ s_m
     s_c = c_lc.T @ s_l
     b_s = sens[_S["bs"]]

@@ -262,8 +262,9 @@ def test_unknown_parameter_set_and_master_are_refused(package):
 
 
 @needs_ecos
-def test_a_native_host_needs_native_host_env(package, tmp_path):
-    """ecos's own program (no Python inside) loads the pythonfmu FMUs only with libpython preloaded."""
+def test_ecos_native_program_runs_the_fmus_with_no_python_preloaded(package, tmp_path):
+    """ecos's own program (no Python inside): the FMUs start their own interpreter (fmus/shim), so it
+    runs them with libpython preloaded (native_host_env) and just as well without."""
     import shutil
     from pathlib import Path
 
@@ -283,9 +284,9 @@ def test_a_native_host_needs_native_host_env(package, tmp_path):
         pytest.skip(str(exc))
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
-    plain = {k: v for k, v in env.items() if k not in ("LD_PRELOAD", "PYTHONHOME")}
+    plain = {k: v for k, v in env.items() if k not in ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH")}
     r = subprocess.run(cmd, env=plain, capture_output=True, text=True, timeout=300, cwd=tmp_path)
-    assert r.returncode != 0 and "undefined symbol" in r.stderr
+    assert r.returncode == 0 and "undefined symbol" not in r.stderr, r.stderr[-2000:]
 
 
 def _ecos_clock(n_steps: int, dt: float = 0.1):
