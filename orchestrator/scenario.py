@@ -94,6 +94,8 @@ def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> S
         out = {key: check_value(SCHEMA, section, key, value) for key, value in given.items()}
         if section not in BLOCKS and section != "truth":
             for key, f in keys.items():
+                if section == "site" and key in ("lat_deg", "lon_deg") and out.get("random", "none") != "none":
+                    continue  # each run draws its site: no default to conflict with on a re-read
                 if key not in out and f.default is not None:
                     out[key] = copy.deepcopy(f.default)
         values[section] = out

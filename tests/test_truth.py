@@ -189,3 +189,11 @@ def test_bad_truth_settings_are_refused_in_one_line(tmp_path, capsys, extra, fie
 
 def _toml(v) -> str:
     return f'"{v}"' if isinstance(v, str) else repr(v)
+
+
+def test_a_random_site_scenario_survives_the_round_trip_a_monte_carlo_worker_makes():
+    """Workers rebuild the scenario from its values: the drawn site must be the same."""
+    scn = load_scenario("mars_sites_ln100s_div10").with_overrides(seed=5)
+    again = parse_scenario(scn.as_dict(), scn.name, scn.source)
+    assert resolve(again)["vehicle"]["lat_rad"] == resolve(scn)["vehicle"]["lat_rad"]
+    assert resolve(again)["vehicle"]["lon_rad"] == resolve(scn)["vehicle"]["lon_rad"]
