@@ -28,8 +28,8 @@ idx   name        meaning (true minus estimate)
                   (rotation model, time tags), ``s_m_true = s_m + rot x s_m`` (rad)
 ====  ==========  ===================================================
 
-The two deflection states are what the stars and accelerometers cannot tell
-from a position error for a stationary vehicle (they act as a horizontal
+They are consider states (:data:`CONSIDER`).  The two deflection states are
+what the stars and accelerometers cannot tell from a position error for a stationary vehicle (they act as a horizontal
 accelerometer bias ``g * deflection``), and the vertical disturbance acts as a
 vertical accelerometer bias; their prior sigmas are the RMS of the omitted
 degrees of the field.  The rotation states carry the rotation-model
@@ -80,6 +80,14 @@ IDX = {
 #: the 42 model parameters, in error-state order (indices 9..50)
 SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns", "dfl", "dgu", "rot")
 N_SENS = N_ERR - 9
+#: the model states (deflection, vertical disturbance, frame rotation) are *consider* states
+#: (Schmidt-Kalman): their covariance and correlations are propagated and updated, so every
+#: sigma includes them, but their estimates stay zero.  For a vehicle at rest they cannot be
+#: told from a position error, and estimating them let the start-up transient alias into them:
+#: measured, 316" of east deflection "estimated" against a 96" prior at a lunar site (-21.3 N,
+#: 104.2 E), the east error then 4 sigma.
+CONSIDER = np.r_[IDX["dfl"], IDX["dgu"], IDX["rot"]]
+CONSIDER_SENS = CONSIDER - 9
 _S = {k: slice(IDX[k].start - 9, IDX[k].stop - 9) for k in SENSOR_NAMES}
 
 
@@ -301,6 +309,8 @@ class SainsEkf:
         self._defl_cache: tuple | None = None
         self.gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 3)}
         # star noise, with the time-tag jitter (the sky turns by omega * dt) in quadrature
+        # the model states are consider states once any of them has a prior (else they stay zero anyway)
+        self._consider = bool(np.any(self.instrument_sigmas()[CONSIDER_SENS] > 0.0))
         self._r_star = (max(config.star_noise_sigma_rad, MIN_STAR_SIGMA_RAD) ** 2
                         + (body.omega_radps * config.time_tag_jitter_sigma_s) ** 2)
         # catalogue errors are constant per star: treated as part of the almanac error (white)
@@ -455,6 +465,8 @@ class SainsEkf:
         if not math.isfinite(nis) or nis > gate:
             return False, nis
         K = PHt @ Sinv
+        if self._consider:
+            K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
         dx = K @ innov
         IKH = np.eye(N_ERR) - K @ H
         P = IKH @ self.P @ IKH.T + K @ R @ K.T
