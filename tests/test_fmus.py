@@ -120,6 +120,13 @@ class _Instance:
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
         self.fmu.instantiate(loggingOn=True, callbacks=cb)
 
+    def initialised(self):
+        """The FMU, through setupExperiment and initialisation mode (start time 0)."""
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        return self.fmu
+
     def status(self, call, *args) -> int:
         """The FMI status of a call (fmpy raises on a status worse than fmi2Warning)."""
         from fmpy.fmi1 import FMICallException
@@ -171,10 +178,7 @@ def test_bad_parameter_gives_fmi2error_naming_the_variable_and_the_host_survives
 
 def test_fixed_parameter_set_after_initialisation_is_an_error_naming_it(fmus, altimeter_dir):
     a = _Instance(fmus["altimeter"], altimeter_dir, "altimeter_fixed")
-    f = a.fmu
-    f.setupExperiment(startTime=0.0)
-    f.enterInitializationMode()
-    f.exitInitializationMode()
+    f = a.initialised()
     assert a.status(f.setReal, [a.vr["rate_hz"]], [5.0]) == 3
     assert "altimeter_fixed.rate_hz" in a.errors()[0] and "fixed parameter" in a.errors()[0]
     f.freeInstance()
@@ -184,10 +188,7 @@ def test_unreadable_fmu_state_is_an_error_not_a_crash(fmus, altimeter_dir):
     import ctypes
 
     a = _Instance(fmus["altimeter"], altimeter_dir, "altimeter_state")
-    f = a.fmu
-    f.setupExperiment(startTime=0.0)
-    f.enterInitializationMode()
-    f.exitInitializationMode()
+    f = a.initialised()
     junk = (ctypes.c_char * 8).from_buffer_copy(b"notstate")
     state = ctypes.c_void_p()
     assert a.status(f.fmi2DeSerializeFMUstate, f.component, junk, 8, ctypes.byref(state)) == 0
