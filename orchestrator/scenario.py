@@ -273,16 +273,16 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
     world = resolve_truth(scn, ekf)
     out["vehicle"].update(world["vehicle"])
     out["star_sensor"].update(world["star_sensor"])
-    given = scn.given("ekf")
+    # the filter's parameters the scenario sets itself (a number, not "auto")
+    set_by_user = {SCHEMA["ekf"][k].port for k, v in scn.given("ekf").items() if v != "auto"}
     for port, value in auto_sigmas(scn, world, ekf, seeds).items():
-        key = next(k for k, f in SCHEMA["ekf"].items() if f.port == port)
-        if given.get(key, "auto") == "auto":
+        if port not in set_by_user:
             ekf[port] = value
     # a sensor whose systematic errors are switched off has none for the filter to estimate
     for blk, prefix, names in (("imu", "", _GRADE_SYSTEMATIC), ("star_sensor", "star_", _STAR_SYSTEMATIC)):
         if not out[blk]["errors_enabled"]:
             for n in names:
-                if not any(SCHEMA["ekf"][k].port == prefix + n for k in given):
+                if prefix + n not in set_by_user:
                     ekf[prefix + n] = 0.0
     out["ekf"] = ekf
     _complete(out["vehicle"], "vehicle")

@@ -62,7 +62,7 @@ class Port:
     #: "" = the SI unit itself
     user_unit: str = ""
     #: where a parameter's value comes from in a scenario: "" = a key of the block's own
-    #: section (named by :func:`sains.units.user_key`); "scenario", "site", "gravity" or
+    #: section (named by :func:`sains.units.user_key`); "scenario", "site", "truth" or
     #: "seed" = set by the assembly from those scenario fields; "<block>.<port>" = the
     #: filter's model of another block's parameter, which defaults to that parameter's
     #: value and may be overridden in the block's own section

@@ -28,14 +28,16 @@ idx   name        meaning (true minus estimate)
                   (rotation model, time tags), ``s_m_true = s_m + rot x s_m`` (rad)
 ====  ==========  ===================================================
 
-They are consider states (:data:`CONSIDER`).  The two deflection states are
-what the stars and accelerometers cannot tell from a position error for a stationary vehicle (they act as a horizontal
-accelerometer bias ``g * deflection``), and the vertical disturbance acts as a
-vertical accelerometer bias; their prior sigmas are the RMS of the omitted
-degrees of the field.  The rotation states carry the rotation-model
-difference and the star-camera time-tag bias (a rotation about the spin axis
-of ``omega * dt``).  With zero prior sigma (the paper's assumption that the
-filter's models are the world's) they stay exactly zero and change nothing.
+They are consider states (:data:`CONSIDER`): carried in the covariance,
+never estimated.  The two deflection states are what the stars and
+accelerometers cannot tell from a position error for a stationary vehicle
+(they act as a horizontal accelerometer bias ``g * deflection``), and the
+vertical disturbance acts as a vertical accelerometer bias; their prior
+sigmas are the RMS of the omitted degrees of the field.  The rotation states
+carry the rotation-model difference and the star-camera time-tag bias (a
+rotation about the spin axis of ``omega * dt``).  With zero prior sigma (the
+paper's assumption that the filter's models are the world's) their rows of P
+stay zero and change nothing.
 
 Propagation integrates eqs. (13)-(22) with :class:`~sains.ins.Mechanization`
 and propagates the covariance with the linearised error dynamics
@@ -87,7 +89,6 @@ N_SENS = N_ERR - 9
 #: measured, 316" of east deflection "estimated" against a 96" prior at a lunar site (-21.3 N,
 #: 104.2 E), the east error then 4 sigma.
 CONSIDER = np.r_[IDX["dfl"], IDX["dgu"], IDX["rot"]]
-CONSIDER_SENS = CONSIDER - 9
 _S = {k: slice(IDX[k].start - 9, IDX[k].stop - 9) for k in SENSOR_NAMES}
 
 
@@ -177,7 +178,7 @@ def _total_gravity_l(body: Body, gravity, lat: float, lon: float, h: float) -> n
 
 def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_c_mps2: np.ndarray,
                    omega_meas_c_radps: np.ndarray) -> np.ndarray:
-    """``F = d(d dx/dt)/d dx`` (45 x 45) of the error dynamics.
+    """``F = d(d dx/dt)/d dx`` (N_ERR x N_ERR) of the error dynamics.
 
     ``f_meas_c_mps2`` and ``omega_meas_c_radps`` are the raw measured specific
     force and rate (case frame) over the interval; ``sens`` the current instrument estimates.
@@ -256,7 +257,7 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
 
 
 def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted star measurement (eq. 9, without noise) and its Jacobian (3 x 45)."""
+    """Predicted star measurement (eq. 9, without noise) and its Jacobian (3 x N_ERR)."""
     c_lc = quat_to_mat(nav.q_lc)
     c_lm = mat_lm(nav.lat_rad, nav.lon_rad)
     rot = sens[_S["rot"]]
@@ -309,8 +310,6 @@ class SainsEkf:
         self._defl_cache: tuple | None = None
         self.gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 3)}
         # star noise, with the time-tag jitter (the sky turns by omega * dt) in quadrature
-        # the model states are consider states once any of them has a prior (else they stay zero anyway)
-        self._consider = bool(np.any(self.instrument_sigmas()[CONSIDER_SENS] > 0.0))
         self._r_star = (max(config.star_noise_sigma_rad, MIN_STAR_SIGMA_RAD) ** 2
                         + (body.omega_radps * config.time_tag_jitter_sigma_s) ** 2)
         # catalogue errors are constant per star: treated as part of the almanac error (white)
@@ -403,7 +402,8 @@ class SainsEkf:
         return q
 
     def _sync_models(self) -> None:
-        """Give the mechanization the current estimate of what the field omits."""
+        """Give the mechanization the model states of a reset or restored state (what the field
+        omits; the updates never change them: they are consider states)."""
         d = self.sens[_S["dfl"]]
         self.mech.deflection_rad = (float(d[0]), float(d[1]))
         self.mech.dg_up_mps2 = float(self.sens[_S["dgu"]][0])
@@ -465,8 +465,7 @@ class SainsEkf:
         if not math.isfinite(nis) or nis > gate:
             return False, nis
         K = PHt @ Sinv
-        if self._consider:
-            K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
+        K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
         dx = K @ innov
         IKH = np.eye(N_ERR) - K @ H
         P = IKH @ self.P @ IKH.T + K @ R @ K.T
@@ -474,9 +473,8 @@ class SainsEkf:
         self.p_version += 1
         if self.recorder is not None:
             self.recorder.append(("update", kind, H, R, K))
-        self.nav, self.sens = inject(self.nav, self.sens, dx)
+        self.nav, self.sens = inject(self.nav, self.sens, dx)  # dx is zero on the consider states
         self._corr = None
-        self._sync_models()
         return True, nis
 
     def update_stars(self, t_tdb_s: float, hips, s_meas: np.ndarray) -> tuple[int, int]:
