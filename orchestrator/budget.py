@@ -208,6 +208,11 @@ def analyse(rec: dict) -> dict:
             P = 0.5 * (P + P.transpose(0, 2, 1))
             e = e - K @ (H @ e)
             n_upd += 1
+        elif op[0] == "reset":  # the error state re-expressed about the moved estimate: J P J^T
+            a = op[1]
+            P[:, 6:9, :] = a @ P[:, 0:9, :]
+            P[:, :, 6:9] = P[:, :, 0:9] @ a.T
+            e[6:9] = a @ e[0:9]
         else:
             raise RuntimeError(f"unknown operation {op[0]!r} in the filter's recording")
     return {"P": P[:len(SOURCES)], "P_details": {"r_star_camera": P[j_cam], "r_star_almanac": P[j_alm]},

@@ -60,7 +60,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 from scipy.stats import chi2
 
-from .attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
+from .attitude import mat_to_quat, quat_conj, quat_mult, quat_normalize, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .bodies import Body
 from .constants import ARCSEC
 from .geodesy import cross3, geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
@@ -68,7 +68,7 @@ from .ins import Mechanization, NavState, centrifugal_l
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 
 __all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_prediction",
-           "mat_lm_partials", "inject", "SENSOR_NAMES", "MIN_STAR_SIGMA_RAD",
+           "mat_lm_partials", "inject", "difference", "reset_rows", "SENSOR_NAMES", "MIN_STAR_SIGMA_RAD",
            "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS"]
 
 N_ERR = 51
@@ -165,11 +165,95 @@ def mat_lm_partials(lat_rad: float, lon_rad: float) -> tuple[np.ndarray, np.ndar
     return d_lat, d_lon
 
 
+def _psi_m(lat_rad: float, lon_rad: float) -> np.ndarray:
+    """``Psi`` (3 x 2): the first-order rotation of ``mat_lm^T`` (m components) per unit d lat and
+    d lon, ``vee(d mat_lm^T mat_lm)``."""
+    c_lm = mat_lm(lat_rad, lon_rad)
+    out = np.zeros((3, 2))
+    for j, d in enumerate(mat_lm_partials(lat_rad, lon_rad)):
+        a = d.T @ c_lm
+        out[:, j] = 0.5 * np.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
+    return out
+
+
+def _left_jacobian(phi: np.ndarray) -> np.ndarray:
+    """The left Jacobian of SO(3): ``exp(phi + d) = exp(J_l(phi) d) exp(phi)`` to first order."""
+    th = float(np.linalg.norm(phi))
+    S = skew(phi)
+    if th < 1e-6:
+        return np.eye(3) + 0.5 * S + (S @ S) / 6.0
+    return (np.eye(3) + (1.0 - math.cos(th)) / th**2 * S + (th - math.sin(th)) / th**3 * (S @ S))
+
+
+def reset_rows(nav0: NavState, nav1: NavState, dx: np.ndarray) -> np.ndarray:
+    """Rows 6-8 (attitude) over columns 0-8 of the reset Jacobian ``J = d dx1 / d dx0`` when the
+    estimate moves from ``nav0`` to ``nav1 = nav0 (+) dx``; ``J`` is the identity elsewhere.
+
+    The error state is defined about the estimate, so moving the estimate re-expresses it:
+    the planet-fixed attitude error ``phi_m = mat_lm^T dtheta + Psi dr`` carries over
+    (``phi_m1 = J_l(dphi) (phi_m0 - dphi)``), while ``mat_lm`` and ``Psi`` are those of the new
+    position.  Hence ``d dtheta1/d dtheta0 = mat_lm1 J_l mat_lm0^T`` and
+    ``d dtheta1 / d dr0 = mat_lm1 (J_l Psi0 - Psi1)``: a rotation of the attitude block by the
+    position change and a position-attitude term of its size, which matter when an update
+    moves the estimate by kilometres (after a 10 km start the first levelling update moves it by
+    ~10 km) and are ~1e-9 for the metre-size corrections of a converged filter.
+    """
+    c0 = mat_lm(nav0.lat_rad, nav0.lon_rad)
+    c1 = mat_lm(nav1.lat_rad, nav1.lon_rad)
+    psi0 = _psi_m(nav0.lat_rad, nav0.lon_rad)
+    dphi = c0.T @ dx[6:9] + psi0 @ dx[0:2]
+    jl = _left_jacobian(dphi)
+    rows = np.zeros((3, 9))
+    rows[:, 0:2] = c1 @ (jl @ psi0 - _psi_m(nav1.lat_rad, nav1.lon_rad))
+    rows[:, 6:9] = c1 @ jl @ c0.T
+    return rows
+
+
 def inject(nav: NavState, sens: np.ndarray, dx: np.ndarray) -> tuple[NavState, np.ndarray]:
-    """The true state given an estimate and an error ``dx`` (true = estimate (+) dx)."""
-    q = quat_normalize(quat_mult(rotvec_to_quat(dx[6:9]), nav.q_lc))
-    out = NavState(nav.lat_rad + dx[0], nav.lon_rad + dx[1], nav.h_m + dx[2], nav.v_l_mps + dx[3:6], q)
+    """The true state given an estimate and an error ``dx`` (true = estimate (+) dx).
+
+    Position, velocity and the model parameters add.  The attitude error is
+    ``mat_lc_true = (I + [dtheta x]) mat_lc`` to first order; exactly, ``(+)``
+    turns the planet-fixed attitude ``mat_mc = mat_lm^T mat_lc`` by the rotation
+    vector ``phi_m`` that is this first-order change of ``mat_mc``
+    (``phi_m = mat_lm^T dtheta + vee(d mat_lm^T mat_lm)``), and then
+    re-expresses it in the locally level frame of the new position.  So a
+    position change with ``dtheta = -eps(dr)``, which the stars cannot see,
+    leaves ``mat_mc`` exactly unchanged, at any size.  (A rotation ``dtheta``
+    applied in the old level frame instead turns ``mat_mc`` at second order: a
+    levelling update that moves the position by tens of kilometres, as the
+    first ones after a 10 km start do, then turned the star-fixed attitude by
+    several arcseconds against a 0.5" sigma, and the next star frame pulled the
+    position along the direction the stars cannot see.)
+    """
+    lat1, lon1 = nav.lat_rad + dx[0], nav.lon_rad + dx[1]
+    dth = dx[6:9]
+    if dx[0] == 0.0 and dx[1] == 0.0:
+        q = quat_normalize(quat_mult(rotvec_to_quat(dth), nav.q_lc))
+    else:
+        c_lm0 = mat_lm(nav.lat_rad, nav.lon_rad)
+        phi_l = dth + c_lm0 @ (_psi_m(nav.lat_rad, nav.lon_rad) @ dx[0:2])  # the turn of mat_mc, level axes
+        rho_l = quat_to_rotvec(mat_to_quat(mat_lm(lat1, lon1) @ c_lm0.T))  # old level frame to new
+        q = quat_normalize(quat_mult(rotvec_to_quat(rho_l), quat_mult(rotvec_to_quat(phi_l), nav.q_lc)))
+    out = NavState(lat1, lon1, nav.h_m + dx[2], nav.v_l_mps + dx[3:6], q)
     return out, sens + dx[9:]
+
+
+def difference(nav: NavState, sens: np.ndarray, nav_true: NavState, sens_true: np.ndarray) -> np.ndarray:
+    """The error ``dx`` with ``true = estimate (+) dx``: the exact inverse of :func:`inject`."""
+    dx = np.zeros(N_ERR)
+    dx[0], dx[1], dx[2] = nav_true.lat_rad - nav.lat_rad, nav_true.lon_rad - nav.lon_rad, nav_true.h_m - nav.h_m
+    dx[3:6] = nav_true.v_l_mps - nav.v_l_mps
+    dx[9:] = np.asarray(sens_true, dtype=float) - sens
+    turn = quat_mult(nav_true.q_lc, quat_conj(nav.q_lc))  # mat_lc_true mat_lc^T
+    if dx[0] == 0.0 and dx[1] == 0.0:
+        dx[6:9] = quat_to_rotvec(turn)
+        return dx
+    c_lm0 = mat_lm(nav.lat_rad, nav.lon_rad)
+    rho_l = quat_to_rotvec(mat_to_quat(mat_lm(nav_true.lat_rad, nav_true.lon_rad) @ c_lm0.T))
+    phi_l = quat_to_rotvec(quat_mult(quat_conj(rotvec_to_quat(rho_l)), turn))
+    dx[6:9] = phi_l - c_lm0 @ (_psi_m(nav.lat_rad, nav.lon_rad) @ dx[0:2])
+    return dx
 
 
 def _total_gravity_l(body: Body, gravity, lat: float, lon: float, h: float) -> np.ndarray:
@@ -319,7 +403,8 @@ class SainsEkf:
         self._qc_diag = self._process_noise_diag()
         #: optional operation log for linear covariance analysis (orchestrator/budget.py): when a
         #: list, propagate_covariance appends ("propagate", phi, qc_diag, dt_s, t_nav_s, (lat, lon, h))
-        #: and every accepted update appends ("update", kind, H, R, K) with kind star/alt/zupt/speed;
+        #: and every accepted update appends ("update", kind, H, R, K) with kind star/alt/zupt/speed,
+        #: then ("reset", rows) with the attitude rows of the reset Jacobian (see :func:`reset_rows`);
         #: None (the default) records nothing
         self.recorder: list | None = None
 
@@ -473,7 +558,16 @@ class SainsEkf:
         self.p_version += 1
         if self.recorder is not None:
             self.recorder.append(("update", kind, H, R, K))
+        nav0 = self.nav
         self.nav, self.sens = inject(self.nav, self.sens, dx)  # dx is zero on the consider states
+        # the covariance follows the estimate: P <- J P J^T, J the identity but for rows 6-8
+        a = reset_rows(nav0, self.nav, dx)
+        P = self.P
+        P[6:9, :] = a @ P[0:9, :]
+        P[:, 6:9] = P[:, 0:9] @ a.T
+        self.P = 0.5 * (P + P.T)
+        if self.recorder is not None:
+            self.recorder.append(("reset", a))
         self._corr = None
         return True, nis
 

@@ -20,7 +20,8 @@ from scipy.linalg import expm
 from sains.attitude import quat_conj, quat_mult, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from sains.bodies import get_body
 from sains.constants import ARCMIN, ARCSEC
-from sains.ekf import IDX, N_ERR, N_SENS, SainsEkf, error_jacobian, inject, star_prediction
+from sains.ekf import (IDX, N_ERR, N_SENS, SainsEkf, difference, error_jacobian, inject, reset_rows,
+                       star_prediction)
 from sains.geodesy import mat_lm
 from sains.gravity import GravityModel
 from sains.ins import Mechanization, NavState
@@ -219,3 +220,84 @@ def test_initial_attitude_is_correlated_with_position(mars):
     assert math.sqrt(P0[6, 6]) > 0.9 * math.sqrt(P0[0, 0])
     assert np.linalg.eigvalsh(P0).min() > 0.0
 
+
+
+# -- the error state about a moving estimate ---------------------------------------------------------
+def _site_62n():
+    """A lunar-like high-latitude estimate, where the position-heading coupling (sin lat) is large."""
+    return NavState(math.radians(62.6), math.radians(258.8), 100.0, np.array([0.01, 0.02, 0.0]),
+                    rotvec_to_quat(np.array([0.1, -0.3, 1.2])))
+
+
+def test_inject_and_difference_are_exact_inverses_for_kilometre_errors():
+    rng = np.random.default_rng(11)
+    nav, sens = _site_62n(), rng.standard_normal(N_SENS) * 1e-5
+    for scale in (1e-6, 1e-3, 1e-2):  # up to 0.01 rad: 17 km of position and 34' of attitude on the Moon
+        d = rng.standard_normal(N_ERR) * scale
+        np.testing.assert_allclose(difference(nav, sens, *inject(nav, sens, d)), d, rtol=0, atol=1e-13)
+
+
+def test_a_position_change_the_stars_cannot_see_keeps_the_planet_fixed_attitude_exactly():
+    """A 20 km move with dtheta = -eps(dr) (the direction of the initial transform T): mat_mc and
+    every star prediction unchanged to 1e-12 rad, where turning in the old level frame moves them
+    by arcseconds (what shifted the lunar ensemble's levelling updates)."""
+    nav, sens = _site_62n(), np.zeros(N_SENS)
+    ekf = SainsEkf(get_body("moon"), None, _config())
+    T = ekf.initial_transform(nav.lat_rad)
+    R = get_body("moon").a_m
+    rng = np.random.default_rng(2)
+    for dn, de in ((20e3, 0.0), (0.0, 20e3), (-14e3, 14e3)):
+        z = np.zeros(N_ERR)
+        z[0], z[1] = dn / R, de / (R * math.cos(nav.lat_rad))
+        d = T @ z  # position error with the attitude relative to m unchanged (to first order)
+        moved, _ = inject(nav, sens, d)
+        c_mc0 = mat_lm(nav.lat_rad, nav.lon_rad).T @ quat_to_mat(nav.q_lc)
+        c_mc1 = mat_lm(moved.lat_rad, moved.lon_rad).T @ quat_to_mat(moved.q_lc)
+        assert np.abs(c_mc1 @ c_mc0.T - np.eye(3)).max() < 1e-12
+        for _ in range(5):
+            s_m = rng.standard_normal(3)
+            s_m /= np.linalg.norm(s_m)
+            y0, _ = star_prediction(nav, sens, s_m)
+            y1, _ = star_prediction(moved, sens, s_m)
+            assert np.abs(y1 - y0).max() < 1e-12
+
+
+def test_reset_jacobian_matches_finite_differences():
+    """``J = d dx1/d dx0`` when an update moves the estimate by 30-50 km and 10' of attitude."""
+    nav, sens = _site_62n(), np.zeros(N_SENS)
+    step = np.zeros(N_ERR)
+    step[0], step[1], step[3:6], step[6:9] = 5e-3, -8e-3, 0.01, [3e-3, -2e-3, 4e-3]
+    moved, s1 = inject(nav, sens, step)
+    rows = reset_rows(nav, moved, step)
+    J = np.zeros((N_ERR, 9))
+    for k in range(9):
+        e = np.zeros(N_ERR)
+        e[k] = 1e-7
+        J[:, k] = (difference(moved, s1, *inject(nav, sens, step + e))
+                   - difference(moved, s1, *inject(nav, sens, step - e))) / 2e-7
+    np.testing.assert_allclose(J[6:9], rows, rtol=0, atol=1e-8)
+    # the rest is additive (h is 100 m: its central difference carries ~1e-7 of rounding)
+    np.testing.assert_allclose(J[:6], np.eye(N_ERR)[:6, :9], rtol=0, atol=1e-6)
+    assert np.abs(rows[:, 6:9] - np.eye(3)).max() > 1e-3  # and the terms are not negligible at this size
+
+
+def test_lunar_start_from_ten_kilometres_keeps_position_and_deflection_apart():
+    """At a high lunar latitude (62.6 N, 258.8 E, the site of seed 1312145866811086733), from the
+    10 km start, 20 s: the geodetic east sigma stays above the omitted-deflection sigma (a vehicle at
+    rest cannot tell a position error from a deflection), the astronomic east sigma falls below it,
+    and the errors are inside 3 sigma.  Before the reset Jacobian and the exact retraction the
+    levelling update moved the estimate by 10 km with the star-fixed attitude turning by 3" against
+    a 0.5" sigma; the geodetic east sigma then fell to 317 m against the 810 m deflection prior and
+    the run ended 12 sigma off."""
+    from orchestrator.run import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    scn = load_scenario("moon_sites_ln100s_div10").with_overrides(seed=1312145866811086733, duration_s=20.0)
+    s = run_scenario(scn, None, backend="inprocess", plot=False).summary
+    f, R = s["final"], get_body("moon").a_m
+    sigma_dfl_m = R * s["filter"]["deflection_sigma_rad"]
+    assert f["sigma_east_m"] >= 0.98 * sigma_dfl_m, (f["sigma_east_m"], sigma_dfl_m)
+    assert f["sigma_astro_east_m"] < 0.5 * sigma_dfl_m
+    for axis in ("north", "east"):
+        assert abs(f[f"error_{axis}_m"]) < 3.0 * f[f"sigma_{axis}_m"]
+        assert abs(f[f"astro_error_{axis}_m"]) < 3.0 * f[f"sigma_astro_{axis}_m"]
