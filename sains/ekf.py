@@ -49,7 +49,9 @@ their gains from vanishing.  Updates: stars through eq. (9) with the almanac's
 ``s_m``; altitude (eq. 10); speed (eq. 11) when moving and a zero-velocity
 update when the odometer reports the wheels still.  Each update is Joseph-form,
 the covariance is kept symmetric, and every measurement passes a chi-square
-innovation gate; rejections are counted.
+innovation gate; rejections are counted.  The correction is injected with
+:func:`inject` (exact along the position direction the stars cannot see) and the
+covariance is then re-expressed about the moved estimate (:func:`reset_rows`).
 """
 
 from __future__ import annotations
