@@ -46,6 +46,7 @@ from pathlib import Path
 from sains.errors import SainsInputError
 
 __all__ = ["build_dir", "FMU_SCRIPTS", "build_fmu", "build_all", "source_hash", "build_tag", "content_guid",
+           "default_experiment", "set_default_experiment", "with_default_experiment",
            "requirements", "DEFAULT_BUILD_DIR", "FMUS_DIR", "PYTHON_LOOKUP"]
 
 FMUS_DIR = Path(__file__).resolve().parent
@@ -104,6 +105,7 @@ def source_hash(name: str) -> str:
     for rel, p in named:
         h.update(rel.encode())
         h.update(hashlib.sha256(p.read_bytes()).digest())
+    h.update(repr(default_experiment()).encode())
     h.update(md.version("pythonfmu").encode())
     h.update(sys.version.split()[0].encode())
     return h.hexdigest()
@@ -222,13 +224,48 @@ def _fmu_record(tag: str) -> str:
             f"python_version={sys.version_info.major}.{sys.version_info.minor}\n")
 
 
+_DEFAULT_EXPERIMENT = re.compile(rb"[ \t]*<DefaultExperiment\b[^>]*/>[ \t]*\r?\n?")
+
+
+def default_experiment() -> tuple[float, float, float]:
+    """(startTime, stopTime, stepSize) of a built FMU: the defaults of a scenario's [scenario] section."""
+    from orchestrator.schema import SYSTEM_SECTIONS
+
+    s = SYSTEM_SECTIONS["scenario"]
+    return 0.0, float(s["duration_s"].default), float(s["step_size_s"].default)
+
+
+def set_default_experiment(md_xml: bytes, start_s: float, stop_s: float, step_s: float) -> bytes:
+    """The model description with its DefaultExperiment (FMI 2.0 section 2.2.5) replaced."""
+    md_xml = _DEFAULT_EXPERIMENT.sub(b"", md_xml)
+    el = (f'\t<DefaultExperiment startTime="{float(start_s)!r}" stopTime="{float(stop_s)!r}" '
+          f'stepSize="{float(step_s)!r}"/>\n').encode()
+    # schema order: ... LogCategories, DefaultExperiment, VendorAnnotations, ModelVariables ...
+    at = min(i for i in (md_xml.find(b"<VendorAnnotations"), md_xml.find(b"<ModelVariables")) if i >= 0)
+    line = md_xml.rfind(b"\n", 0, at) + 1
+    return md_xml[:line] + el + md_xml[line:]
+
+
+def with_default_experiment(src: Path, dest: Path, start_s: float, stop_s: float, step_s: float) -> Path:
+    """Copy the FMU ``src`` to ``dest`` with a scenario's DefaultExperiment (same GUID: see content_guid)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = set_default_experiment(data, start_s, stop_s, step_s)
+            zout.writestr(item, data)
+    return dest
+
+
 def content_guid(entries: dict[str, bytes]) -> str:
-    """A GUID from what the FMU carries: every entry, the model description without its GUID and time."""
+    """A GUID from what the FMU carries: every entry, the model description without its GUID, time and
+    DefaultExperiment (a default for the host, not part of the model: an exported copy keeps the GUID)."""
     h = hashlib.sha256()
     for n in sorted(entries):
         data = entries[n]
         if n == "modelDescription.xml":
             data = re.sub(rb'(guid|generationDateAndTime)="[^"]*"', rb'\1=""', data)
+            data = _DEFAULT_EXPERIMENT.sub(b"", data)
         h.update(n.encode() + b"\0" + hashlib.sha256(data).digest())
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
 
@@ -355,7 +392,7 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
             _compile_shim(shim)
             final = tmp / f"{name}.fmu"
             with zipfile.ZipFile(raw) as zin:
-                md_xml = zin.read("modelDescription.xml")
+                md_xml = set_default_experiment(zin.read("modelDescription.xml"), *default_experiment())
                 ident = md_xml.decode().split('modelIdentifier="', 1)[1].split('"', 1)[0]
                 if f"binaries/linux64/{ident}.so" not in zin.namelist():  # never stamp an FMU without binaries
                     import pythonfmu

@@ -42,8 +42,9 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 
 import sains
 from sains.errors import SainsInputError
+from sains.si_units import base_unit
 
-__all__ = ["SainsSlave", "UNIT_BASE"]
+__all__ = ["SainsSlave"]
 
 # pythonfmu 0.7's fmi2Instantiate evaluates its class finder in the slave module's
 # globals and then releases one reference to that dict it does not own (measured:
@@ -92,22 +93,6 @@ class _UnreadableState:
     def __init__(self, reason: str):
         self.reason = reason
 
-#: unit name -> SI base-unit exponents (FMI allows integer exponents only)
-UNIT_BASE = {
-    "1": {},
-    "m": {"m": 1},
-    "m2": {"m": 2},
-    "s": {"s": 1},
-    "rad": {"rad": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "rad/s": {"rad": 1, "s": -1},
-    "Hz": {"s": -1},
-    "1/s": {"s": -1},
-    "m/(s2.Hz0.5)": None,  # m s^-1.5: not expressible with integer exponents
-    "rad/s0.5": None,  # rad s^-0.5: idem
-}
-
 _VAR = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 _CAUS = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input, "output": Fmi2Causality.output}
 _VARI = {"fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunable,
@@ -145,6 +130,7 @@ class SainsSlave(Fmi2Slave):
         self._slot = np.zeros(n, dtype=np.int64)
         self._kind = np.zeros(n, dtype="<U1")
         self._fixed = np.zeros(n, dtype=bool)
+        self._tunable = np.zeros(n, dtype=bool)
         self._scalars = scalars
         self._vr_cache: dict = {}
         for vr, sc in enumerate(scalars):
@@ -169,6 +155,7 @@ class SainsSlave(Fmi2Slave):
             self._slot[vr] = sc.slot
             self._kind[vr] = "b" if p.type == "Boolean" else sc.kind
             self._fixed[vr] = p.causality == "parameter" and p.fmi_variability == "fixed"
+            self._tunable[vr] = p.causality == "parameter" and p.fmi_variability == "tunable"
 
     # -- errors -----------------------------------------------------------------------------
     def _fail(self, where: str, exc: BaseException) -> None:
@@ -193,6 +180,16 @@ class SainsSlave(Fmi2Slave):
             self._vr_cache[key] = idx
         return idx
 
+    def _retune(self, idx: np.ndarray) -> None:
+        """A tunable parameter set mid-run (fmi2SetXXX between steps): let the block refresh."""
+        if self.block.initialized and self._tunable[idx].any():
+            try:
+                self.block.validate()  # the new value's range, as at initialisation
+                self.block.retune()
+            except Exception as exc:
+                self._fail("set", exc)
+                raise
+
     def _guard_set(self, idx: np.ndarray) -> None:
         if self.block.initialized and self._fixed[idx].any():
             name = self._scalars[int(idx[np.flatnonzero(self._fixed[idx])[0]])].name
@@ -209,6 +206,7 @@ class SainsSlave(Fmi2Slave):
         idx = self._check_vrs(vrs, "r")
         self._guard_set(idx)
         self.block.r[self._slot[idx]] = values
+        self._retune(idx)
 
     def get_integer(self, vrs):
         return self.block.i[self._slot[self._check_vrs(vrs, "i")]].tolist()
@@ -217,6 +215,7 @@ class SainsSlave(Fmi2Slave):
         idx = self._check_vrs(vrs, "i")
         self._guard_set(idx)
         self.block.i[self._slot[idx]] = values
+        self._retune(idx)
 
     def get_boolean(self, vrs):
         return [bool(x) for x in self.block.i[self._slot[self._check_vrs(vrs, "b")]]]
@@ -225,6 +224,7 @@ class SainsSlave(Fmi2Slave):
         idx = self._check_vrs(vrs, "b")
         self._guard_set(idx)
         self.block.i[self._slot[idx]] = [1 if v else 0 for v in values]
+        self._retune(idx)
 
     def get_string(self, vrs):
         return [self.block.s[int(s)] for s in self._slot[self._check_vrs(vrs, "s")]]
@@ -234,6 +234,7 @@ class SainsSlave(Fmi2Slave):
         self._guard_set(idx)
         for s, v in zip(self._slot[idx], values):
             self.block.s[int(s)] = str(v)
+        self._retune(idx)
 
     # -- lifecycle --------------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -284,14 +285,11 @@ class SainsSlave(Fmi2Slave):
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)
         units = sorted({sc.port.unit for sc in self._scalars if sc.port.type == "Real" and sc.port.unit})
-        unknown = [u for u in units if u not in UNIT_BASE]
-        if unknown:
-            raise ValueError(f"{type(self).__name__}: undeclared units {unknown}")
         ud = ET.Element("UnitDefinitions")
-        for u in units:
+        for u in units:  # Modelica unit names (sains.si_units); a ValueError names a bad one
             ue = ET.SubElement(ud, "Unit", {"name": u})
-            base = UNIT_BASE[u]
-            if base is not None:
+            base = base_unit(u)
+            if base is not None:  # None: a rational exponent, which BaseUnit (xs:int) cannot hold
                 ET.SubElement(ue, "BaseUnit", {k: str(v) for k, v in base.items()})
         # schema order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ...
         pos = list(root).index(root.find("CoSimulation")) + 1

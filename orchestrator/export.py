@@ -6,9 +6,14 @@
   :func:`orchestrator.ssp.standard_system`: components with
   ``source="resources/<name>.fmu"``, typed connectors with units, the scalar
   connections, and the scenario's parameter values as one inline
-  ``ssv:ParameterSet`` per component, named after the scenario) and
-  ``resources/<name>.fmu``, the six FMUs (built by :func:`fmus.build.build_fmu`
-  when out of date, or the scenario's swapped FMUs);
+  ``ssv:ParameterSet`` per component, named after the scenario), ``ssd:Units``,
+  ``ssd:DefaultExperiment``; ``resources/<scenario>.ssv``, the same values in one
+  parameter-set file (names ``component.variable``) bound to the system, for tools
+  that read only files (fmpy: ``simulate_ssp(ssp, parameter_set=read_ssv(ssp,
+  "resources/<scenario>.ssv"))``); and ``resources/<name>.fmu``, the six FMUs
+  (built by :func:`fmus.build.build_fmu` when out of date, or the scenario's
+  swapped FMUs), each with the scenario's DefaultExperiment (start 0, stop the
+  duration, step the base step times the component's step multiple);
 * ``experiment.json``: ``step_size_s``, ``stop_time_s``, ``n_steps``, ``seed``,
   the parameter-set name, the scenario name and its coupling.
 
@@ -38,7 +43,7 @@ from sains.errors import SainsInputError
 
 from .results import make_writable_dir
 from .scenario import COMPONENTS, Scenario, step_multiples
-from .ssp import write_ssd
+from .ssp import write_ssd, write_ssv
 
 __all__ = ["export_ssp", "EXPERIMENT_FILE", "SSD_NAME"]
 
@@ -77,6 +82,8 @@ def _publish(tmp: Path, final: Path) -> None:
 
 def export_ssp(scn: Scenario, out_dir: Path) -> tuple[Path, Path]:
     """Write ``out_dir/<scenario>.ssp`` and ``out_dir/experiment.json``; returns their paths."""
+    from fmus.build import with_default_experiment
+
     from .run import build_system, fmu_sources
 
     s = scn["scenario"]
@@ -108,17 +115,24 @@ def export_ssp(scn: Scenario, out_dir: Path) -> tuple[Path, Path]:
     exp_path = out_dir / EXPERIMENT_FILE
     with tempfile.TemporaryDirectory(dir=out_dir, prefix=".export-") as tmp:
         tmp = Path(tmp)
-        ssd = write_ssd(system, tmp / SSD_NAME, 0.0, float(s["duration_s"]), dt)
+        ssv_source = f"resources/{system.parameter_set}.ssv"
+        ssd = write_ssd(system, tmp / SSD_NAME, 0.0, float(s["duration_s"]), dt, ssv_source=ssv_source)
+        ssv = write_ssv(system, tmp / "parameters.ssv")
         tmp_ssp = tmp / ssp_name
         with zipfile.ZipFile(tmp_ssp, "w", zipfile.ZIP_DEFLATED) as z:
             z.write(ssd, SSD_NAME)
+            z.write(ssv, ssv_source)
             for comp in system.components:  # (pythonfmu stores most FMU entries uncompressed: 17 MB -> 5 MB)
-                z.write(fmus[comp.name], comp.source)
+                # each FMU with the scenario's DefaultExperiment (its own step: the base step x its multiple)
+                fmu = with_default_experiment(fmus[comp.name], tmp / f"{comp.name}.fmu", 0.0, float(s["duration_s"]),
+                                              dt * int(mult.get(comp.name, 1)))
+                z.write(fmu, comp.source)
         experiment = {
             "scenario": scn.name,
             "scenario_source": scn.source,
             "ssp": ssp_name,
             "parameter_set": system.parameter_set,
+            "parameter_file": ssv_source,
             "start_time_s": 0.0,
             "step_size_s": dt,
             "stop_time_s": float(s["duration_s"]),

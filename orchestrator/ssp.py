@@ -3,8 +3,9 @@
 One description serves every backend.  :func:`standard_system` is the SAINS
 connection graph (vehicle -> sensors -> filter); :func:`write_ssd` writes it
 as SSP 1.0 XML with each component's connectors (typed, with units), the
-connections, and the scenario's parameter values as an inline SSV parameter
-set bound to each component; :func:`read_ssd` reads such a file back (ours or
+connections, the units (``ssd:Units``), and the scenario's parameter values as an inline SSV
+parameter set bound to each component (what ecos and libcosim apply) and, with :func:`write_ssv`, as
+one ``.ssv`` file bound to the system (what tools that only read files apply); :func:`read_ssd` reads such a file back (ours or
 a user's edited copy) into a :class:`SystemDescription` that the masters run.
 """
 
@@ -18,7 +19,7 @@ from typing import Any
 
 from sains.errors import SainsInputError
 
-__all__ = ["Connector", "ComponentSpec", "SystemDescription", "standard_system", "write_ssd", "read_ssd",
+__all__ = ["Connector", "ComponentSpec", "SystemDescription", "standard_system", "write_ssd", "write_ssv", "read_ssd",
            "STANDARD_CONNECTIONS", "NS"]
 
 NS = {
@@ -161,12 +162,67 @@ def _type_of(v: Any, declared: str | None) -> str:
     return "String"
 
 
+def _q(ns: str, tag: str) -> str:
+    return f"{{{NS[ns]}}}{tag}"
+
+
+def _units(parent: ET.Element, units) -> None:
+    """ssc:Unit definitions (SSP 1.0 TUnits) of the units with integer base-unit exponents.
+
+    A root PSD (``m/(s2.Hz(1/2))``) has a rational exponent, which a BaseUnit (``xs:int``, and required
+    in SSP) cannot hold: it is left out, its connectors keep the exact Modelica unit name."""
+    from sains.si_units import BASE_SYMBOLS, base_unit
+
+    defs = [(u, b) for u in sorted(set(units)) if (b := base_unit(u)) is not None]
+    if defs:
+        el = ET.SubElement(parent, _q("ssv" if parent.tag.startswith(f"{{{NS['ssv']}}}") else "ssd", "Units"))
+        for u, b in defs:
+            ue = ET.SubElement(el, _q("ssc", "Unit"), {"name": u})
+            ET.SubElement(ue, _q("ssc", "BaseUnit"), {k: str(b[k]) for k in BASE_SYMBOLS if k in b})
+
+
+def _write_xml(root: ET.Element, path: Path) -> Path:
+    ET.indent(root)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    ET.ElementTree(root).write(tmp, encoding="UTF-8", xml_declaration=True)
+    tmp.replace(path)
+    return path
+
+
+def write_ssv(system: SystemDescription, path: Path) -> Path:
+    """The system's parameter values as one SSP 1.0 parameter set file (``.ssv``), named like the inline
+    sets, with names qualified by component (``imu.seed``): what a system-level ParameterBinding and
+    fmpy's ``simulate_ssp(parameter_set=read_ssv(...))`` apply."""
+    root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": system.parameter_set or system.name})
+    params = ET.SubElement(root, _q("ssv", "Parameters"))
+    units = []
+    for comp in system.components:
+        declared = {c.name: c for c in comp.connectors}
+        for name, v in comp.parameters.items():
+            par = ET.SubElement(params, _q("ssv", "Parameter"), {"name": f"{comp.name}.{name}"})
+            c = declared.get(name)
+            typ = _type_of(v, c.type if c else None)
+            attrs = {"value": _fmt(v)}
+            if typ == "Real" and c is not None and c.unit:
+                attrs["unit"] = c.unit
+                units.append(c.unit)
+            ET.SubElement(par, _q("ssv", typ), attrs)
+    _units(root, units)
+    return _write_xml(root, path)
+
+
 def write_ssd(system: SystemDescription, path: Path, start_time_s: float = 0.0, stop_time_s: float | None = None,
-              step_size_s: float | None = None) -> Path:
-    """Write the system as an SSP 1.0 SystemStructure.ssd."""
-    q = lambda ns, tag: f"{{{NS[ns]}}}{tag}"  # noqa: E731
+              step_size_s: float | None = None, ssv_source: str | None = None) -> Path:
+    """Write the system as an SSP 1.0 SystemStructure.ssd; ``ssv_source``: the .ssv file (relative to the
+    .ssd) a system-level ParameterBinding references, beside the inline per-component sets."""
+    q = _q
     root = ET.Element(q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": system.name})
     sysel = ET.SubElement(root, q("ssd", "System"), {"name": system.name})
+    if ssv_source:
+        pbs = ET.SubElement(sysel, q("ssd", "ParameterBindings"))
+        ET.SubElement(pbs, q("ssd", "ParameterBinding"), {"source": ssv_source})
     elements = ET.SubElement(sysel, q("ssd", "Elements"))
     for comp in system.components:
         ce = ET.SubElement(elements, q("ssd", "Component"),
@@ -196,6 +252,7 @@ def write_ssd(system: SystemDescription, path: Path, start_time_s: float = 0.0, 
     for a, pa, b, pb in system.connections:
         ET.SubElement(connections, q("ssd", "Connection"),
                       {"startElement": a, "startConnector": pa, "endElement": b, "endConnector": pb})
+    _units(root, [c.unit for comp in system.components for c in comp.connectors if c.type == "Real" and c.unit])
     de = {"startTime": repr(float(start_time_s))}
     if stop_time_s is not None:
         de["stopTime"] = repr(float(stop_time_s))
@@ -204,13 +261,7 @@ def write_ssd(system: SystemDescription, path: Path, start_time_s: float = 0.0, 
         ann = ET.SubElement(root, q("ssd", "Annotations"))
         a = ET.SubElement(ann, q("ssc", "Annotation"), {"type": "org.sains.experiment"})
         ET.SubElement(a, "FixedStep", {"stepSize": repr(float(step_size_s))})
-    ET.indent(root)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    ET.ElementTree(root).write(tmp, encoding="UTF-8", xml_declaration=True)
-    tmp.replace(path)
-    return path
+    return _write_xml(root, path)
 
 
 def _parse_value(typ: str, text: str, where: str):

@@ -259,11 +259,24 @@ class Block:
             targets = list(zip(scal, flat))
         else:
             raise SainsInputError(f"{self.instance_name} variable", name, "is not a variable of this block")
+        tuned = self.initialized and any(s.port.fmi_variability == "tunable" for s, _ in targets)
+        before = (self.r.copy(), self.i.copy(), list(self.s)) if tuned else None
         for s, v in targets:
             if self.initialized and s.port.causality == "parameter" and s.port.fmi_variability == "fixed":
                 raise SainsInputError(f"{self.instance_name}.{s.name}", v,
                                       "is a fixed parameter: set it before initialisation")
             self._assign(s, v)
+        if tuned:
+            try:
+                self.validate()
+            except SainsInputError:
+                self.r[:], self.i[:], self.s[:] = before  # a refused mid-run value leaves the block as it was
+                raise
+            self.retune()
+
+    def retune(self) -> None:
+        """Called after a tunable parameter was set mid-run (after initialisation): a block that
+        keeps a value derived from one (rather than reading it at each step) refreshes it here."""
 
     def _assign(self, s: Scalar, v) -> None:
         field_name = f"{self.instance_name}.{s.name}"

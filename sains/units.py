@@ -86,7 +86,7 @@ def deg_to_rad(x_deg: float) -> float:
 #: The name suffix of each SI unit used by block ports (the naming rule of ``sains/__init__.py``).
 SI_SUFFIX = {
     "m": "_m", "s": "_s", "Hz": "_hz", "rad": "_rad", "rad/s": "_radps", "m/s": "_mps", "m/s2": "_mps2",
-    "m/(s2.Hz0.5)": "_mps2_per_rthz", "rad/s0.5": "_radps_per_rthz", "1": "", "1/s": "_per_s",
+    "m/(s2.Hz(1/2))": "_mps2_per_rthz", "rad/(s.Hz(1/2))": "_radps_per_rthz", "1": "", "1/s": "_per_s",
 }
 
 
@@ -103,9 +103,9 @@ class UserUnit:
 #: ``<port name without its SI suffix><suffix>`` in the user unit.
 USER_UNITS = {
     "mg": UserUnit("_mg", ("m/s2",), mg_to_mps2),
-    "ug/rtHz": UserUnit("_ug_per_rthz", ("m/(s2.Hz0.5)",), ug_per_rthz_to_mps2_per_rthz),
+    "ug/rtHz": UserUnit("_ug_per_rthz", ("m/(s2.Hz(1/2))",), ug_per_rthz_to_mps2_per_rthz),
     "deg/h": UserUnit("_deg_per_h", ("rad/s",), deg_per_h_to_radps),
-    "deg/rth": UserUnit("_deg_per_rth", ("rad/s0.5",), deg_per_rth_to_radps_per_rthz),
+    "deg/rth": UserUnit("_deg_per_rth", ("rad/(s.Hz(1/2))",), deg_per_rth_to_radps_per_rthz),
     "deg/s": UserUnit("_deg_s", ("rad/s",), deg_to_rad),
     "deg": UserUnit("_deg", ("rad",), deg_to_rad),
     "arcsec": UserUnit("_arcsec", ("rad", "1"), arcsec_to_rad),

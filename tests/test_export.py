@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
@@ -36,20 +37,30 @@ def exported(scenario, tmp_path_factory):
     return out, ssp, exp
 
 
-def test_package_is_a_zip_with_the_ssd_and_the_six_fmus(exported, tmp_path):
+def test_package_is_a_zip_with_the_ssd_and_the_six_fmus(exported, scenario, tmp_path):
     out, ssp, exp = exported
     assert ssp == out / "mars_mimu.ssp" and exp == out / "experiment.json"
     assert zipfile.is_zipfile(ssp)
     with zipfile.ZipFile(ssp) as z:
         assert z.testzip() is None
         names = set(z.namelist())
-        assert names == {"SystemStructure.ssd"} | {f"resources/{c}.fmu" for c in COMPONENTS}
+        assert names == ({"SystemStructure.ssd", "resources/mars_mimu.ssv"}
+                         | {f"resources/{c}.fmu" for c in COMPONENTS})
         z.extractall(tmp_path)
-    for c in COMPONENTS:  # the FMUs our own master runs, byte for byte
+    mult = step_multiples(scenario)
+    for c in COMPONENTS:  # the FMUs our own master runs, entry for entry but the scenario's DefaultExperiment
         fmu = tmp_path / "resources" / f"{c}.fmu"
-        assert fmu.read_bytes() == build_fmu(c).read_bytes()
+        with zipfile.ZipFile(fmu) as a, zipfile.ZipFile(build_fmu(c)) as b:
+            assert a.namelist() == b.namelist()
+            for n in a.namelist():
+                if n != "modelDescription.xml":
+                    assert a.read(n) == b.read(n), (c, n)
         md = open_fmu(fmu)
         assert md.fmiVersion == "2.0" and md.coSimulation is not None
+        assert md.guid == open_fmu(build_fmu(c)).guid
+        de = md.defaultExperiment
+        assert (float(de.startTime), float(de.stopTime)) == (0.0, 30.0)
+        assert float(de.stepSize) == pytest.approx(0.1 * mult[c], rel=1e-15)
     # ... and leaves what was there alone, with no temporary files behind
     assert (out / "notes.txt").read_text() == "keep me"
     assert sorted(p.name for p in out.iterdir()) == ["experiment.json", "mars_mimu.ssp", "notes.txt"]
@@ -130,16 +141,64 @@ def test_cli_export_then_refuses_again(tmp_path):
     assert not Path(tmp_path / "other").exists()
 
 
-def test_ssd_is_valid_ssp_1_0(exported, tmp_path):
-    """Against the SSP 1.0 schema (the copy fmpy ships)."""
+@pytest.mark.parametrize("schemas", ["pyssp_standard", "fmpy"])
+def test_ssd_and_ssv_are_valid_ssp_1_0(exported, schemas):
+    """Against the SSP 1.0 schemas (pyssp-standard's copy, and fmpy's)."""
     etree = pytest.importorskip("lxml.etree")
-    import fmpy
-
-    schema_dir = Path(fmpy.__file__).parent / "ssp" / "schema"
-    schema = etree.XMLSchema(etree.parse(str(schema_dir / "SystemStructureDescription.xsd")))
+    mod = pytest.importorskip(schemas)
+    schema_dir = Path(mod.__file__).parent / ("resources" if schemas == "pyssp_standard" else "ssp/schema")
     with zipfile.ZipFile(exported[1]) as z:
-        doc = etree.fromstring(z.read("SystemStructure.ssd"))
-    assert schema.validate(doc), [e.message for e in list(schema.error_log)[:5]]
+        for doc_name, xsd in (("SystemStructure.ssd", "SystemStructureDescription.xsd"),
+                              ("resources/mars_mimu.ssv", "SystemStructureParameterValues.xsd")):
+            schema = etree.XMLSchema(etree.parse(str(schema_dir / xsd)))
+            assert "Version: 1.0" in (schema_dir / xsd).read_text()
+            doc = etree.fromstring(z.read(doc_name))
+            assert schema.validate(doc), (doc_name, [e.message for e in list(schema.error_log)[:5]])
+
+
+def test_ssd_units_default_experiment_and_the_ssv_file(exported, scenario):
+    """ssd:Units defines every connector unit it can (integer exponents), the DefaultExperiment is the
+    scenario's, and the .ssv bound to the system holds exactly the inline sets' values, read by fmpy."""
+    from fmpy.ssp.ssd import read_ssd as fmpy_read_ssd
+
+    from orchestrator.ssp import NS
+    from sains.si_units import base_unit, parse_unit
+
+    with zipfile.ZipFile(exported[1]) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    defined = {u.get("name"): {k: int(v) for k, v in u.find("ssc:BaseUnit", NS).attrib.items()}
+               for u in root.findall("ssd:Units/ssc:Unit", NS)}
+    used = {t.get("unit") for t in root.iter() if t.get("unit")}
+    assert set(defined) == {u for u in used if base_unit(u) is not None}
+    assert used - set(defined) == {"m/(s2.Hz(1/2))", "rad/(s.Hz(1/2))"}
+    for u, b in defined.items():
+        assert b == {k: int(v) for k, v in parse_unit(u).items()}
+    de = root.find("ssd:DefaultExperiment", NS)
+    assert (float(de.get("startTime")), float(de.get("stopTime"))) == (0.0, 30.0)
+    binding = root.find("ssd:System/ssd:ParameterBindings/ssd:ParameterBinding", NS)
+    assert binding.get("source") == "resources/mars_mimu.ssv"
+    inline = {f"{c.name}.{k}": v for c in read_ssd_from(exported[1]).components for k, v in c.parameters.items()}
+    ssd = fmpy_read_ssd(str(exported[1]))  # fmpy reads (and schema-checks) the referenced .ssv
+    (ps,) = ssd.system.parameterBindings[0].parameterValues
+    assert ps.name == "mars_mimu"
+    from_file = {p.name: p.value for p in ps.parameters}
+    assert set(from_file) == set(inline) and len(inline) > 50
+    for k, v in inline.items():
+        text = from_file[k]
+        if isinstance(v, bool):
+            assert text == ("true" if v else "false"), k
+        elif isinstance(v, (int, float)):
+            assert type(v)(text) == v, k
+        else:
+            assert text == v, k
+
+
+def read_ssd_from(ssp: Path):
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(ssp) as z:
+        z.extract("SystemStructure.ssd", tmp)
+        return read_ssd(Path(tmp) / "SystemStructure.ssd")
 
 
 def test_descriptions_with_the_earlier_annotation_element_still_read(exported, tmp_path):

@@ -24,11 +24,11 @@ class Altimeter(PeriodicSensor, Block):
     NAME = "altimeter"
     DESCRIPTION = "Altimeter y_h = h + u_h (SAINS eq. 10) with dropouts"
     PORTS = (
-        real("sigma_m", "parameter", 1.0, "m", "white-noise 1-sigma", min=0.0, max=1e4),
+        real("sigma_m", "parameter", 1.0, "m", "white-noise 1-sigma", min=0.0, max=1e4, variability="tunable"),
         real("bias_m", "parameter", 0.0, "m", "constant bias (not estimated by the filter)", min=-1e4, max=1e4),
         real("rate_hz", "parameter", 1.0, "Hz", "sample rate", min=1e-3, max=1e3),
-        real("dropout_probability", "parameter", 0.0, "1", "probability that a sample is lost", min=0.0, max=1.0),
-        boolean("noise_enabled", "parameter", True, "add the white noise"),
+        real("dropout_probability", "parameter", 0.0, "1", "probability that a sample is lost", min=0.0, max=1.0, variability="tunable"),
+        boolean("noise_enabled", "parameter", True, "add the white noise", variability="tunable"),
         seed_port("seed of the altimeter's random generator"),
         real("h_true_m", "input", 0.0, "m", "true height above the ellipsoid"),
         real("h_meas_m", "output", 0.0, "m", "measured height of the last sample", depends_on=("h_true_m",)),

@@ -46,13 +46,14 @@ def mirror_ports(block_cls, names, prefix: str, what: str) -> tuple[Port, ...]:
 
     Each copy is named ``prefix + name``, keeps the unit, range and default of the
     original (declared once, there), and records its origin so that a scenario
-    gives it the original's value unless the filter's section overrides it.
+    gives it the original's value unless the filter's section overrides it.  The copies are fixed
+    parameters (the filter builds its model at initialisation), even where the original is tunable.
     """
     import dataclasses
 
     ports = {p.name: p for p in block_cls.PORTS}
     return tuple(dataclasses.replace(ports[n], name=prefix + n, description=f"{what}: {ports[n].description}",
-                                     origin=f"{block_cls.NAME}.{n}") for n in names)
+                                     origin=f"{block_cls.NAME}.{n}", variability="") for n in names)
 
 
 def resolve_body(block):

@@ -38,16 +38,16 @@ ERROR_PORTS = (
          min=0.0, max=0.1, user_unit="ppm"),
     real("accel_nonorth_sigma_rad", "parameter", _MIMU.accel_nonorth_sigma_rad, "rad",
          "accelerometer non-orthogonality 1-sigma", min=0.0, max=0.1, user_unit="arcsec"),
-    real("accel_noise_mps2_per_rthz", "parameter", _MIMU.accel_noise_mps2_per_rthz, "m/(s2.Hz0.5)",
-         "accelerometer white-noise root PSD (velocity random walk)", min=0.0, max=1.0, user_unit="ug/rtHz"),
+    real("accel_noise_mps2_per_rthz", "parameter", _MIMU.accel_noise_mps2_per_rthz, "m/(s2.Hz(1/2))",
+         "accelerometer white-noise root PSD (velocity random walk)", min=0.0, max=1.0, user_unit="ug/rtHz", variability="tunable"),
     real("gyro_bias_sigma_radps", "parameter", _MIMU.gyro_bias_sigma_radps, "rad/s", "gyro bias 1-sigma",
          min=0.0, max=0.1, user_unit="deg/h"),
     real("gyro_scale_sigma", "parameter", _MIMU.gyro_scale_sigma, "1", "gyro scale-factor 1-sigma",
          min=0.0, max=0.1, user_unit="ppm"),
     real("gyro_nonorth_sigma_rad", "parameter", _MIMU.gyro_nonorth_sigma_rad, "rad", "gyro non-orthogonality 1-sigma",
          min=0.0, max=0.1, user_unit="arcsec"),
-    real("gyro_noise_radps_per_rthz", "parameter", _MIMU.gyro_noise_radps_per_rthz, "rad/s0.5",
-         "gyro white-noise root PSD (angle random walk)", min=0.0, max=0.1, user_unit="deg/rth"),
+    real("gyro_noise_radps_per_rthz", "parameter", _MIMU.gyro_noise_radps_per_rthz, "rad/(s.Hz(1/2))",
+         "gyro white-noise root PSD (angle random walk)", min=0.0, max=0.1, user_unit="deg/rth", variability="tunable"),
 )
 
 
@@ -59,7 +59,7 @@ class Imu(Block):
         real("sample_rate_hz", "parameter", 100.0, "Hz", "internal sampling rate of the triads",
              min=1.0, max=10000.0),
         boolean("errors_enabled", "parameter", True, "draw the systematic errors (bias, scale, non-orthogonality)"),
-        boolean("noise_enabled", "parameter", True, "add white noise to every sample"),
+        boolean("noise_enabled", "parameter", True, "add white noise to every sample", variability="tunable"),
         seed_port("seed of the IMU's random generator"),
         real("f_ic_c_mps2", "input", 0.0, "m/s2", "true specific force, case frame", shape=(3,)),
         real("omega_ic_c_radps", "input", 0.0, "rad/s", "true inertial angular rate, case frame", shape=(3,)),
@@ -131,6 +131,9 @@ class Imu(Block):
         self.gyr_err = TriadErrors(g[:3], g[3:6], g[6:])
         self._m_acc, self._m_gyr = self.acc_err.matrix(), self.gyr_err.matrix()
         self.rate = self.param("sample_rate_hz")
+        self._set_noise()
+
+    def retune(self) -> None:  # the noise switch and root PSDs are tunable: set mid-run, used from the next step
         self._set_noise()
 
     # -- hooks for variants (the perfect IMU) --------------------------------------------------
