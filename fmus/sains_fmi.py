@@ -12,7 +12,8 @@ block class; everything else is derived from the block's declared ports:
 * vectorised ``get_*``/``set_*`` over the block's stores (pythonfmu's
   per-variable getters are a third of its call overhead);
 * the whole block state (stores, random generators, covariance) in
-  ``fmi2GetFMUstate``/``fmi2SerializeFMUstate``.
+  ``fmi2GetFMUstate``/``fmi2SerializeFMUstate``, serialized by :mod:`sains.state_codec`
+  (JSON and npz, versioned and checksummed: a state from elsewhere cannot run code).
 
 Errors: a bad parameter or a model failure is logged with
 ``Fmi2Status.error`` and a message naming the variable, then raised.  pythonfmu
@@ -32,7 +33,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import pickle
 import traceback
 import xml.etree.ElementTree as ET
 
@@ -41,6 +41,7 @@ from pythonfmu import Boolean, Fmi2Slave, Integer, Real, String
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 
 import sains
+from sains import state_codec
 from sains.errors import SainsInputError
 from sains.si_units import base_unit
 
@@ -272,14 +273,14 @@ class SainsSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        return state_codec.dumps(state)  # JSON + npz with a version and a SHA-256: never pickle
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
         try:  # must not raise (a static method cannot compensate pythonfmu's releases)
-            return pickle.loads(data)
+            return state_codec.loads(data)
         except Exception as exc:  # noqa: BLE001
-            return _UnreadableState(f"is not a serialized sains FMU state ({type(exc).__name__}: {exc})")
+            return _UnreadableState(f"is not a serialized sains FMU state: it {exc}")
 
     # -- model description ------------------------------------------------------------------
     def to_xml(self, model_options=dict()):

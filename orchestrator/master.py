@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from sains import state_codec
 from sains.errors import SainsInputError
 
 from .ssp import SystemDescription
@@ -92,13 +93,11 @@ class InProcessComponent:
         except Exception as exc:
             raise ComponentError(self.name, f"{type(exc).__name__}: {exc}") from exc
 
-    def get_state(self) -> bytes:
-        import pickle
-        return pickle.dumps(self.block.get_state(), protocol=pickle.HIGHEST_PROTOCOL)
+    def get_state(self) -> bytes:  # the FMUs' serialization (sains.state_codec): no pickle
+        return state_codec.dumps(self.block.get_state())
 
     def set_state(self, blob: bytes) -> None:
-        import pickle
-        self.block.set_state(pickle.loads(blob))
+        self.block.set_state(state_codec.loads(blob))
 
     def terminate(self) -> None:
         pass

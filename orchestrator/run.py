@@ -15,6 +15,7 @@ import numpy as np
 from sains.errors import SainsInputError
 from sains.floors import floors, site_gravity
 
+from .checkpoint import load_latest, rows_of, save_checkpoint
 from .master import ComponentError, Master, RunStatus, terminating
 from .results import Recorder, derive, make_writable_dir, plot_position_errors, versions, write_json, write_timeseries
 from .scenario import Scenario, imu_label, resolve
@@ -223,9 +224,9 @@ class ScenarioRun:
         self._build(resume_ssd=self.out_dir / "SystemStructure.ssd")
         self.master.initialize(0.0)
         self.master.set_state(ckpt["master"])
-        self.rec.rows = [np.array(r) for r in ckpt["record_rows"]]
+        self.rec.rows = rows_of(ckpt["record_rows"])
         if self.sensor_log is not None:
-            self.sensor_log.rows = [np.array(r) for r in ckpt.get("sensor_rows", [])]
+            self.sensor_log.rows = rows_of(ckpt.get("sensor_rows", []))
         self.status.steps_done = int(ckpt["master"]["step_index"])
         self.status.t_s = self.master.time_s
         self.status.wall_s = float(ckpt.get("wall_s", 0.0))
@@ -233,19 +234,10 @@ class ScenarioRun:
 
     # -- stepping -----------------------------------------------------------------------------
     def checkpoint(self) -> Path:
-        """Save every component's serialized state and the records so far (atomically)."""
-        import pickle
-
-        ck_dir = self.out_dir / "checkpoints"
-        ck_dir.mkdir(exist_ok=True)
-        k = self.master.step_index
-        blob = {"master": self.master.get_state(), "record_rows": [r.tolist() for r in self.rec.rows],
-                "sensor_rows": [r.tolist() for r in self.sensor_log.rows] if self.sensor_log else [],
-                "wall_s": self.status.wall_s, "time_s": self.master.time_s}
-        path = ck_dir / f"step{k:09d}.pkl"
-        tmp = path.with_suffix(".tmp")
-        tmp.write_bytes(pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL))
-        tmp.replace(path)
+        """Save every component's serialized state and the records so far (atomically; no pickle)."""
+        path = save_checkpoint(self.out_dir / "checkpoints", self.master.step_index, self.master.get_state(),
+                               self.rec.rows, self.sensor_log.rows if self.sensor_log else [],
+                               self.status.wall_s, self.master.time_s)
         self.status.checkpoints.append(str(path))
         return path
 
@@ -321,7 +313,6 @@ def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess"
 def resume_run(out_dir: Path, duration_s: float | None = None, progress: bool = False) -> RunResult:
     """Continue the run in ``out_dir`` from its last checkpoint (to its duration, or ``duration_s``)."""
     import json
-    import pickle
 
     from .scenario import parse_scenario
 
@@ -329,15 +320,12 @@ def resume_run(out_dir: Path, duration_s: float | None = None, progress: bool = 
     meta_path = out_dir / "run.json"
     if not meta_path.is_file():
         raise SainsInputError("resume", str(out_dir), "holds no run (run.json is missing)")
-    ckpts = sorted((out_dir / "checkpoints").glob("step*.pkl")) if (out_dir / "checkpoints").is_dir() else []
-    if not ckpts:
-        raise SainsInputError("resume", str(out_dir), "holds no checkpoint (run with --checkpoint-every-s)")
+    ckpt, _ = load_latest(out_dir)  # the newest readable one; refuses pickles
     meta = json.loads(meta_path.read_text())
     scn = parse_scenario(meta["scenario_values"], meta["scenario"], meta["scenario_source"],
                          (out_dir / "scenario.toml").read_text() if (out_dir / "scenario.toml").exists() else "")
     if duration_s is not None:
         scn = scn.with_overrides(duration_s=duration_s)
-    ckpt = pickle.loads(ckpts[-1].read_bytes())
     run = ScenarioRun(scn, out_dir, meta["backend"], progress, realtime_factor=meta.get("realtime_factor"),
                       checkpoint_every_s=meta.get("checkpoint_every_s"), record_sensors=meta.get("record_sensors"))
     if run.n_total < ckpt["master"]["step_index"]:

@@ -49,7 +49,7 @@ def test_checkpoint_and_resume_equal_an_uninterrupted_run(tmp_path):
     r = orchestrate("moon_mimu", "--duration-s", "30", "--checkpoint-every-s", "30", "--out", str(part),
                     "--no-plot")
     assert r.returncode == 0, r.stderr
-    assert (part / "checkpoints").is_dir() and list((part / "checkpoints").glob("step*.pkl"))
+    assert (part / "checkpoints").is_dir() and list((part / "checkpoints").glob("step*.state"))
     r = orchestrate("resume", str(part), "--duration-s", "60")
     assert r.returncode == 0, r.stderr
     assert (whole / "timeseries.csv").read_bytes() == (part / "timeseries.csv").read_bytes()
