@@ -4,6 +4,7 @@
     orchestrate build [--out DIR]         build every FMU
     orchestrate export SCENARIO --out DIR write DIR/SCENARIO.ssp and DIR/experiment.json
     orchestrate resume DIR                continue a checkpointed run
+    orchestrate rig SCENARIO --target H:P  stream sensor packets to a run with --hil
     orchestrate budget SCENARIO           the paper's error budget (Tables 3-4)
     orchestrate report [--monte-carlo N]  the reproduction report (Figures 2-6, Tables 3-4)
 
@@ -56,6 +57,13 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--record-sensors", action="store_true",
                    help="write DIR/sensor_log.csv: every step's sensor outputs, for replay into the filter")
     p.add_argument("--no-plot", action="store_true", help="skip position_errors.png")
+    from .hil import DEFAULT_LISTEN
+
+    p.add_argument("--hil", nargs="?", const=DEFAULT_LISTEN, default=None, metavar="HOST:PORT",
+                   help="hardware in the loop: the filter takes the sensors from a live UDP stream on PORT..PORT+3 "
+                        f"('orchestrate rig'; default {DEFAULT_LISTEN}), paced by it; latency in summary.json")
+    p.add_argument("--nav-target", default=None, metavar="HOST:PORT",
+                   help="with --hil: where the navigation packets go (default HOST:PORT+4)")
     mc = p.add_argument_group("Monte Carlo (Dask distributed)")
     mc.add_argument("--monte-carlo", type=positive_int("monte-carlo"), default=None, metavar="N",
                     help="run N seeded co-simulations (seeds from SeedSequence(seed).spawn(N)); an interrupted "
@@ -128,6 +136,9 @@ def cmd_run(argv: list[str]) -> int:
         return _monte_carlo(scn, args)
     if args.workers or args.scheduler:
         _run_parser().error("--workers and --scheduler need --monte-carlo N")
+    if args.hil is not None:
+        from .hil import cmd_hil
+        return cmd_hil(scn, args)
     if args.backend == "fmu":  # build or check every FMU, and the swaps' parameters, before anything is written
         from .system import build_system, fmu_sources
         build_system(scn, fmu_sources(scn))
@@ -261,8 +272,13 @@ def cmd_report(argv: list[str]) -> int:
     return 0
 
 
+def cmd_rig(argv: list[str]) -> int:
+    from .rig import cmd_rig as rig
+    return rig(argv)
+
+
 COMMANDS = {"build": cmd_build, "export": cmd_export, "resume": cmd_resume, "budget": cmd_budget,
-            "report": cmd_report}
+            "report": cmd_report, "rig": cmd_rig}
 
 
 def main(argv: list[str] | None = None) -> int:

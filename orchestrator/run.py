@@ -176,6 +176,7 @@ class ScenarioRun:
         self.ssd_path: Path | None = None
         self.adapters: dict = {}  # filled by _build; terminated if the run fails (see terminating)
         self._t_created = time.perf_counter()
+        self.summary_extra = None  # a callable returning more summary.json sections (the HIL run's)
 
     # -- set-up -------------------------------------------------------------------------------
     def _build(self, resume_ssd: Path | None = None) -> None:
@@ -283,6 +284,8 @@ class ScenarioRun:
                                    "worst_lag_s": self.status.worst_lag_s}
         if self.status.checkpoints:
             summary["checkpoints"] = self.status.checkpoints
+        if self.summary_extra is not None:
+            summary.update(self.summary_extra())
         summary["wall_total_s"] = time.perf_counter() - self._t_created
         if summary["error"] is not None:
             summary["error"]["phase"] = "initialisation" if self.failed_initialising else "step"

@@ -11,6 +11,11 @@ it outputs the logged row whose ``time_s`` equals ``t + dt`` (within
 filter bit-for-bit the values of the recorded run.  At initialisation it
 outputs the row of the start time.
 
+Network mode, for hardware-in-the-loop runs: with ``log_file = "udp://HOST:PORT"`` the block takes
+the same values from a live stream of sensor packets (:mod:`sains.packets`, received by
+:mod:`sains.udp_feed`): at each communication point the packet with that time tag, awaited until its
+deadline; a missed packet leaves the outputs as they were (no new sample), the IMU's increments zero.
+
 The truth outputs of a sensor (true biases, sample counts) are not in the log
 and a replay block does not offer them: it publishes only what it can replay.
 
@@ -38,6 +43,9 @@ __all__ = ["make_replay_block", "replayed_outputs", "read_sensor_log", "REPLAY_B
 
 #: a row matches the communication point t if |time_s - t| <= TIME_TOL * max(1, |t|)
 TIME_TOL = 1e-9
+#: network mode: the outputs zeroed when a packet misses its deadline (IMU increments: nothing was
+#: measured); every other output keeps its value, and an unchanged sample count means no new sample
+MISSED_ZERO = ("dv_c_mps", "dtheta_c_rad", "dt_imu_s")
 
 
 def replayed_outputs(original: type[Block]) -> list[Port]:
@@ -103,6 +111,13 @@ class _ReplayBase(Block):
         prefix = self.param("log_component")
         field = f"{self.instance_name}.log_file"
         outs = [s for s in lay.scalars if s.port.causality == "output"]
+        self._is_r = np.array([s.kind == "r" for s in outs], dtype=bool)
+        self._r_slots = np.array([s.slot for s in outs if s.kind == "r"], dtype=np.int64)
+        self._i_slots = np.array([s.slot for s in outs if s.kind != "r"], dtype=np.int64)
+        if self.param("log_file").startswith("udp://"):
+            self._setup_network()
+            return
+        self.feed = None
         columns = [f"{prefix}.{s.name}" for s in outs]
         t, vals = read_sensor_log(self.param("log_file"), columns, field)
         is_r = np.array([s.kind == "r" for s in outs], dtype=bool)
@@ -115,8 +130,6 @@ class _ReplayBase(Block):
                 raise SainsInputError(field, self.param("log_file"),
                                       f"column {prefix}.{s.name!r} holds {bad!r}, not a {s.port.type} value")
         self._times = t
-        self._r_slots = np.array([s.slot for s in outs if s.kind == "r"], dtype=np.int64)
-        self._i_slots = np.array([s.slot for s in outs if s.kind != "r"], dtype=np.int64)
         self._r_rows = np.ascontiguousarray(vals[:, is_r])
         self._i_rows = ints.astype(np.int64)
         self._emit(self.time_s)
@@ -130,7 +143,46 @@ class _ReplayBase(Block):
                                   f"has no row for time_s = {float(t_s)!r} s (the log covers {span})")
         return k
 
+    # -- network mode (log_file = "udp://HOST:PORT"): a live stream of sensor packets -------------
+    feed = None
+
+    def bind_stream(self) -> None:
+        """Bind the stream's port now (network mode), so that a rig finds every stream listening before
+        the first one waits for its first packet at initialisation."""
+        from ..packets import TYPE_IDS
+        from ..udp_feed import UdpFeed, parse_udp_url
+
+        field = f"{self.instance_name}.log_file"
+        host, port = parse_udp_url(self.param("log_file"), field)
+        n_values = sum(1 for s in self.layout().scalars if s.port.causality == "output")
+        self.feed = UdpFeed(host, port, TYPE_IDS[self.ORIGINAL.NAME], n_values, field, time_tol=TIME_TOL)
+
+    def _setup_network(self) -> None:
+        if self.feed is None:
+            self.bind_stream()
+        zero = [s.slot for s in self.layout().scalars if s.port.name in MISSED_ZERO and s.kind == "r"]
+        self._zero_on_miss = np.array(zero, dtype=np.int64)
+        self.last_send_ns = 0
+        self._emit(self.time_s)
+
+    def _emit_packet(self, t_s: float) -> None:
+        got = self.feed.take(t_s)
+        if got is None:  # not in time: no new sample (counts unchanged), no IMU increments
+            self.r[self._zero_on_miss] = 0.0
+            return
+        vals, self.last_send_ns = got
+        self.r[self._r_slots] = vals[self._is_r]
+        self.i[self._i_slots] = vals[~self._is_r].astype(np.int64)
+
+    def close(self) -> None:
+        """Release the network stream's socket (network mode)."""
+        if self.feed is not None:
+            self.feed.close()
+
     def _emit(self, t_s: float) -> None:
+        if self.feed is not None:
+            self._emit_packet(t_s)
+            return
         k = self._row(t_s)
         self.r[self._r_slots] = self._r_rows[k]
         self.i[self._i_slots] = self._i_rows[k]
