@@ -9,8 +9,9 @@
   ``ssv:ParameterSet`` per component, named after the scenario), ``ssd:Units``,
   ``ssd:DefaultExperiment``; ``resources/<scenario>.ssv``, the same values in one
   parameter-set file (names ``component.variable``) bound to the system, for tools
-  that read only files (fmpy: ``simulate_ssp(ssp, parameter_set=read_ssv(ssp,
-  "resources/<scenario>.ssv"))``); and ``resources/<name>.fmu``, the six FMUs
+  that read only files (fmpy's ``read_ssd`` loads it; fmpy 0.3's ``simulate_ssp``
+  cannot apply it: it sets no String variable and takes every Boolean literal as
+  true); and ``resources/<name>.fmu``, the six FMUs
   (built by :func:`fmus.build.build_fmu` when out of date, or the scenario's
   swapped FMUs), each with the scenario's DefaultExperiment (start 0, stop the
   duration, step the base step times the component's step multiple);

@@ -193,8 +193,7 @@ def _write_xml(root: ET.Element, path: Path) -> Path:
 
 def write_ssv(system: SystemDescription, path: Path) -> Path:
     """The system's parameter values as one SSP 1.0 parameter set file (``.ssv``), named like the inline
-    sets, with names qualified by component (``imu.seed``): what a system-level ParameterBinding and
-    fmpy's ``simulate_ssp(parameter_set=read_ssv(...))`` apply."""
+    sets, with names qualified by component (``imu.seed``), as a system-level ParameterBinding names them."""
     root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": system.parameter_set or system.name})
     params = ET.SubElement(root, _q("ssv", "Parameters"))
     units = []

@@ -61,6 +61,8 @@ def test_package_is_a_zip_with_the_ssd_and_the_six_fmus(exported, scenario, tmp_
         de = md.defaultExperiment
         assert (float(de.startTime), float(de.stopTime)) == (0.0, 30.0)
         assert float(de.stepSize) == pytest.approx(0.1 * mult[c], rel=1e-15)
+        from fmpy.validation import validate_fmu
+        assert validate_fmu(str(fmu)) == [], c  # what `fmpy validate` checks
     # ... and leaves what was there alone, with no temporary files behind
     assert (out / "notes.txt").read_text() == "keep me"
     assert sorted(p.name for p in out.iterdir()) == ["experiment.json", "mars_mimu.ssp", "notes.txt"]
