@@ -28,6 +28,9 @@ from .hil import DEFAULT_LISTEN, NAV_OFFSET, PORT_OFFSETS, parse_hostport, senso
 __all__ = ["sensor_stream", "play", "cmd_rig", "PROBE_WAIT_S"]
 
 PROBE_WAIT_S = 10.0  #: how long the rig waits for the filter to listen
+#: each row's packets, the IMU's last: the filter paces itself on the IMU stream, so every other packet of a
+#: row is out before the filter can finish on that row and close its ports
+SEND_ORDER = ("star_sensor", "altimeter", "odometer", "imu")
 
 
 def sensor_stream(scn, log: Path | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -99,9 +102,13 @@ def _drain_nav(nav: socket.socket, counts: dict) -> None:
         except (BlockingIOError, InterruptedError):
             return
         try:
-            counts["nav_received"] += decode(data).type_id == TYPE_IDS["nav"]
+            p = decode(data)
         except PacketError:
             counts["nav_malformed"] += 1
+            continue
+        if p.type_id == TYPE_IDS["nav"]:
+            counts["nav_received"] += 1
+            counts["nav_last_time_s"] = max(counts["nav_last_time_s"], p.time_tag_s)
 
 
 def _await_start(nav: socket.socket, probe: socket.socket, target: str, timeout_s: float) -> None:
@@ -127,6 +134,19 @@ def _await_start(nav: socket.socket, probe: socket.socket, target: str, timeout_
         nav.setblocking(False)
 
 
+def _await_end(nav: socket.socket, probe: socket.socket, t_end: float, counts: dict, timeout_s: float) -> None:
+    """Wait for the solution of the last row (or the filter to stop listening, or ``timeout_s``)."""
+    end = time.monotonic() + timeout_s
+    while counts["nav_last_time_s"] < t_end - 1e-9 * max(1.0, abs(t_end)) and time.monotonic() < end:
+        time.sleep(0.05)
+        _drain_nav(nav, counts)
+        try:
+            probe.send(b"")
+        except ConnectionRefusedError:
+            break  # the filter has finished (or stopped)
+    _drain_nav(nav, counts)
+
+
 def play(times, streams, target: str, rate: float = 1.0, loss: float = 0.0, reorder: float = 0.0,
          duplicate: float = 0.0, seed: int = 0, wait_s: float = PROBE_WAIT_S, version: int | None = None,
          start_timeout_s: float = 120.0) -> dict:
@@ -139,7 +159,7 @@ def play(times, streams, target: str, rate: float = 1.0, loss: float = 0.0, reor
     socks = _connect(host, port, wait_s)
     rng = np.random.default_rng(seed)
     counts = {"sent": 0, "injected_lost": 0, "injected_reordered": 0, "injected_duplicates": 0, "refused": 0,
-              "nav_received": 0, "nav_malformed": 0,
+              "nav_received": 0, "nav_malformed": 0, "nav_last_time_s": -1.0,
               "streams": {c: {"lost_seqs": [], "reordered": 0, "duplicates": 0} for c in PORT_OFFSETS}}
     held: dict[str, bytes] = {}
 
@@ -161,7 +181,7 @@ def play(times, streams, target: str, rate: float = 1.0, loss: float = 0.0, reor
                 if lag > 0:
                     time.sleep(lag)
                 _drain_nav(nav, counts)
-            for c in PORT_OFFSETS:
+            for c in SEND_ORDER:
                 data = encode(TYPE_IDS[c], k, float(t), streams[c][k], time.time_ns())
                 if version is not None:  # a rig of another format version (for tests of the refusal)
                     data = _reversion(data, version)
@@ -185,8 +205,7 @@ def play(times, streams, target: str, rate: float = 1.0, loss: float = 0.0, reor
                     send(c, held.pop(c))
         for c, data in held.items():
             send(c, data)
-        time.sleep(0.2)  # the last solutions
-        _drain_nav(nav, counts)
+        _await_end(nav, socks["imu"], float(times[-1]), counts, start_timeout_s)
     finally:
         for s in socks.values():
             s.close()
@@ -203,20 +222,20 @@ def _reversion(data: bytes, version: int) -> bytes:
 def cmd_rig(argv: list[str]) -> int:
     import argparse
 
-    from sains.argtypes import OneLineParser, positive_float
+    from sains.argtypes import OneLineParser, nonnegative_int, positive_float
 
     from .scenario import load_scenario
 
     def prob(name):
-        def f(text):
+        def conv(text):
             try:
                 v = float(text)
             except ValueError:
-                v = None
-            if v is None or not 0.0 <= v <= 1.0:
-                raise SainsInputError(name, text, "must be a probability from 0 to 1")
+                v = float("nan")
+            if not 0.0 <= v <= 1.0:
+                raise argparse.ArgumentTypeError(f"{name}={text!r}: must be a probability from 0 to 1")
             return v
-        return f
+        return conv
 
     p = OneLineParser(prog="orchestrate rig", description=(
         "Play a sensor stream in real time to a filter run with --hil, as a bench rig would: UDP packets "
@@ -226,10 +245,13 @@ def cmd_rig(argv: list[str]) -> int:
                    help=f"where the filter listens (default {DEFAULT_LISTEN})")
     p.add_argument("--log", type=Path, default=None, help="a recorded sensor_log.csv (default: simulate the scenario)")
     p.add_argument("--duration-s", type=positive_float("duration-s"), default=None)
-    p.add_argument("--seed", type=int, default=None, help="scenario seed, and the fault injection's")
+    p.add_argument("--seed", type=nonnegative_int("seed"), default=None, help="scenario seed, and the fault injection's")
     p.add_argument("--rate", type=positive_float("rate"), default=1.0, help="times real time (default 1)")
     for name in ("loss", "reorder", "duplicate"):
-        p.add_argument(f"--{name}", type=prob(name), default=0.0, help=f"probability of a packet's {name}")
+        p.add_argument(f"--{name}", type=prob(name), default=0.0,
+                       help={"loss": "probability that a packet is dropped", "reorder": "probability that a packet "
+                             "goes out after the stream's next one", "duplicate": "probability that a packet is "
+                             "sent twice"}[name])
     p.add_argument("--wait-s", type=positive_float("wait-s"), default=PROBE_WAIT_S,
                    help=f"how long to wait for the filter to listen (default {PROBE_WAIT_S:g} s)")
     p.add_argument("--start-timeout-s", type=positive_float("start-timeout-s"), default=120.0,

@@ -64,7 +64,9 @@ def test_fixed_parameters_cannot_change_after_initialisation():
     b = BLOCKS["altimeter"]()
     b.initialize(0.0)
     with pytest.raises(SainsInputError, match="fixed parameter"):
-        b.set("sigma_m", 2.0)
+        b.set("rate_hz", 2.0)
+    b.set("sigma_m", 2.0)  # tunable (issue 11): taken mid-run
+    assert b.value("sigma_m") == 2.0
 
 
 def _system(duration_s=30.0):
