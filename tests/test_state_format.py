@@ -112,13 +112,13 @@ def _orchestrate(*args: str, **kw) -> subprocess.CompletedProcess:
 
 
 def test_sigkill_mid_run_then_resume_is_byte_identical(tmp_path):
+    from orchestrator.run import run_scenario
+
     whole, part = tmp_path / "whole", tmp_path / "part"
     common = ("--duration-s", "20", "--backend", "inprocess", "--no-plot", "--seed", "4")
-    r = _orchestrate(SCENARIO, *common, "--out", str(whole))
-    assert r.returncode == 0, r.stderr
-    # paced at 4x real time with a checkpoint every simulated 2 s; killed after the fourth
+    # paced at 8x real time with a checkpoint every simulated 2 s; killed after the fourth
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", SCENARIO, *common, "--out", str(part),
-                             "--realtime", "4", "--checkpoint-every-s", "2"],
+                             "--realtime", "8", "--checkpoint-every-s", "2"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ck = part / "checkpoints"
     deadline = time.monotonic() + 120
@@ -138,6 +138,9 @@ def test_sigkill_mid_run_then_resume_is_byte_identical(tmp_path):
     (ck / "step999999999.state").write_bytes(os.urandom(300))
     r = _orchestrate("resume", str(part))
     assert r.returncode == 0, r.stderr
+    # the uninterrupted run (what `orchestrate` above runs, without the pacing and checkpoints)
+    scn = load_scenario(SCENARIO).with_overrides(duration_s=20.0, seed=4)
+    assert run_scenario(scn, whole, backend="inprocess", plot=False).summary["error"] is None
     notes = [line for line in r.stderr.splitlines() if "skipped" in line]
     assert len(notes) == 1 and "skipped 3 unreadable checkpoint(s)" in notes[0] and states[-2].name in notes[0]
     assert (whole / "timeseries.csv").read_bytes() == (part / "timeseries.csv").read_bytes()
