@@ -148,25 +148,17 @@ class UdpFeed:
         """The values for communication point ``t_s`` and their send time (ns), or None if it did not come
         in time (counted ``missed``).  The start point waits up to ``first_timeout_s``."""
         with self.cond:
-            if self.consumed_t == -np.inf:
-                deadline = time.monotonic() + self.first_timeout_s
-            elif self.anchor is None:  # nothing since the start point yet: a stream paused at the start
-                deadline = None
-            else:
-                deadline = self.anchor[0] + (t_s - self.anchor[1]) + self.slack_s
+            entered = time.monotonic()
             while True:
                 if self.error is not None:
                     raise self.error
                 found = self._find(t_s)
                 if found is not None:
                     break
-                if deadline is None:
-                    self.cond.wait(self.first_timeout_s)
-                    if self.anchor is None and not self.pending:
-                        break
-                    if self.anchor is not None:
-                        deadline = self.anchor[0] + (t_s - self.anchor[1]) + self.slack_s
-                    continue
+                if self.anchor is not None:
+                    deadline = self.anchor[0] + (t_s - self.anchor[1]) + self.slack_s
+                else:  # the start point, or nothing since it yet (a rig waiting for the start solution)
+                    deadline = entered + self.first_timeout_s
                 left = deadline - time.monotonic()
                 if left <= 0.0:
                     break
