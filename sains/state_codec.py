@@ -137,5 +137,5 @@ def loads(data: bytes):
         with np.load(io.BytesIO(body[n:]), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
         return _dec(json.loads(body[:n]), arrays)
-    except (ValueError, KeyError, TypeError, OSError) as exc:  # checksum right, content not ours
+    except (ValueError, KeyError, TypeError, AttributeError, OSError, RecursionError) as exc:  # crafted content
         raise StateFormatError(f"cannot be decoded ({type(exc).__name__}: {exc})") from None

@@ -80,6 +80,15 @@ def test_bad_bytes_are_refused_with_one_sentence():
         "other version": (other_version, "version 2"),
         "corrupted": (bytes(flipped), "SHA-256"),
     }
+    import hashlib
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf)
+    tree, npz = b"[1,2]", buf.getvalue()  # a right checksum over content that is not a state tree
+    header = {"format": "sains-state", "version": 1, "tree_bytes": len(tree), "npz_bytes": len(npz),
+              "sha256": hashlib.sha256(tree + npz).hexdigest()}
+    cases["foreign tree"] = (state_codec.MAGIC + json.dumps(header).encode() + b"\n" + tree + npz, "cannot be decoded")
     for what, (data, expect) in cases.items():
         with pytest.raises(StateFormatError) as info:
             loads(data)
