@@ -258,6 +258,11 @@ class SainsSlave(Fmi2Slave):
             raise
         return True
 
+    def terminate(self):
+        close = getattr(self.block, "close", None)  # a replay block in network mode: release its port
+        if close is not None:
+            close()
+
     # -- state ------------------------------------------------------------------------------
     def _get_fmu_state(self):
         return {"block": self.block.get_state(), "start_time_s": self.start_time_s, "failed": self.failed}

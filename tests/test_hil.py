@@ -244,3 +244,51 @@ def test_a_rig_of_another_packet_version_is_refused_in_one_line(tmp_path, capsys
     assert result["rc"] == 2 and len(err.strip().splitlines()) == 1, err
     assert "packet version 2; this bridge speaks version 1" in err and "Traceback" not in err
     assert rig.returncode == 2 and "stopped listening before its start-point solution" in rig_err, rig_err
+
+
+def test_the_replay_imu_fmu_takes_a_live_stream(tmp_path):
+    """The network mode inside the replay FMU (the same block code), hosted by fmpy."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from fmus.build import build_fmu
+
+    path = build_fmu("replay_imu", REPO / "build" / "fmus")
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outs = [f"dv_c_mps[{k}]" for k in (1, 2, 3)] + [f"dtheta_c_rad[{k}]" for k in (1, 2, 3)] + ["dt_imu_s"]
+    port = _free_port(1)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), str(tmp_path / "fmu")),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="imu")
+    f.instantiate()
+    f.setString([vr["log_file"]], [f"udp://127.0.0.1:{port}"])
+    rows = np.random.default_rng(1).normal(size=(6, 7))
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    started = threading.Event()
+
+    def start_point():  # until the FMU (binding its port in initialisation) has taken it
+        while not started.is_set():
+            tx.sendto(encode(1, 0, 0.0, rows[0], time.time_ns()), ("127.0.0.1", port))
+            time.sleep(0.02)
+
+    th = threading.Thread(target=start_point)
+    th.start()
+    try:
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+    finally:
+        started.set()
+        th.join()
+    assert np.array_equal(f.getReal([vr[n] for n in outs]), rows[0])
+    for k in range(1, 6):
+        tx.sendto(encode(1, k, 0.1 * k, rows[k], time.time_ns()), ("127.0.0.1", port))
+        f.doStep(0.1 * (k - 1), 0.1)
+        assert np.array_equal(f.getReal([vr[n] for n in outs]), rows[k]), k
+    f.terminate()
+    f.freeInstance()
+    tx.close()
+    again = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    again.bind(("127.0.0.1", port))  # the FMU released its port at fmi2Terminate
+    again.close()
+
