@@ -60,7 +60,7 @@ def _run_parser() -> argparse.ArgumentParser:
     from .hil import DEFAULT_LISTEN
 
     p.add_argument("--hil", nargs="?", const=DEFAULT_LISTEN, default=None, metavar="HOST:PORT",
-                   help="hardware in the loop: the filter takes the sensors from a live UDP stream on PORT..PORT+3 "
+                   help="hardware in the loop (in-process): the filter takes the sensors from a live UDP stream on PORT..PORT+3 "
                         f"('orchestrate rig'; default {DEFAULT_LISTEN}), paced by it; latency in summary.json")
     p.add_argument("--nav-target", default=None, metavar="HOST:PORT",
                    help="with --hil: where the navigation packets go (default HOST:PORT+4)")
@@ -132,13 +132,13 @@ def cmd_run(argv: list[str]) -> int:
     scn = load_scenario(args.scenario)
     scn = scn.with_overrides(seed=args.seed, duration_s=args.duration_s, coupling=args.coupling)
     resolve(scn)  # every model and parameter checked before anything is written
+    if args.hil is not None:
+        from .hil import cmd_hil
+        return cmd_hil(scn, args)
     if args.monte_carlo is not None:
         return _monte_carlo(scn, args)
     if args.workers or args.scheduler:
         _run_parser().error("--workers and --scheduler need --monte-carlo N")
-    if args.hil is not None:
-        from .hil import cmd_hil
-        return cmd_hil(scn, args)
     if args.backend == "fmu":  # build or check every FMU, and the swaps' parameters, before anything is written
         from .system import build_system, fmu_sources
         build_system(scn, fmu_sources(scn))

@@ -200,6 +200,10 @@ def run_hil(scn, out_dir: Path | None, listen: str = DEFAULT_LISTEN, nav_target:
 def cmd_hil(scn, args) -> int:
     from .run import prepare_out_dir
 
+    for opt in ("monte_carlo", "checkpoint_every_s", "realtime", "record_sensors"):
+        if getattr(args, opt, None):
+            raise SainsInputError("hil", args.hil, f"cannot be combined with --{opt.replace('_', '-')} (one run "
+                                  "against one live stream, paced by the rig)")
     _check_free(*parse_hostport(args.hil, "hil"), "hil")  # before anything is written
     out = prepare_out_dir(args.out, scn.name + "-hil")
     res = run_hil(scn, out, args.hil, args.nav_target, plot=not args.no_plot)

@@ -218,6 +218,9 @@ def test_bad_targets_and_ports_are_one_line_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and len(err.strip().splitlines()) == 1 and f"port {port + 2} (altimeter stream)" in err, err
     assert not (tmp_path / "h").exists()  # refused before anything was written
+    rc = main([str(scn_path), "--hil", f"127.0.0.1:{port}", "--checkpoint-every-s", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "cannot be combined with --checkpoint-every-s" in err
     _, log = _recorded(tmp_path, 0.5)
     for target, expect in ((f"127.0.0.1:{port}", "no one listened within 0.5 s"),
                            ("no-such-host.invalid:47000", "cannot be resolved"), ("127.0.0.1:99999", "PORT from 1")):
