@@ -60,8 +60,9 @@ def _run_parser() -> argparse.ArgumentParser:
     from .hil import DEFAULT_LISTEN
 
     p.add_argument("--hil", nargs="?", const=DEFAULT_LISTEN, default=None, metavar="HOST:PORT",
-                   help="hardware in the loop (in-process): the filter takes the sensors from a live UDP stream on PORT..PORT+3 "
-                        f"('orchestrate rig'; default {DEFAULT_LISTEN}), paced by it; latency in summary.json")
+                   help="hardware in the loop (in-process): the filter takes the sensors from a live UDP stream "
+                        f"on PORT..PORT+3 ('orchestrate rig'; default {DEFAULT_LISTEN}), paced by it; latency in "
+                        "summary.json")
     p.add_argument("--nav-target", default=None, metavar="HOST:PORT",
                    help="with --hil: where the navigation packets go (default HOST:PORT+4)")
     mc = p.add_argument_group("Monte Carlo (Dask distributed)")

@@ -1,8 +1,8 @@
 """The live sensor bridge for hardware-in-the-loop tests: a rig that streams sensor packets, a filter run
 that takes them.
 
-* ``orchestrate rig SCENARIO --target HOST:PORT`` (:func:`orchestrator.rig.play`) plays a sensor stream in real time, as a
-  bench rig would: a recorded ``sensor_log.csv`` (``--log``), or the scenario's sensors simulated
+* ``orchestrate rig SCENARIO --target HOST:PORT`` (:func:`orchestrator.rig.play`) plays a sensor
+  stream in real time, as a bench rig would: a recorded ``sensor_log.csv`` (``--log``), or the scenario's sensors simulated
   first.  One UDP stream per sensor, each to its own port: IMU ``PORT``, star camera ``PORT+1``,
   altimeter ``PORT+2``, odometer ``PORT+3`` (:data:`PORT_OFFSETS`); one packet (:mod:`sains.packets`)
   per communication step and sensor.  ``--loss``/``--reorder``/``--duplicate`` inject faults.

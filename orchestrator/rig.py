@@ -245,7 +245,8 @@ def cmd_rig(argv: list[str]) -> int:
                    help=f"where the filter listens (default {DEFAULT_LISTEN})")
     p.add_argument("--log", type=Path, default=None, help="a recorded sensor_log.csv (default: simulate the scenario)")
     p.add_argument("--duration-s", type=positive_float("duration-s"), default=None)
-    p.add_argument("--seed", type=nonnegative_int("seed"), default=None, help="scenario seed, and the fault injection's")
+    p.add_argument("--seed", type=nonnegative_int("seed"), default=None,
+                   help="scenario seed, and the fault injection's")
     p.add_argument("--rate", type=positive_float("rate"), default=1.0, help="times real time (default 1)")
     for name in ("loss", "reorder", "duplicate"):
         p.add_argument(f"--{name}", type=prob(name), default=0.0,

@@ -3,10 +3,12 @@
 One description serves every backend.  :func:`standard_system` is the SAINS
 connection graph (vehicle -> sensors -> filter); :func:`write_ssd` writes it
 as SSP 1.0 XML with each component's connectors (typed, with units), the
-connections, the units (``ssd:Units``), and the scenario's parameter values as an inline SSV
-parameter set bound to each component (what ecos and libcosim apply) and, with :func:`write_ssv`, as
-one ``.ssv`` file bound to the system (what tools that only read files apply); :func:`read_ssd` reads such a file back (ours or
-a user's edited copy) into a :class:`SystemDescription` that the masters run.
+connections, the units (``ssd:Units``), and the scenario's parameter values as
+an inline SSV parameter set bound to each component (what ecos and libcosim
+apply) and, with :func:`write_ssv`, as one ``.ssv`` file bound to the system
+(for tools that read only files); :func:`read_ssd` reads such a file back (ours
+or a user's edited copy, inline sets) into a :class:`SystemDescription` that
+the masters run.
 """
 
 from __future__ import annotations

@@ -58,7 +58,8 @@ class UdpFeed:
                  queue_max: int = QUEUE_MAX, slack_s: float = SLACK_S,
                  first_timeout_s: float = FIRST_PACKET_TIMEOUT_S, time_tol: float = 1e-9):
         self.type_id, self.n_values, self.field = type_id, n_values, field
-        self.queue_max, self.slack_s, self.first_timeout_s, self.time_tol = queue_max, slack_s, first_timeout_s, time_tol
+        self.queue_max, self.slack_s = queue_max, slack_s
+        self.first_timeout_s, self.time_tol = first_timeout_s, time_tol
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
         try:

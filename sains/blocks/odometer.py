@@ -24,11 +24,13 @@ class Odometer(PeriodicSensor, Block):
     NAME = "odometer"
     DESCRIPTION = "Wheel odometer y_v = |v| + u_v (SAINS eq. 11) with a wheels-still flag and dropouts"
     PORTS = (
-        real("sigma_mps", "parameter", 0.01, "m/s", "white-noise 1-sigma of the speed", min=0.0, max=100.0, variability="tunable"),
+        real("sigma_mps", "parameter", 0.01, "m/s", "white-noise 1-sigma of the speed", min=0.0, max=100.0,
+             variability="tunable"),
         real("rate_hz", "parameter", 1.0, "Hz", "sample rate", min=1e-3, max=1e3),
         real("still_threshold_mps", "parameter", 1e-3, "m/s", "speed below which the wheels are still",
              min=0.0, max=10.0),
-        real("dropout_probability", "parameter", 0.0, "1", "probability that a sample is lost", min=0.0, max=1.0, variability="tunable"),
+        real("dropout_probability", "parameter", 0.0, "1", "probability that a sample is lost", min=0.0, max=1.0,
+             variability="tunable"),
         boolean("noise_enabled", "parameter", True, "add the white noise", variability="tunable"),
         seed_port("seed of the odometer's random generator"),
         real("v_true_l_mps", "input", 0.0, "m/s", "true ENU velocity", shape=(3,)),
