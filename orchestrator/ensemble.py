@@ -13,7 +13,8 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.special import gammaincinv
+
+from sains.chi2 import chi2_quantile
 
 __all__ = ["ensemble_seeds", "chi2_quantile", "anees_band", "consistency", "AXES", "run_one"]
 
@@ -24,15 +25,6 @@ def ensemble_seeds(scenario_seed: int, n: int) -> list[int]:
     """Seeds of ``n`` runs from ``SeedSequence(scenario_seed).spawn(n)``."""
     return [int(c.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
             for c in np.random.SeedSequence(scenario_seed).spawn(n)]
-
-
-def chi2_quantile(p: float, k: float) -> float:
-    """Quantile ``p`` of the chi-square distribution with ``k`` degrees of freedom: ``2 P^-1(k/2, p)``.
-
-    ``P`` is the regularised lower incomplete gamma function (chi-square with ``k`` degrees of
-    freedom is Gamma(k/2, scale 2)).
-    """
-    return 2.0 * float(gammaincinv(0.5 * k, p))
 
 
 def anees_band(n_runs: int, dof: int = 3, probability: float = 0.95) -> tuple[float, float]:

@@ -58,10 +58,10 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
-from scipy.stats import chi2
 
 from .attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
 from .bodies import Body
+from .chi2 import chi2_quantile
 from .constants import ARCSEC
 from .geodesy import cross3, geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
 from .ins import Mechanization, NavState, centrifugal_l
@@ -308,7 +308,7 @@ class SainsEkf:
         self.last_nis = {"star": float("nan"), "alt": float("nan"), "zupt": float("nan"), "speed": float("nan")}
         self.last_star_innov = np.zeros(0)
         self._defl_cache: tuple | None = None
-        self.gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 3)}
+        self.gate = {m: chi2_quantile(config.gate_probability, m) for m in (1, 3)}
         # star noise, with the time-tag jitter (the sky turns by omega * dt) in quadrature
         self._r_star = (max(config.star_noise_sigma_rad, MIN_STAR_SIGMA_RAD) ** 2
                         + (body.omega_radps * config.time_tag_jitter_sigma_s) ** 2)
