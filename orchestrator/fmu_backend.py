@@ -76,6 +76,7 @@ def extract_fmu(path: Path, root: Path | None = None) -> Path:
         tmp = Path(tempfile.mkdtemp(prefix=target.name + ".", dir=target.parent))  # private to this process
         with zipfile.ZipFile(path) as z:
             z.extractall(tmp)
+        _compile_sources(tmp / "resources")
         (tmp / done.name).write_text(digest + "\n")
         if target.exists() and not done.exists():  # an interrupted extraction: set it aside
             shutil.rmtree(target, ignore_errors=True)
@@ -84,6 +85,21 @@ def extract_fmu(path: Path, root: Path | None = None) -> Path:
         except OSError:  # another process got there first: use its copy
             shutil.rmtree(tmp, ignore_errors=True)
     return target
+
+
+def _compile_sources(resources: Path) -> None:
+    """Byte-compile an extracted FMU's Python sources once, with the extraction.
+
+    Every instantiation imports the FMU's own copy of its sources; without ``__pycache__``
+    (an environment with ``PYTHONDONTWRITEBYTECODE``, or a directory the run cannot write)
+    each one compiles them again.  The cache is tagged by interpreter (``cpython-311``): an
+    FMU run by another Python ignores it and compiles as before.  A file that does not
+    compile is left to fail at import, where the FMU reports it.
+    """
+    import compileall
+
+    if resources.is_dir():
+        compileall.compile_dir(str(resources), quiet=2, workers=1)
 
 
 def check_interface(component: str, md, required: dict[str, tuple[str, str]]) -> None:

@@ -229,7 +229,8 @@ def plot_position_errors(path: Path, table: dict[str, np.ndarray], title: str) -
     axes[0].legend(loc="upper right")
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(title)
-    fig.tight_layout()
+    # fixed margins: tight_layout draws the figure once more to measure it (a third of the plot's cost)
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.07, top=0.94, hspace=0.12)
     save_figure(fig, path)
 
 

@@ -1,0 +1,74 @@
+"""Start-up: ``orchestrate SCENARIO --duration-s 1`` as a whole process, ``position_errors.png`` written.
+
+    python benchmarks/bench_startup.py [--scenario mars_mimu] [--repeat 7] [--baseline /path/to/other/checkout]
+
+Each run is a fresh interpreter (``python -m orchestrator.cli``) with a fresh output
+directory; the wall time is the process's, from spawn to exit.  Both backends are run,
+interleaved, and with ``--baseline`` the same runs of another source tree (e.g. the main
+branch) are interleaved with this one's, so that machine load affects all alike.  The FMUs
+are built and unzipped beforehand (one untimed warm-up run per tree and backend).  The
+load average is printed with the figures.
+
+``PYTHONDONTWRITEBYTECODE`` is passed on as found (the figures say which); with it set, a
+tree's own sources are compiled at every start unless their ``__pycache__`` exists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parents[1]
+
+
+def one_run(tree: Path, backend: str, scenario: str, work: Path, k: int) -> float:
+    out = work / f"{tree.name}-{backend}-{k}"
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-m", "orchestrator.cli", scenario, "--duration-s", "1", "--backend",
+                          backend, "--out", str(out)], cwd=str(work), env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if res.returncode or not (out / "position_errors.png").is_file():
+        raise SystemExit(f"{tree} {backend}: run failed (rc {res.returncode}):\n{res.stderr[-2000:]}")
+    return wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--scenario", default="mars_mimu")
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--baseline", type=Path, help="another source tree to time alongside this one")
+    a = ap.parse_args()
+    trees = [HERE] + ([a.baseline.resolve()] if a.baseline else [])
+    backends = ("inprocess", "fmu")
+    walls = {(t, b): [] for t in trees for b in backends}
+    with tempfile.TemporaryDirectory(prefix="sains-startup-") as tmp:
+        work = Path(tmp)
+        for t in trees:  # each tree builds and unzips its FMUs in its own working directory
+            (work / t.name).mkdir(exist_ok=True)
+            for b in backends:
+                one_run(t, b, a.scenario, work / t.name, -1)
+        load0 = os.getloadavg()
+        for k in range(a.repeat):
+            for t in trees:
+                for b in backends:
+                    walls[(t, b)].append(one_run(t, b, a.scenario, work / t.name, k))
+        load1 = os.getloadavg()
+    print(f"{a.scenario} --duration-s 1, whole process, position_errors.png written; median of {a.repeat} "
+          f"interleaved runs; {os.cpu_count()} cores, load average {load0[0]:.2f} -> {load1[0]:.2f}; "
+          f"PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE', '(unset)')}")
+    for t in trees:
+        for b in backends:
+            w = walls[(t, b)]
+            print(f"  {t.name:14s} {b:9s}: median {statistics.median(w):5.2f} s  (min {min(w):5.2f}, "
+                  f"max {max(w):5.2f})")
+
+
+if __name__ == "__main__":
+    main()
