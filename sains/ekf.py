@@ -256,6 +256,62 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
     return F
 
 
+#: the error states with dynamics (position, velocity, attitude): ``error_jacobian`` has no
+#: other non-zero rows, the model parameters (9..50) being random constants (eq. 23)
+N_DYN = 9
+
+
+def transition_rows(F: np.ndarray, dt_s: float) -> np.ndarray:
+    """The first :data:`N_DYN` rows of ``Phi = I + F dt + (F dt)^2 / 2`` (the others are those of I).
+
+    ``F``'s rows beyond ``N_DYN`` are zero, so ``(F dt)^2`` has rows only there:
+    ``(F dt)[:9] @ (F dt)`` reduces to ``(F dt)[:9, :9] @ (F dt)[:9]``.
+    """
+    top = F[:N_DYN] * dt_s
+    phi_top = top + 0.5 * (top[:, :N_DYN] @ top)
+    phi_top[:, :N_DYN] += np.eye(N_DYN)
+    return phi_top
+
+
+def propagate_blocked(P: np.ndarray, phi_top: np.ndarray, qc_diag: np.ndarray, dt_s: float) -> np.ndarray:
+    """``Phi P Phi^T + Qd`` (symmetrised) for ``Phi = [[Phi_top], [0 I]]``.
+
+    ``Qd = (Phi diag(q) Phi^T + diag(q)) dt / 2`` (trapezoidal).  With ``M = Phi_top P``:
+    the dynamic block is ``M Phi_top^T``, the cross block ``M[:, 9:]``, and the constant
+    states' block is unchanged but for its noise; 9 x 51 x 51 multiplications instead of
+    four 51 x 51 x 51 products.  Exact zeros and ones of the full form are skipped, which
+    reorders the sums of the dot products: the change is at rounding level (measured in
+    ``benchmarks/bench_kernels.py``).
+    """
+    n = N_DYN
+    M = phi_top @ P
+    phi_q = phi_top * qc_diag  # Phi_top diag(q)
+    out = P.copy()
+    top_left = M @ phi_top.T + 0.5 * dt_s * (phi_q @ phi_top.T)
+    top_left[np.diag_indices(n)] += 0.5 * dt_s * qc_diag[:n]
+    cross = M[:, n:] + 0.5 * dt_s * phi_q[:, n:]
+    out[:n, :n] = 0.5 * (top_left + top_left.T)
+    out[:n, n:] = cross
+    out[n:, :n] = cross.T
+    out[np.arange(n, N_ERR), np.arange(n, N_ERR)] += dt_s * qc_diag[n:]
+    return out
+
+
+def joseph_update(P: np.ndarray, K: np.ndarray, PHt: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """The Joseph form ``(I - K H) P (I - K H)^T + K R K^T``, symmetrised, for any gain ``K``.
+
+    Expanded with ``PHt = P H^T`` and ``S = H P H^T + R``, it is
+    ``P - K PHt^T - PHt K^T + K S K^T``: valid for every ``K`` (the Schmidt gain with its
+    consider rows zeroed is not the optimal one, so the short form ``(I - K H) P`` would
+    not be), and ``n^2 m`` multiplications instead of two ``n^3`` products (n = 51, m <= 3).
+    The sums are ordered differently from the product form: rounding-level differences
+    (measured in ``benchmarks/bench_kernels.py``).
+    """
+    KPHt = K @ PHt.T
+    out = P - KPHt - KPHt.T + K @ (S @ K.T)
+    return 0.5 * (out + out.T)
+
+
 def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Predicted star measurement (eq. 9, without noise) and its Jacobian (3 x N_ERR)."""
     c_lc = quat_to_mat(nav.q_lc)
@@ -438,14 +494,12 @@ class SainsEkf:
         omega_meas = self._acc_dth / dt
         self._last_f_meas, self._last_omega_meas = f_meas, omega_meas
         F = error_jacobian(self.body, self.gravity, self.nav, self.sens, f_meas, omega_meas)
-        Fdt = F * dt
-        phi = np.eye(N_ERR) + Fdt + 0.5 * (Fdt @ Fdt)
-        phi_q = phi * self._qc_diag  # phi @ diag(q)
-        Qd = 0.5 * (phi_q @ phi.T + np.diag(self._qc_diag)) * dt
-        P = phi @ self.P @ phi.T + Qd
-        self.P = 0.5 * (P + P.T)
+        phi_top = transition_rows(F, dt)
+        self.P = propagate_blocked(self.P, phi_top, self._qc_diag, dt)
         self.p_version += 1
         if self.recorder is not None:
+            phi = np.eye(N_ERR)
+            phi[:N_DYN] = phi_top
             self.recorder.append(("propagate", phi, self._qc_diag, dt, self.t_nav_s,
                                   (self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)))
         self._acc_dt = 0.0
@@ -467,9 +521,7 @@ class SainsEkf:
         K = PHt @ Sinv
         K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
         dx = K @ innov
-        IKH = np.eye(N_ERR) - K @ H
-        P = IKH @ self.P @ IKH.T + K @ R @ K.T
-        self.P = 0.5 * (P + P.T)
+        self.P = joseph_update(self.P, K, PHt, S)
         self.p_version += 1
         if self.recorder is not None:
             self.recorder.append(("update", kind, H, R, K))
