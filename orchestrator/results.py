@@ -72,13 +72,24 @@ class Recorder:
             kind = refs[0][0]
             self.items.append((ad, kind, np.array([r[1] for r in refs]), names))
             self.columns += [_col(comp, n) for n in names]
+        # one get per component and kind (not per port: an FMI call costs ~6 us), then the
+        # values put in column order
+        groups: dict[tuple, list] = {}
+        col = 1
+        for ad, kind, refs, _ in self.items:
+            g = groups.setdefault((id(ad), kind), [ad, kind, [], []])
+            g[2].extend(refs.tolist())
+            g[3].extend(range(col, col + len(refs)))
+            col += len(refs)
+        self._gets = [(ad, kind, np.array(refs)) for ad, kind, refs, _ in groups.values()]
+        self._order = np.argsort(np.concatenate([[0]] + [np.array(c) for *_, c in groups.values()]), kind="stable")
         self.rows: list[np.ndarray] = []
 
     def record(self, t_s: float) -> None:
         row = [np.array([t_s])]
-        for ad, kind, refs, _ in self.items:
+        for ad, kind, refs in self._gets:
             row.append(np.asarray(ad.get(kind, refs), dtype=float))
-        self.rows.append(np.concatenate(row))
+        self.rows.append(np.concatenate(row)[self._order])
 
     def table(self) -> dict[str, np.ndarray]:
         data = np.array(self.rows) if self.rows else np.zeros((0, len(self.columns)))
