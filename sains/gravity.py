@@ -363,11 +363,74 @@ def _assemble(name, rows, r_ref_m, gm_m3ps2, header_deg) -> dict:
                 file_n_max=n_true, n_rows=len(rows))
 
 
+#: layout version of the parsed-field cache (bump when a parser's output changes)
+_FIELD_CACHE_VERSION = 1
+_FIELD_SCALARS = {"r_ref_m": float, "gm_m3ps2": float, "header_n_max": int, "file_n_max": int, "n_rows": int}
+
+
+def _field_cache_file(digest: str) -> Path:
+    """The parsed field of the file with content ``sha256 = digest``, beside the catalogue cache."""
+    from .almanac import catalogue_cache_dir
+
+    return catalogue_cache_dir() / f"field-{digest[:32]}-v{_FIELD_CACHE_VERSION}.npz"
+
+
+def _read_field_cache(digest: str) -> dict | None:
+    """The cached parse of a file by its content hash, or None (absent, stale or damaged)."""
+    import zipfile
+
+    try:
+        with np.load(_field_cache_file(digest), allow_pickle=False) as z:
+            if str(z["sha256"]) != digest:
+                return None
+            out = {k: conv(z[k]) for k, conv in _FIELD_SCALARS.items()}
+            C, S = np.array(z["C"], dtype=np.float64), np.array(z["S"], dtype=np.float64)
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):  # a damaged cache: parse again
+        return None
+    n = out["file_n_max"]
+    if C.shape != S.shape or C.ndim != 2 or C.shape[0] != C.shape[1] or C.shape[0] < n + 1:
+        return None
+    C.setflags(write=False)
+    S.setflags(write=False)
+    return {"C": C, "S": S, **out, "sha256": digest}
+
+
+def _write_field_cache(parsed: dict) -> None:
+    """Write atomically; a cache that cannot be written only costs the next start a parse."""
+    import tempfile
+
+    file = _field_cache_file(parsed["sha256"])
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=file.parent, prefix=file.name + ".", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, sha256=np.array(parsed["sha256"]), C=parsed["C"], S=parsed["S"],
+                         **{k: np.array(parsed[k]) for k in _FIELD_SCALARS})
+            os.replace(tmp, file)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError:
+        pass
+
+
 @lru_cache(maxsize=16)
 def _parse_file_cached(path: str, size: int, mtime_ns: int) -> dict:
-    """Parse once per (path, size, mtime): warm loads cost a dictionary lookup."""
+    """Parse once per (path, size, mtime) in a process, and once per file content on this machine.
+
+    The parsed coefficients are cached on disk (``.npz``, no pickle) under the sha256 of the
+    file's bytes: a changed file has another hash and is parsed again, whatever its name or
+    time stamps (parsing GMM-3 costs ~0.1 s, in every process and every FMU that loads it).
+    """
     raw = Path(path).read_bytes()
     name = Path(path).name
+    digest = hashlib.sha256(raw).hexdigest()
+    cached = _read_field_cache(digest)
+    if cached is not None:
+        return cached
     try:
         text = raw.decode("ascii")
     except UnicodeDecodeError:
@@ -377,7 +440,8 @@ def _parse_file_cached(path: str, size: int, mtime_ns: int) -> dict:
         out = _parse_cof(text, name)
     else:
         out = _parse_shadr(text, name)
-    out["sha256"] = hashlib.sha256(raw).hexdigest()
+    out["sha256"] = digest
+    _write_field_cache(out)
     return out
 
 
