@@ -104,22 +104,34 @@ class _GravityCache:
         self.key: tuple[float, float, float] | None = None
         self.g0 = np.zeros(3)
         self.grad_up = 0.0
+        self._key_terms: tuple | None = None
 
     def __call__(self, lat: float, lon: float, h: float) -> np.ndarray:
-        if self.key is not None:
-            lat0, lon0, h0 = self.key
-            r_m, r_p = radii_of_curvature(self.body, lat0)
+        return np.array(self.components(lat, lon, h))
+
+    def components(self, lat: float, lon: float, h: float) -> tuple[float, float, float]:
+        """The same value as Python floats (the mechanization's scalar arithmetic)."""
+        key = self.key
+        if key is not None:
+            if self._key_terms is None or self._key_terms[0] is not key:  # key or g0 set from outside
+                self._set_terms()
+            _, lat0, lon0, h0, r_m, r_p, cos0, g0 = self._key_terms
             dn = (lat - lat0) * r_m
-            de = (lon - lon0) * r_p * math.cos(lat0)
+            de = (lon - lon0) * r_p * cos0
             if dn * dn + de * de + (h - h0) ** 2 < self.move_m ** 2:
-                g = self.g0.copy()
-                g[2] += self.grad_up * (h - h0)
-                return g
+                return g0[0], g0[1], g0[2] + self.grad_up * (h - h0)
         self.key = (lat, lon, h)
         self.g0 = np.asarray(self.gravity.gravitation_l(lat, lon, h), dtype=float)
         r = float(np.linalg.norm(r_l(self.body, lat, h)))
         self.grad_up = 2.0 * float(np.linalg.norm(self.g0)) / r
-        return self.g0.copy()
+        self._set_terms()
+        return tuple(self._key_terms[7])
+
+    def _set_terms(self) -> None:
+        """What the move test and the cached value need of the key, computed once per key."""
+        lat0, lon0, h0 = self.key
+        r_m, r_p = radii_of_curvature(self.body, lat0)
+        self._key_terms = (self.key, lat0, lon0, h0, r_m, r_p, math.cos(lat0), self.g0.tolist())
 
 
 class Mechanization:
@@ -148,7 +160,7 @@ class Mechanization:
         """
         body = self.body
         lat, lon, h = nav.lat_rad, nav.lon_rad, nav.h_m
-        ve, vn, vu = (float(x) for x in nav.v_l_mps)
+        ve, vn, vu = _floats(nav.v_l_mps)
         e2 = body.e2
         sl, cl = math.sin(lat), math.cos(lat)
         w2 = 1.0 - e2 * sl * sl
@@ -162,8 +174,8 @@ class Mechanization:
         wml = (-vn / RM, ve / RN, ve * sl / cl / RN)
         wil = (wim[0] + wml[0], wim[1] + wml[1], wim[2] + wml[2])
         # attitude: q1 = q(-w_il dt) (x) q0 (x) q(dtheta); q_mid with half of each
-        q0 = tuple(float(x) for x in nav.q_lc)
-        dth = tuple(float(x) for x in dtheta_c)
+        q0 = _floats(nav.q_lc)
+        dth = _floats(dtheta_c)
         q_body_half = _rv2q(0.5 * dth[0], 0.5 * dth[1], 0.5 * dth[2])
         q_nav_half = _rv2q(-0.5 * wil[0] * dt_s, -0.5 * wil[1] * dt_s, -0.5 * wil[2] * dt_s)
         q_mid = _qmul(q_nav_half, _qmul(q0, q_body_half))
@@ -172,8 +184,8 @@ class Mechanization:
         sgn = 1.0 / n if q1[3] >= 0.0 else -1.0 / n
         q1 = np.array([q1[0] * sgn, q1[1] * sgn, q1[2] * sgn, q1[3] * sgn])
         # velocity (eq. 16): rotate the increment with the mid-interval attitude
-        dv = _qrot(q_mid, tuple(float(x) for x in dv_c))
-        g = self._g(lat, lon, h)
+        dv = _qrot(q_mid, _floats(dv_c))
+        g = self._g.components(lat, lon, h)
         xi, eta = self.deflection_rad
         dgu = self.dg_up_mps2
         if xi or eta or dgu:
@@ -201,6 +213,11 @@ class Mechanization:
         RNm = body.a_m / wrm + h_mid
         return NavState(lat + mn / RMm * dt_s, lon + me / (RNm * cm) * dt_s, h + mu * dt_s,
                         np.array([v1e, v1n, v1u]), q1)
+
+
+def _floats(x) -> list[float]:
+    """The components as Python floats (``tolist`` of a float array: 3x faster than a generator)."""
+    return np.asarray(x, dtype=float).tolist()
 
 
 def _rv2q(x: float, y: float, z: float) -> tuple[float, float, float, float]:
