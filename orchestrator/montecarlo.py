@@ -5,7 +5,9 @@
 * N co-simulations with the FMU backend, run ``k`` seeded with the ``k``-th child of
   ``numpy.random.SeedSequence(scenario_seed).spawn(N)`` (so run ``k`` does not depend on N);
 * on a Dask ``LocalCluster`` of W single-threaded worker processes, or on an existing
-  cluster given by its scheduler address;
+  cluster given by its scheduler address; workers are long-lived (one interpreter, one
+  import and one FMU unpacking for all their runs); a task holds one run, or several when a
+  worker has more than 50 to do (:func:`runs_per_task`);
 * each run's time series and summary are written by the client the moment the run
   finishes (``DIR/runs/NNNN.csv``, ``DIR/runs/NNNN.json``, atomically), so a study that
   is interrupted and started again with the same DIR skips the finished runs; a task whose
@@ -41,19 +43,42 @@ RUN_COLUMNS = ["time_s", "nees_pos", "error_horizontal_m", "sigma_horizontal_m",
                "lat_rad", "lon_rad", "h_m", "lat_true_rad", "lon_true_rad", "h_true_m"]
 
 
+#: a task holds several runs only when there are many per worker: at most this fraction of a
+#: worker's share of the study is in one task, so the last tasks leave no worker idle for long
+#: (per task, Dask costs a few milliseconds; per run, a warm worker ~0.15 s of set-up)
+MAX_TASK_FRACTION = 0.02
+
+
+def runs_per_task(n_todo: int, n_workers: int) -> int:
+    """Runs batched in one task: 1 unless a worker has more than 1 / MAX_TASK_FRACTION runs to do."""
+    return max(1, int(n_todo / max(1, n_workers) * MAX_TASK_FRACTION))
+
+
 def _task(values: dict, name: str, source: str, seed: int, index: int, fmu_paths: dict | None, unzip_dir: str,
           backend: str) -> dict:
-    """One run, on a worker: returns its reduced time series and summary (the FMUs are prebuilt)."""
+    """One run, on a worker: returns its reduced time series and summary (the FMUs are prebuilt).
+
+    The worker is a long-lived process: its interpreter, imports and unzipped FMUs serve all
+    its runs (``SAINS_UNZIP_DIR`` is the client's, so nothing is unpacked again).
+    """
     os.environ["SAINS_UNZIP_DIR"] = unzip_dir
     from .run import run_scenario
 
+    t0 = time.perf_counter()
     scn = parse_scenario(values, name, source).with_overrides(seed=seed)
     res = run_scenario(scn, None, backend=backend, write=False, plot=False, fmu_paths=fmu_paths)
     table = {c: res.table[c] for c in RUN_COLUMNS if c in res.table}
     s = res.summary
     summary = {"index": index, "seed": seed, "scenario": name, "final": s["final"], "error": s["error"],
-               "wall_s": s["wall_s"], "completed": s["completed"], "worker_pid": os.getpid()}
+               "wall_s": s["wall_s"], "task_wall_s": time.perf_counter() - t0, "completed": s["completed"],
+               "worker_pid": os.getpid()}
     return {"index": index, "table": table, "summary": summary}
+
+
+def _batch_task(values: dict, name: str, source: str, items: list, fmu_paths: dict | None, unzip_dir: str,
+                backend: str) -> list[dict]:
+    """Several runs ``[(seed, index), ...]`` in one task, one after another on the same worker."""
+    return [_task(values, name, source, seed, index, fmu_paths, unzip_dir, backend) for seed, index in items]
 
 
 def _run_paths(out_dir: Path, index: int) -> tuple[Path, Path]:
@@ -166,21 +191,24 @@ def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int
             from dask.distributed import as_completed
 
             n_workers = len(client.scheduler_info().get("workers", {}))
-            futures = [client.submit(_task, scn.as_dict(), scn.name, scn.source, seeds[k], k, fmu_paths,
-                                     str(unzip_dir), backend, key=f"sains-run-{scn.name}-{k:04d}-{seeds[k]}",
-                                     retries=3, pure=False) for k in todo]
+            per = runs_per_task(len(todo), n_workers or 1)
+            values = scn.as_dict()
+            futures = [client.submit(_batch_task, values, scn.name, scn.source,
+                                     [(seeds[k], k) for k in todo[j:j + per]], fmu_paths, str(unzip_dir), backend,
+                                     key=f"sains-runs-{scn.name}-{todo[j]:04d}-{len(todo[j:j + per])}-{seeds[todo[j]]}",
+                                     retries=3, pure=False) for j in range(0, len(todo), per)]
             bar = None
             if progress and sys.stderr.isatty():
                 from tqdm import tqdm
                 bar = tqdm(total=n_runs, initial=n_runs - len(todo), unit="run", desc=f"{scn.name} Monte Carlo",
                            smoothing=0.1)
             for fut in as_completed(futures):
-                result = fut.result()
-                _write_run(out_dir, result)
-                if bar is not None:
-                    bar.update(1)
-                if on_result is not None:
-                    on_result(result)
+                for result in fut.result():  # each run written as soon as its task returns
+                    _write_run(out_dir, result)
+                    if bar is not None:
+                        bar.update(1)
+                    if on_result is not None:
+                        on_result(result)
             if bar is not None:
                 bar.close()
         finally:
