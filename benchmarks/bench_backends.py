@@ -1,18 +1,32 @@
-"""Both backends in one run: wall time, real-time factor, and the FMI cost per FMU per step.
+"""Both backends side by side: run-loop and whole-process wall time, real-time factors, peak memory,
+and the FMI cost per FMU per step.
 
     python benchmarks/bench_backends.py [--scenario mars_mimu] [--duration-s 1000] [--repeat 3]
+                                        [--baseline /path/to/other/checkout]
 
-The FMI cost of a component is the time the master spends in its adapter
-(doStep, the value transfers) with the FMU backend minus the same with the
-in-process backend, per communication step of the run.  FMUs are built
-beforehand (the build is not timed).
+Per repeat, interleaved (so that machine load affects all alike), for each backend and each
+source tree (this one, and ``--baseline``'s if given): the whole process,
+``orchestrate SCENARIO --backend B --no-plot --out DIR`` in a fresh interpreter, its wall
+time and peak resident memory (``ru_maxrss`` from ``wait4``), and from its ``summary.json``
+the run loop's wall time (the master stepping the components: the real-time factor the
+issue asks >= 1000 for FMUs and >= 2000 in-process).  Each tree runs in its own working
+directory with its own FMU build, built and unzipped by an untimed warm-up run.
+
+The FMI cost of a component (this tree only) is the time the master spends in its adapter
+(doStep, the value transfers) with the FMU backend minus the same with the in-process
+backend, per communication step of the run.  The load average is printed with the figures.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 from orchestrator.run import fmu_sources, make_adapters, run_scenario
 from orchestrator.scenario import load_scenario
@@ -57,33 +71,71 @@ def timed_run(scn, backend: str) -> tuple[float, dict]:
     return time.perf_counter() - t0, clock
 
 
+HERE = Path(__file__).resolve().parents[1]
+
+
+def whole_process(tree: Path, scenario: str, duration_s: float, backend: str, work: Path,
+                  k: int) -> tuple[float, float, float]:
+    """Wall time (s), run-loop wall time (s) and peak RSS (MB) of ``orchestrate`` in a fresh interpreter."""
+    import json
+
+    out = work / f"{backend}-{k}"
+    cmd = [sys.executable, "-m", "orchestrator.cli", scenario, "--duration-s", str(duration_s), "--backend",
+           backend, "--no-plot", "--out", str(out)]
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=str(work), env=env)
+    _, status, ru = os.wait4(p.pid, 0)
+    wall = time.perf_counter() - t0
+    if os.waitstatus_to_exitcode(status):
+        raise SystemExit(f"{tree}: {' '.join(cmd)} failed: {p.stderr.read().decode()[-2000:]}")
+    p.stderr.close()
+    loop = json.loads((out / "summary.json").read_text())["wall_s"]
+    return wall, loop, ru.ru_maxrss / 1024
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--scenario", default="mars_mimu")
     ap.add_argument("--duration-s", type=float, default=1000.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", type=Path, help="another source tree to time alongside this one")
+    ap.add_argument("--no-fmi-cost", action="store_true", help="skip the per-component FMI cost")
     a = ap.parse_args()
+    trees = [HERE] + ([a.baseline.resolve()] if a.baseline else [])
+    backends = ("inprocess", "fmu")
+    res = {(t, b): [] for t in trees for b in backends}
+    with tempfile.TemporaryDirectory(prefix="sains-bench-") as tmp:
+        for t in trees:  # build and unzip each tree's FMUs, warm the caches (untimed)
+            (Path(tmp) / t.name).mkdir()
+            for b in backends:
+                whole_process(t, a.scenario, 1.0, b, Path(tmp) / t.name, -1)
+        load0 = os.getloadavg()[0]
+        for k in range(a.repeat):
+            for t in trees:
+                for b in backends:
+                    res[(t, b)].append(whole_process(t, a.scenario, a.duration_s, b, Path(tmp) / t.name, k))
+        load1 = os.getloadavg()[0]
+    med = statistics.median
     scn = load_scenario(a.scenario).with_overrides(duration_s=a.duration_s)
-    fmu_sources(scn)  # build the FMUs first
-    for b in ("inprocess", "fmu"):  # warm caches (catalogue, field files, FMU unzip)
-        run_scenario(scn.with_overrides(duration_s=1.0), None, backend=b, write=False, plot=False)
-    walls = {"inprocess": [], "fmu": []}
-    clocks = {"inprocess": [], "fmu": []}
-    for _ in range(a.repeat):  # interleaved, so that machine load affects both alike
-        for b in ("inprocess", "fmu"):
-            t0 = time.perf_counter()
-            run_scenario(scn, None, backend=b, write=False, plot=False)
-            walls[b].append(time.perf_counter() - t0)
-    for b in ("inprocess", "fmu"):
-        clocks[b] = timed_run(scn, b)[1]
     steps = round(a.duration_s / scn["scenario"]["step_size_s"])
-    w_in, w_fmu = statistics.median(walls["inprocess"]), statistics.median(walls["fmu"])
-    print(f"{a.scenario}, {a.duration_s:g} s simulated, {steps} steps of {scn['scenario']['step_size_s']:g} s "
-          f"(median of {a.repeat} interleaved runs)")
-    print(f"  inprocess: {w_in:6.2f} s wall, real-time factor {a.duration_s / w_in:5.0f}x")
-    print(f"  fmu:       {w_fmu:6.2f} s wall, real-time factor {a.duration_s / w_fmu:5.0f}x")
-    print(f"  fmu / inprocess wall time: {w_fmu / w_in:.2f}")
-    print("  FMI cost per communication step (time in the adapter, fmu minus inprocess):")
+    print(f"{a.scenario}, {a.duration_s:g} s simulated, {steps} steps of {scn['scenario']['step_size_s']:g} s, "
+          f"whole process (--no-plot); median of {a.repeat} interleaved runs; {os.cpu_count()} cores, "
+          f"load average {load0:.2f} -> {load1:.2f}")
+    for t in trees:
+        for b in backends:
+            r = res[(t, b)]
+            w, lp, m = med(x[0] for x in r), med(x[1] for x in r), max(x[2] for x in r)
+            print(f"  {t.name:10s} {b:9s}: whole process {w:6.2f} s (real-time factor {a.duration_s / w:5.0f}x); "
+                  f"run loop {lp:6.2f} s ({a.duration_s / lp:5.0f}x); peak RSS {m:5.0f} MB")
+        print(f"  {t.name:10s} fmu / inprocess: whole process "
+              f"{med(x[0] for x in res[(t, 'fmu')]) / med(x[0] for x in res[(t, 'inprocess')]):.2f}, run loop "
+              f"{med(x[1] for x in res[(t, 'fmu')]) / med(x[1] for x in res[(t, 'inprocess')]):.2f}")
+    if a.no_fmi_cost:
+        return
+    fmu_sources(scn)
+    clocks = {b: timed_run(scn, b)[1] for b in backends}
+    print(f"  FMI cost per communication step ({HERE.name}; time in the adapter, fmu minus inprocess):")
     total = 0.0
     for name in clocks["fmu"]:
         d = (clocks["fmu"][name] - clocks["inprocess"].get(name, 0.0)) / steps * 1e6

@@ -201,3 +201,12 @@ def test_directory_of_another_scenario_is_refused(tmp_path):
     r = orchestrate("mars_mimu", "--monte-carlo", "1", "--duration-s", "6", "--out", str(out))
     assert r.returncode == 2 and "another scenario" in r.stderr  # same name, other duration
     assert np.isfinite(json.loads((out / "montecarlo.json").read_text())["anees"])
+
+
+def test_runs_per_task_keeps_the_tail_short():
+    from orchestrator.montecarlo import MAX_TASK_FRACTION, runs_per_task
+
+    assert runs_per_task(100, 2) == runs_per_task(4, 2) == runs_per_task(1, 8) == 1
+    for n, w in ((1000, 2), (10000, 8)):
+        per = runs_per_task(n, w)
+        assert 1 < per <= MAX_TASK_FRACTION * n / w
