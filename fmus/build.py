@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import ast
 import fcntl
+import functools
 import hashlib
 import html
 import json
@@ -91,6 +92,13 @@ def _files(root: Path):
             yield p
 
 
+@functools.lru_cache(maxsize=4096)
+def _file_sha256(path: str, size: int, mtime_ns: int) -> bytes:
+    """A file's sha256, once per (path, size, mtime) in a process: the six FMUs share the sains
+    sources (4 MB), which a run hashed twelve times (two checks of six FMUs)."""
+    return hashlib.sha256(Path(path).read_bytes()).digest()
+
+
 def source_hash(name: str) -> str:
     """sha256 over every file that goes into the FMU, and the tool versions."""
     import importlib.metadata as md
@@ -103,7 +111,8 @@ def source_hash(name: str) -> str:
     named += [(f"sains/{p.relative_to(SAINS_DIR)}", p) for p in _files(SAINS_DIR)]
     for rel, p in named:
         h.update(rel.encode())
-        h.update(hashlib.sha256(p.read_bytes()).digest())
+        st = p.stat()
+        h.update(_file_sha256(str(p), st.st_size, st.st_mtime_ns))
     h.update(md.version("pythonfmu").encode())
     h.update(sys.version.split()[0].encode())
     return h.hexdigest()

@@ -128,13 +128,15 @@ def cmd_run(argv: list[str]) -> int:
         return _monte_carlo(scn, args)
     if args.workers or args.scheduler:
         _run_parser().error("--workers and --scheduler need --monte-carlo N")
+    paths = None
     if args.backend == "fmu":  # build or check every FMU, and the swaps' parameters, before anything is written
         from .system import build_system, fmu_sources
-        build_system(scn, fmu_sources(scn))
+        paths = fmu_sources(scn)
+        build_system(scn, paths)
     out = prepare_out_dir(args.out, scn.name)
     res = run_scenario(scn, out, backend=args.backend, progress=True, plot=not args.no_plot,
                        realtime_factor=args.realtime, checkpoint_every_s=args.checkpoint_every_s,
-                       record_sensors=args.record_sensors)
+                       record_sensors=args.record_sensors, fmu_paths=paths)  # checked once, not again
     return _report(res, out, not args.no_plot)
 
 
