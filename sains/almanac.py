@@ -290,6 +290,20 @@ def _write_cache(file: Path, key: str, arrays: dict[str, np.ndarray]) -> None:
                       stacklevel=3)
 
 
+#: catalogues loaded in this process, by cache key and file, with the cache file's stamp when
+#: read (their arrays are read-only): the star camera and the filter each build an almanac from
+#: the same catalogue; a cache file changed or damaged since is read (and rebuilt) again
+_LOADED: dict[tuple[str, str], tuple] = {}
+
+
+def _file_stamp(file: Path) -> tuple | None:
+    try:
+        st = file.stat()
+    except OSError:
+        return None
+    return st.st_ino, st.st_size, st.st_mtime_ns
+
+
 def load_catalogue(mag_max: float | None = None, *, path: str | Path | None = None,
                    cache_dir: str | Path | None = None) -> Catalogue:
     """The Hipparcos 2 catalogue, optionally cut at ``Hp <= mag_max``.
@@ -311,11 +325,17 @@ def load_catalogue(mag_max: float | None = None, *, path: str | Path | None = No
         mag_max = check_finite("mag_max", mag_max)
     key = _cache_key(src)
     file = _cache_file(Path(cache_dir) if cache_dir is not None else catalogue_cache_dir(), key)
-    arrays = _read_cache(file, key)
-    if arrays is None:
-        arrays = _parse_hip2(src)
-        _write_cache(file, key, arrays)
-    cat = Catalogue(**arrays, source=f"{HIP2_SOURCE} ({src})")
+    hit = _LOADED.get((key, str(file)))
+    cat = hit[1] if hit is not None and hit[0] == _file_stamp(file) else None
+    if cat is None:
+        arrays = _read_cache(file, key)
+        if arrays is None:
+            arrays = _parse_hip2(src)
+            _write_cache(file, key, arrays)
+        cat = Catalogue(**arrays, source=f"{HIP2_SOURCE} ({src})")
+        if len(_LOADED) >= 4:
+            _LOADED.clear()
+        _LOADED[(key, str(file))] = (_file_stamp(file), cat)
     if mag_max is not None:
         cat = cat.subset(cat.hp_mag <= mag_max, mag_max=mag_max)
     return cat
@@ -456,6 +476,23 @@ def star_vectors(cat: Catalogue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     vd = np.asarray(cat.pmdec_mas_per_yr, dtype=float) * scale
     vel = np.stack([-vr * sa - vd * sd * ca, vr * ca - vd * sd * sa, vd * cd], axis=-1)
     return u0, dist_m, vel
+
+
+_VECTORS: dict[int, tuple] = {}
+
+
+def _star_vectors_of(cat: Catalogue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`star_vectors` once per catalogue object in this process (read-only results; the
+    entry holds the catalogue, so its ``id`` is not reused while cached)."""
+    hit = _VECTORS.get(id(cat))
+    if hit is None or hit[0] is not cat:
+        vecs = star_vectors(cat)
+        for v in vecs:
+            v.flags.writeable = False
+        if len(_VECTORS) >= 4:
+            _VECTORS.clear()
+        hit = _VECTORS[id(cat)] = (cat, vecs)
+    return hit[1]
 
 
 if hasattr(np, "vecdot"):  # numpy >= 2.0: the fastest row-wise dot product
@@ -656,7 +693,7 @@ class Almanac:
         from .timescales import load_leap_seconds  # TDB - TT at the epoch (1.6 ms at most)
         t_tt = (self.catalogue.epoch_jd_tt - J2000_JD_TDB) * SECONDS_PER_DAY
         self.epoch_tdb_s = t_tt + load_leap_seconds().tdb_minus_tt_s(t_tt)
-        self._u0, self._dist_m, self._vel_mps = star_vectors(self.catalogue)
+        self._u0, self._dist_m, self._vel_mps = _star_vectors_of(self.catalogue)
         self._bright = _block(np.flatnonzero(self.catalogue.hp_mag <= self.mag_max),
                               self._u0, self._dist_m, self._vel_mps)
         self._last_state: _EpochState | None = None
