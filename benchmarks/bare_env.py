@@ -39,8 +39,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tests"))
 
-from fmus.build import STANDARD, build_fmu  # noqa: E402
-from test_native_host import compile_host, model_info, python_wrapper, run_native, unzip  # noqa: E402
+from test_native_host import compile_host, model_info, python_wrapper, run_native, unzip
+
+from fmus.build import STANDARD, build_fmu
 
 HOST_SCRIPT = REPO / "benchmarks" / "bare_env_host.py"
 CACHE = REPO / "build" / "bare_env"

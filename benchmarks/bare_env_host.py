@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -82,7 +83,7 @@ def main(argv: list[str]) -> int:
     master, ssp, n, dt, pset, spec, out = argv
     if importlib.util.find_spec("sains") is not None:
         raise SystemExit(f"sains is importable here ({importlib.util.find_spec('sains').origin}): not a bare env")
-    spec = json.loads(open(spec).read())
+    spec = json.loads(Path(spec).read_text())
     variables = [tuple(x) for x in spec["variables"]]
     if master == "libcosim":
         t, values, read_back = _libcosim(ssp, int(n), float(dt), variables, spec["parameters"])
