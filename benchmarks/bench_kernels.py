@@ -19,7 +19,6 @@ reordering in this filter.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import statistics
 import time
@@ -48,29 +47,6 @@ def joseph_product(P, K, H, R):
     return 0.5 * (Pn + Pn.T)
 
 
-def _apply_product(self, innov, H, R, gate, kind=""):
-    """SainsEkf._apply with the product-form Joseph update (the form before the kernels)."""
-    PHt = self.P @ H.T
-    S = H @ PHt + R
-    try:
-        Sinv = np.linalg.inv(S)
-    except np.linalg.LinAlgError:
-        return False, float("nan")
-    nis = float(innov @ Sinv @ innov)
-    if not math.isfinite(nis) or nis > gate:
-        return False, nis
-    K = PHt @ Sinv
-    K[E.CONSIDER] = 0.0
-    dx = K @ innov
-    self.P = joseph_product(self.P, K, H, R)
-    self.p_version += 1
-    if self.recorder is not None:
-        self.recorder.append(("update", kind, H, R, K))
-    self.nav, self.sens = E.inject(self.nav, self.sens, dx)
-    self._corr = None
-    return True, nis
-
-
 def median_us(fn, repeat):
     ts = []
     for _ in range(repeat):
@@ -81,10 +57,10 @@ def median_us(fn, repeat):
 
 
 def whole_run(scn, variant):
-    saved = (E.SainsEkf._apply, E.propagate_blocked)
+    saved = (E.joseph_update, E.propagate_blocked)
     try:
         if variant in ("textbook", "reassociated"):
-            E.SainsEkf._apply = _apply_product
+            E.joseph_update = lambda P, K, H, R, PHt, S: joseph_product(P, K, H, R)
             E.propagate_blocked = (propagate_full if variant == "textbook"
                                    else lambda P, t, q, dt: propagate_full(P, t, q, dt, True))
         run = ScenarioRun(scn, None, "inprocess", plot=False, write=False)
@@ -92,7 +68,7 @@ def whole_run(scn, variant):
         t = run.finish().table
         return t
     finally:
-        E.SainsEkf._apply, E.propagate_blocked = saved
+        E.joseph_update, E.propagate_blocked = saved
 
 
 def main() -> None:
@@ -125,13 +101,13 @@ def main() -> None:
         t["prop_full"].append(median_us(lambda: propagate_full(P, phi_top, f._qc_diag, dt), a.repeat // 5))
         t["prop_blocked"].append(median_us(lambda: E.propagate_blocked(P, phi_top, f._qc_diag, dt), a.repeat // 5))
         t["jos_prod"].append(median_us(lambda: joseph_product(P, K, H, R), a.repeat // 5))
-        t["jos_exp"].append(median_us(lambda: E.joseph_update(P, K, PHt, S), a.repeat // 5))
+        t["jos_exp"].append(median_us(lambda: E.joseph_update(P, K, H, R, PHt, S), a.repeat // 5))
         t["jacobian"].append(median_us(lambda: E.error_jacobian(f.body, f.gravity, f.nav, f.sens, f._last_f_meas,
                                                                 f._last_omega_meas), a.repeat // 20))
     m = {k: statistics.median(v) for k, v in t.items()}
     d_prop = np.max(np.abs(propagate_full(P, phi_top, f._qc_diag, dt) - E.propagate_blocked(P, phi_top, f._qc_diag, dt))
                     / np.sqrt(np.outer(np.diag(P), np.diag(P))).clip(1e-300))
-    d_jos = np.max(np.abs(joseph_product(P, K, H, R) - E.joseph_update(P, K, PHt, S))
+    d_jos = np.max(np.abs(joseph_product(P, K, H, R) - E.joseph_update(P, K, H, R, PHt, S))
                    / np.sqrt(np.outer(np.diag(P), np.diag(P))).clip(1e-300))
     print(f"{a.scenario}: kernels on the EKF's state after {a.warm_s:g} s; {os.cpu_count()} cores, "
           f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}")

@@ -383,13 +383,16 @@ def propagate_blocked(P: np.ndarray, phi_top: np.ndarray, qc_diag: np.ndarray, d
     return out
 
 
-def joseph_update(P: np.ndarray, K: np.ndarray, PHt: np.ndarray, S: np.ndarray) -> np.ndarray:
+def joseph_update(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray, PHt: np.ndarray,
+                  S: np.ndarray) -> np.ndarray:
     """The Joseph form ``(I - K H) P (I - K H)^T + K R K^T``, symmetrised, for any gain ``K``.
 
     Expanded with ``PHt = P H^T`` and ``S = H P H^T + R``, it is
     ``P - K PHt^T - PHt K^T + K S K^T``: valid for every ``K`` (the Schmidt gain with its
     consider rows zeroed is not the optimal one, so the short form ``(I - K H) P`` would
     not be), and ``n^2 m`` multiplications instead of two ``n^3`` products (n = 51, m <= 3).
+    ``H`` and ``R`` are not needed by this form; they are taken so that the product form can be
+    put in its place (``benchmarks/bench_kernels.py``).
     The sums are ordered differently from the product form: rounding-level differences
     (measured in ``benchmarks/bench_kernels.py``).
     """
@@ -608,7 +611,7 @@ class SainsEkf:
         K = PHt @ Sinv
         K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
         dx = K @ innov
-        self.P = joseph_update(self.P, K, PHt, S)
+        self.P = joseph_update(self.P, K, H, R, PHt, S)
         self.p_version += 1
         if self.recorder is not None:
             self.recorder.append(("update", kind, H, R, K))
