@@ -15,7 +15,8 @@ from .schema import SCHEMA, block_fields, user_default
 
 __all__ = ["describe_block"]
 
-_ORIGINS = {"scenario": "[scenario]", "site": "[site]", "truth": "[truth]", "seed": "[scenario] seed"}
+_ORIGINS = {"scenario": "[scenario]", "site": "[site]", "truth": "[truth]", "seed": "[scenario] seed",
+            "count": "the length of a list"}
 
 
 def _num(x) -> str:

@@ -207,6 +207,10 @@ def _section_values(scn: Scenario, section: str, resolved: dict[str, dict[str, A
         if key in given and given[key] != "auto":
             v = given[key]
             out[f.port] = ([f.to_si(x) for x in v] if isinstance(v, list) else f.to_si(v)) if f.to_si else v
+            if f.min_size:  # a variable-length list: padded to its port's size, its length to its count port
+                port = next(p for p in BLOCKS[section].PORTS if p.name == f.port)
+                out[port.count_port] = len(v)
+                out[f.port] = list(out[f.port]) + [0.0] * (f.size - len(v))
         elif f.mirrors:
             blk, port = f.mirrors.split(".")
             out[f.port] = resolved[blk][port]
@@ -284,6 +288,8 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
             for n in names:
                 if prefix + n not in set_by_user:
                     ekf[prefix + n] = 0.0
+    if out["vehicle"].get("attitude_profile", "static") != "static" and "coning_sculling" not in set_by_user:
+        ekf["coning_sculling"] = True  # a turning case needs them (sains.ins.Mechanization)
     out["ekf"] = ekf
     _complete(out["vehicle"], "vehicle")
     return out

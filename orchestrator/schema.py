@@ -45,6 +45,7 @@ class Field:
     port: str = ""  # the block port it sets ("" = not a block parameter)
     to_si: Callable[[float], float] | None = None
     mirrors: str = ""  # "<block>.<port>" whose value is the default
+    min_size: int = 0  # a variable-length list: min_size..size entries (0: exactly size)
 
 
 def _factor(port) -> float:
@@ -83,7 +84,8 @@ def _port_field(p, default=Ellipsis) -> Field:
     else:
         typ = NUM
     return Field(key, typ, user_default(p) if default is Ellipsis else default, lo, hi, tuple(p.choices),
-                 p.size if p.shape else 0, "" if unit == "1" else unit, p.description, p.name, conv, p.origin)
+                 p.size if p.shape else 0, "" if unit == "1" else unit, p.description, p.name, conv, p.origin,
+                 p.min_count)
 
 
 def block_fields(block_cls) -> dict[str, Field]:
@@ -261,9 +263,11 @@ def check_value(schema: dict, section: str, key: str, value):
                 raise SainsInputError(f"{where}.{k}", v, "must be a string, number or boolean (one FMI scalar)")
         return dict(value)
     elif typ is list:
-        if not (isinstance(value, list) and len(value) == spec.size and all(
+        lo_n = spec.min_size or spec.size
+        if not (isinstance(value, list) and lo_n <= len(value) <= spec.size and all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)):
-            raise SainsInputError(where, value, f"must be a list of {spec.size} finite numbers")
+            n = f"{lo_n} to {spec.size}" if lo_n < spec.size else f"{spec.size}"
+            raise SainsInputError(where, value, f"must be a list of {n} finite numbers")
         value = [float(x) for x in value]
     if spec.choices and value not in spec.choices:
         raise SainsInputError(where, value, "allowed values are " + ", ".join(spec.choices))

@@ -37,6 +37,7 @@ STANDARD_CONNECTIONS = (
     ("vehicle", "lon_true_rad", "star_sensor", "lon_true_rad"),
     ("vehicle", "h_true_m", "star_sensor", "h_true_m"),
     ("vehicle", "q_lc_true", "star_sensor", "q_lc_true"),
+    ("vehicle", "omega_ic_c_radps", "star_sensor", "omega_ic_c_radps"),
     ("vehicle", "h_true_m", "altimeter", "h_true_m"),
     ("vehicle", "v_true_l_mps", "odometer", "v_true_l_mps"),
     ("imu", "dv_c_mps", "ekf", "dv_c_mps"),

@@ -67,6 +67,11 @@ class Port:
     #: filter's model of another block's parameter, which defaults to that parameter's
     #: value and may be overridden in the block's own section
     origin: str = ""
+    #: a list parameter of variable length: a scenario gives between ``min_count`` and ``size``
+    #: entries, the rest are padded with zeros and the number given goes to the Integer
+    #: parameter ``count_port`` (whose origin is "count"); 0 = a fixed-length list
+    min_count: int = 0
+    count_port: str = ""
 
     @property
     def size(self) -> int:

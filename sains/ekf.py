@@ -64,11 +64,12 @@ from .attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
 from .bodies import Body
 from .constants import ARCSEC
 from .geodesy import cross3, geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
+from .indexing import star_smear_variance
 from .ins import Mechanization, NavState, centrifugal_l
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 
 __all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_prediction",
-           "mat_lm_partials", "inject", "SENSOR_NAMES", "MIN_STAR_SIGMA_RAD",
+           "mat_lm_partials", "inject", "SENSOR_NAMES", "MIN_STAR_SIGMA_RAD", "TURN_RATE_RADPS",
            "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS"]
 
 N_ERR = 51
@@ -139,11 +140,14 @@ class FilterConfig:
     time_tag_bias_sigma_s: float
     time_tag_jitter_sigma_s: float
     catalogue_sigma_rad: float
+    # a turning case: coning/sculling in the mechanization, star smear over the exposure
+    coning_sculling: bool
+    star_exposure_s: float
 
     @classmethod
     def from_values(cls, get) -> "FilterConfig":
         """Build from ``get(name)`` (a block's ``param``, or a dict's ``__getitem__``)."""
-        return cls(**{f.name: float(get(f.name)) for f in fields(cls)})
+        return cls(**{f.name: (bool(get(f.name)) if f.type == "bool" else float(get(f.name))) for f in fields(cls)})
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -283,6 +287,12 @@ def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[n
     return y, H
 
 
+#: a case turning faster than this relative to inertial space is "turning" for the covariance
+#: propagation (14 times Mars's spin, 1.0e-3 rad/s = 0.057 deg/s; far above any gyro bias)
+TURN_RATE_RADPS = 1.0e-3
+_TURN_SUMS = {"c": (3, 3), "f_l": 3, "ca": (3, 3), "cna": (3, 6), "cw": (3, 3), "cnw": (3, 6)}
+
+
 class SainsEkf:
     """The filter: propagation from IMU increments and the measurement updates."""
 
@@ -291,7 +301,7 @@ class SainsEkf:
         self.body = body
         self.gravity = gravity
         self.cfg = config
-        self.mech = Mechanization(body, gravity)
+        self.mech = Mechanization(body, gravity, coning_sculling=config.coning_sculling)
         self.star_directions_pf = star_directions_pf
         self.nav = NavState(0.0, 0.0, 0.0)
         self.sens = np.zeros(N_SENS)
@@ -302,6 +312,9 @@ class SainsEkf:
         self._acc_dth = np.zeros(3)
         self._last_f_meas = np.zeros(3)
         self._last_omega_meas = np.zeros(3)
+        #: interval sums of the attitude-dependent terms of F while the case turns (None: at rest)
+        self._turn: dict | None = None
+        self._omega_c = np.zeros(3)  # the last corrected inertial rate, case frame (star smear)
         self.counts = {k: 0 for k in ("star_accepted", "star_rejected", "star_invalid", "alt_accepted",
                                       "alt_rejected", "zupt_accepted", "zupt_rejected", "speed_accepted",
                                       "speed_rejected", "invalid_input")}
@@ -391,6 +404,8 @@ class SainsEkf:
         self._acc_dt = 0.0
         self._acc_dv[:] = 0.0
         self._acc_dth[:] = 0.0
+        self._turn = None
+        self.mech.prev = None
 
     def _process_noise_diag(self) -> np.ndarray:
         c = self.cfg
@@ -420,9 +435,33 @@ class SainsEkf:
         return ma @ dv_meas_c_mps - s[_S["ba"]] * dt_s, mg @ dtheta_meas_c_rad - s[_S["bg"]] * dt_s
 
     def propagate(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float) -> None:
-        """Mechanize one IMU interval; propagate P when ``cov_dt_s`` has accumulated."""
+        """Mechanize one IMU interval; propagate P when ``cov_dt_s`` has accumulated.
+
+        While the case turns (a rate above :data:`TURN_RATE_RADPS`), the attitude-dependent
+        terms of F are averaged over the covariance interval (each IMU interval with its
+        mid-interval attitude) rather than taken at the interval's end; a change between
+        turning and rest first closes the interval accumulated so far.
+        """
         dv_c, dth_c = self.correct_increments(dv_meas_c_mps, dtheta_meas_c_rad, dt_s)
+        turning = float(dth_c @ dth_c) > (TURN_RATE_RADPS * dt_s) ** 2
+        if turning != (self._turn is not None) and self._acc_dt > 0.0:
+            self.propagate_covariance()
+        if turning and self._turn is None:
+            self._turn = {k: np.zeros(n) for k, n in _TURN_SUMS.items()}
+        q0 = self.nav.q_lc
         self.nav = self.mech.step(self.nav, dv_c, dth_c, dt_s)
+        if dt_s > 0.0:
+            self._omega_c = dth_c / dt_s
+        if turning:
+            qm = q0 + self.nav.q_lc if float(q0 @ self.nav.q_lc) >= 0.0 else q0 - self.nav.q_lc
+            c = quat_to_mat(qm / np.linalg.norm(qm))  # mid-interval attitude (single-axis slerp)
+            t = self._turn
+            t["c"] += c * dt_s
+            t["f_l"] += c @ dv_c
+            t["ca"] += c * dv_meas_c_mps
+            t["cna"] += c @ nonorthogonality_jacobian(dv_meas_c_mps)
+            t["cw"] += c * dtheta_meas_c_rad
+            t["cnw"] += c @ nonorthogonality_jacobian(dtheta_meas_c_rad)
         self.t_nav_s += dt_s
         self._acc_dt += dt_s
         self._acc_dv += dv_meas_c_mps
@@ -438,6 +477,16 @@ class SainsEkf:
         omega_meas = self._acc_dth / dt
         self._last_f_meas, self._last_omega_meas = f_meas, omega_meas
         F = error_jacobian(self.body, self.gravity, self.nav, self.sens, f_meas, omega_meas)
+        if self._turn is not None:  # interval means of the attitude-dependent terms
+            t = {k: v / dt for k, v in self._turn.items()}
+            F[3:6, 6:9] = -skew(t["f_l"])
+            F[3:6, IDX["ba"]] = -t["c"]
+            F[3:6, IDX["xa"]] = -t["ca"]
+            F[3:6, IDX["na"]] = -t["cna"]
+            F[6:9, IDX["bg"]] = -t["c"]
+            F[6:9, IDX["xg"]] = -t["cw"]
+            F[6:9, IDX["ng"]] = -t["cnw"]
+            self._turn = None
         Fdt = F * dt
         phi = np.eye(N_ERR) + Fdt + 0.5 * (Fdt @ Fdt)
         phi_q = phi * self._qc_diag  # phi @ diag(q)
@@ -497,7 +546,8 @@ class SainsEkf:
             y, H = star_prediction(self.nav, self.sens, s_m_all[j])
             r = s_meas[k] - y
             u = y / np.linalg.norm(y)
-            R = self._r_star * np.eye(3) + self._r_almanac * (np.eye(3) - np.outer(u, u))
+            R = (self._r_star + star_smear_variance(self.cfg.star_exposure_s, self._omega_c, u)) * np.eye(3) \
+                + self._r_almanac * (np.eye(3) - np.outer(u, u))
             ok, nis = self._apply(r, H, R, self.gate[3], "star")
             innovs.append(r)
             if ok:
@@ -598,6 +648,9 @@ class SainsEkf:
             "counts": dict(self.counts), "last_nis": dict(self.last_nis),
             "last_star_innov": self.last_star_innov.copy(),
             "gcache": (self.mech._g.key, self.mech._g.g0.copy(), self.mech._g.grad_up),
+            "turn": None if self._turn is None else {k: v.copy() for k, v in self._turn.items()},
+            "omega_c": self._omega_c.copy(),
+            "mech_prev": None if self.mech.prev is None else (self.mech.prev[0].copy(), self.mech.prev[1].copy()),
         }
 
     def set_state(self, st: dict) -> None:
@@ -617,3 +670,8 @@ class SainsEkf:
         self.last_star_innov = np.array(st["last_star_innov"])
         key, g0, grad = st["gcache"]
         self.mech._g.key, self.mech._g.g0, self.mech._g.grad_up = key, np.array(g0), grad
+        turn = st.get("turn")
+        self._turn = None if turn is None else {k: np.array(v, dtype=float) for k, v in turn.items()}
+        self._omega_c = np.array(st.get("omega_c", np.zeros(3)), dtype=float)
+        prev = st.get("mech_prev")
+        self.mech.prev = None if prev is None else (np.array(prev[0], dtype=float), np.array(prev[1], dtype=float))

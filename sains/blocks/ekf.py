@@ -34,7 +34,8 @@ from .star_sensor import N_SLOTS, StarSensor
 __all__ = ["SainsEkfBlock", "SENSOR_PORTS", "default_config"]
 
 #: the star-camera parameters the filter models (mirrored as ``star_<name>``)
-STAR_MODEL = ("bias_sigma", "scale_sigma", "nonorth_sigma_rad", "noise_sigma_rad", "almanac_error_sigma_rad")
+STAR_MODEL = ("bias_sigma", "scale_sigma", "nonorth_sigma_rad", "noise_sigma_rad", "almanac_error_sigma_rad",
+              "exposure_s")
 
 #: (state key, output port name, unit, size, description)
 SENSOR_PORTS = (
@@ -112,6 +113,9 @@ class SainsEkfBlock(Block):
         real("catalogue_sigma_rad", "parameter", 0.0, "rad",
              "1-sigma per axis of the catalogue's star places at the epoch (added to the almanac error)",
              min=0.0, max=0.01, user_unit="arcsec"),
+        boolean("coning_sculling", "parameter", False,
+                "two-sample coning and sculling corrections in the mechanization (sains.ins.Mechanization); "
+                "on by default when the vehicle's attitude profile turns it"),
         boolean("use_stars", "parameter", True, "process star frames"),
         boolean("use_altimeter", "parameter", True, "process altimeter samples"),
         boolean("use_odometer", "parameter", True, "process odometer samples (speed and zero-velocity updates)"),

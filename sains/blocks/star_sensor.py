@@ -29,6 +29,7 @@ from ..block import Block, rng_from_state, rng_state
 from ..constants import ARCSEC, DEG
 from ..errors import SainsInputError
 from ..geodesy import cross3, geodetic_to_pf, mat_lm
+from ..indexing import star_smear_variance
 from ..instruments import TriadErrors
 from ..units import ppm_to_ratio
 from .common import (body_ports, boolean, integer, real, resolve_body, seed_port, triad_truth_ports)
@@ -82,6 +83,13 @@ class StarSensor(Block):
              min=-10.0, max=10.0, origin="truth"),
         real("time_tag_jitter_s", "parameter", 0.0, "s", "white time-tag jitter, 1-sigma per frame",
              min=0.0, max=10.0, origin="truth"),
+        real("exposure_s", "parameter", 0.0, "s",
+             "exposure time: a star smears over exposure x |omega_ic_c x s| (0 = an instantaneous frame, the "
+             "paper's)", min=0.0, max=10.0),
+        real("blur_limit_rad", "parameter", 60.0 * ARCSEC, "rad",
+             "longest smear a frame may have: a frame with a longer one is rejected (counted in "
+             "n_frames_blurred); shorter smears add (length^2 / 12) to the noise variance", min=0.0, max=0.1,
+             user_unit="arcsec"),
         boolean("errors_enabled", "parameter", True, "draw the systematic errors"),
         boolean("noise_enabled", "parameter", True, "add the white noise u_s"),
         seed_port("seed of the star camera's random generator"),
@@ -89,12 +97,15 @@ class StarSensor(Block):
         real("lon_true_rad", "input", 0.0, "rad", "true longitude"),
         real("h_true_m", "input", 0.0, "m", "true height"),
         real("q_lc_true", "input", [0.0, 0.0, 0.0, 1.0], "1", "true attitude quaternion q_lc", shape=(4,)),
+        real("omega_ic_c_radps", "input", 0.0, "rad/s", "true inertial angular rate of the case, case frame",
+             shape=(3,)),
         integer("star_hip", "output", 0, "HIP number of the star in each slot (0 = empty)", shape=(N_SLOTS,)),
         real("s_c", "output", 0.0, "1", "measured unit vector of the star in each slot, case frame",
              shape=(N_SLOTS, 3)),
         boolean("star_valid", "output", False, "slot holds a measurement", shape=(N_SLOTS,)),
         integer("n_stars", "output", 0, "number of stars in the last frame"),
         integer("frame_count", "output", 0, "number of frames taken so far"),
+        integer("n_frames_blurred", "output", 0, "frames rejected for a smear above blur_limit_rad"),
         real("frame_time_s", "output", 0.0, "s", "time tag of the last frame (simulation time)"),
         real("sun_elevation_rad", "output", 0.0, "rad", "elevation of the Sun at the last frame"),
         *triad_truth_ports("star", "star camera", "1", ""),
@@ -168,9 +179,12 @@ class StarSensor(Block):
         order = np.argsort(coarse.mag[cand][ok], kind="stable")
         return hip[ok][order], coarse.mag[cand][ok][order], s_m[ok][order]
 
-    def measure(self, s_c_true: np.ndarray) -> np.ndarray:
-        """Eq. (7) plus the white noise of eq. (9): ``(I + Y + Xi)(s_c + b) + u``."""
+    def measure(self, s_c_true: np.ndarray, smear_var: float = 0.0) -> np.ndarray:
+        """Eq. (7) plus the white noise of eq. (9): ``(I + Y + Xi)(s_c + b) + u``; a smear adds
+        ``smear_var`` to the noise variance (:func:`sains.ekf.star_smear_variance`)."""
         sigma = self.param("noise_sigma_rad") if self.param("noise_enabled") else 0.0
+        if smear_var > 0.0:
+            sigma = math.sqrt(sigma * sigma + smear_var)
         u = self.rng.standard_normal(3) * sigma
         return self._m @ (np.asarray(s_c_true) + self.err.bias) + u
 
@@ -190,8 +204,16 @@ class StarSensor(Block):
         slots_hip[:] = 0
         slots_s[:] = 0.0
         slots_v[:] = 0
+        exposure = self.param("exposure_s")
+        smear = [0.0] * n
+        if exposure > 0.0 and n:
+            w = np.asarray(self.inp("omega_ic_c_radps"), dtype=float)
+            smear = [star_smear_variance(exposure, w, c_cm @ s_m[k]) for k in range(n)]
+            if math.sqrt(12.0 * max(smear)) > self.param("blur_limit_rad"):
+                self.out("n_frames_blurred")[0] += 1
+                n = 0
         for k in range(n):
-            slots_s[k] = self.measure(c_cm @ self._almanac_error(hip[k], s_m[k]))
+            slots_s[k] = self.measure(c_cm @ self._almanac_error(hip[k], s_m[k]), smear[k])
             slots_hip[k] = hip[k]
             slots_v[k] = 1
         self.out("n_stars")[0] = n

@@ -28,9 +28,14 @@ from ..geodesy import cross3, mat_lm, r_l
 from ..block import Block
 from ..constants import ARCSEC
 from ..errors import SainsInputError
-from .common import body_ports, gravity_ports, make_gravity, real, resolve_body, seed_port, string, unit_quaternion
+from ..indexing import IndexSchedule
+from .common import (body_ports, gravity_ports, integer, make_gravity, real, resolve_body, seed_port, string,
+                     unit_quaternion)
 
-__all__ = ["Vehicle"]
+__all__ = ["Vehicle", "INDEX_MAX"]
+
+#: most index angles a schedule may list
+INDEX_MAX = 8
 
 
 class Vehicle(Block):
@@ -58,12 +63,26 @@ class Vehicle(Block):
         seed_port("seed of the vehicle's random draws (synthetic tail, deflection error)"),
         string("rotation", "parameter", "iau", "planet rotation truth: iau (full model) or uniform (mean rate)",
                choices=("iau", "uniform")),
-        string("attitude_profile", "parameter", "static", "attitude profile: static or rotate",
-               choices=("static", "rotate")),
-        real("profile_axis_c", "parameter", [0.0, 0.0, 1.0], "1", "rotation axis of the rotate profile (case frame)",
-             shape=(3,)),
+        string("attitude_profile", "parameter", "static",
+               "attitude profile: static, rotate (continuous carouseling at profile_rate) or index (discrete "
+               "indexing: dwell at each of index_angles, turn at index_rate to the next, back to the first)",
+               choices=("static", "rotate", "index")),
+        string("indexing", "parameter", "turntable",
+               "what turns for rotate/index: turntable (the IMU and camera on a turntable, about profile_axis_c "
+               "fixed in the case) or rover (the whole rover turns in place, about the local vertical)",
+               choices=("turntable", "rover")),
+        real("profile_axis_c", "parameter", [0.0, 0.0, 1.0], "1",
+             "turntable axis of the rotate and index profiles (case frame)", shape=(3,)),
         real("profile_rate_radps", "parameter", 0.0, "rad/s", "rate of the rotate profile", min=-10.0, max=10.0,
              user_unit="deg/s"),
+        real("index_angles_rad", "parameter", [0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi, 0.0, 0.0, 0.0, 0.0], "rad",
+             "index angles about the axis (2 to 8; relative to the first, which is the site's attitude)",
+             shape=(INDEX_MAX,), min=-4 * np.pi, max=4 * np.pi, user_unit="deg", min_count=2,
+             count_port="index_count"),
+        integer("index_count", "parameter", 4, "number of index angles used", min=2, max=INDEX_MAX, origin="count"),
+        real("index_dwell_s", "parameter", 300.0, "s", "dwell at each index angle", min=0.0, max=1e6),
+        real("index_rate_radps", "parameter", 5.0 * np.pi / 180.0, "rad/s", "turn rate between index angles",
+             min=1e-6, max=10.0, user_unit="deg/s"),
         # outputs
         real("f_ic_c_mps2", "output", 0.0, "m/s2", "true specific force of the case, case frame (step mean)",
              shape=(3,)),
@@ -90,17 +109,13 @@ class Vehicle(Block):
         #: the deflection error added to the field, (xi north, eta east) rad
         self.deflection_error_rad = tuple(float(x) for x in sig * rng.standard_normal(2)) if sig > 0 else (0.0, 0.0)
         self.q0 = unit_quaternion(self, "q_lc")
-        axis = np.asarray(self.param("profile_axis_c"), dtype=float)
-        if self.param("attitude_profile") == "rotate":
-            n = float(np.linalg.norm(axis))
-            if not n > 0.0:
-                raise SainsInputError(f"{self.instance_name}.profile_axis_c", axis.tolist(), "must be a non-zero vector")
-            axis = axis / n
-        self.axis = axis
+        self.axis, self.schedule = self._profile()
         self.lat, self.lon, self.h = self.param("lat_rad"), self.param("lon_rad"), self.param("h_m")
         self._g_cache: tuple | None = None
         self._w_nodes = None
         self._static = self.param("attitude_profile") == "static" and type(self).site_at is Vehicle.site_at
+        self._turning_at_rest = (self.schedule is not None and type(self).site_at is Vehicle.site_at
+                                 and type(self).attitude_profile is Vehicle.attitude_profile)
         if type(self).site_at is not Vehicle.site_at and self.gravity.degree and self.gravity.degree > 20:
             # a moving vehicle on a high-degree field: evaluate it on a local grid and interpolate
             # (sains.gravity_cache: below 3e-8 m/s^2 on a 500 m grid, against 0.3-5 ms per direct call)
@@ -111,11 +126,39 @@ class Vehicle(Block):
         self._write(0.0, f, w)
 
     # -- motion hooks ----------------------------------------------------------------------
+    def _profile(self) -> tuple[np.ndarray, IndexSchedule | None]:
+        """The turning axis (case frame, unit) and the angle schedule of the rotate/index profiles."""
+        name = self.instance_name
+        prof = self.param("attitude_profile")
+        if prof == "static":
+            return np.array([0.0, 0.0, 1.0]), None
+        if self.param("indexing") == "rover":  # the local vertical, in the case frame
+            axis = quat_to_mat(self.q0).T @ np.array([0.0, 0.0, 1.0])
+        else:
+            axis = np.asarray(self.param("profile_axis_c"), dtype=float)
+            n = float(np.linalg.norm(axis))
+            if not (math.isfinite(n) and n > 0.0):
+                raise SainsInputError(f"{name}.profile_axis_c", axis.tolist(), "must be a non-zero vector")
+            axis = axis / n
+        if prof == "rotate":
+            return axis, IndexSchedule.continuous(self.param("profile_rate_radps"))
+        n_ang = int(self.param("index_count"))
+        if not 2 <= n_ang <= INDEX_MAX:
+            raise SainsInputError(f"{name}.index_count", n_ang, f"allowed range is [2, {INDEX_MAX}] (index angles)")
+        angles = [float(a) for a in np.asarray(self.param("index_angles_rad"))[:n_ang]]
+        rate, dwell = self.param("index_rate_radps"), self.param("index_dwell_s")
+        if not rate > 0.0:
+            raise SainsInputError(f"{name}.index_rate_radps", rate, "must be > 0")
+        try:
+            return axis, IndexSchedule.discrete(angles, dwell, rate)
+        except ValueError as exc:
+            raise SainsInputError(f"{name}.index_angles_rad", angles, str(exc)) from None
+
     def attitude_profile(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """``(q_lc, omega_lc_c)`` at time ``t_s``: attitude and its rate relative to l."""
-        if self.param("attitude_profile") == "rotate":
-            rate = self.param("profile_rate_radps")
-            return quat_mult(self.q0, rotvec_to_quat(self.axis * rate * t_s)), self.axis * rate
+        if self.schedule is not None:
+            psi, rate = self.schedule.angle_rate(t_s)
+            return quat_mult(self.q0, rotvec_to_quat(self.axis * psi)), self.axis * rate
         return self.q0, np.zeros(3)
 
     def site_at(self, t_s: float) -> tuple[float, float, float, np.ndarray]:
@@ -156,15 +199,31 @@ class Vehicle(Block):
         w = self.body.omega_radps
         return np.array([0.0, w * np.cos(lat), w * np.sin(lat)])
 
-    def _sense(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Instantaneous true specific force and inertial rate of the case, case frame."""
+    def _sense_l(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """True specific force and inertial rate of l (a vehicle at rest), l frame."""
         lat, lon, h, _ = self.site_at(t_s)
-        q, w_lc_c = self.attitude_profile(t_s)
-        c_lc = quat_to_mat(q)
         w_il = self._omega_mj_l(t_s, lat, lon)
         cen = -cross3(w_il, cross3(w_il, r_l(self.body, lat, h)))
-        f_l = -self._gravitation_l(lat, lon, h) - cen
+        return -self._gravitation_l(lat, lon, h) - cen, w_il
+
+    def _sense(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Instantaneous true specific force and inertial rate of the case, case frame."""
+        q, w_lc_c = self.attitude_profile(t_s)
+        c_lc = quat_to_mat(q)
+        f_l, w_il = self._sense_l(t_s)
         return c_lc.T @ f_l, c_lc.T @ w_il + w_lc_c
+
+    def _sense_turning(self, t_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact step means for the rotate/index profiles of a vehicle at rest
+        (:meth:`sains.indexing.IndexSchedule.mean_seen`): ``f_l`` and ``w_il`` change only with
+        the planet's rotation (over days), so their mid-step values hold over the step."""
+        f_l, w_il = self._sense_l(t_s + 0.5 * dt_s)
+        c0t = quat_to_mat(self.q0).T
+        sch, t1 = self.schedule, t_s + dt_s
+        f = sch.mean_seen(self.axis, c0t @ f_l, t_s, t1)
+        w = sch.mean_seen(self.axis, c0t @ w_il, t_s, t1)
+        w = w + self.axis * ((sch.angle_rate(t1)[0] - sch.angle_rate(t_s)[0]) / dt_s)
+        return f, w
 
     def _write(self, t_s: float, f_c: np.ndarray, w_c: np.ndarray) -> None:
         lat, lon, h, v = self.site_at(t_s)
@@ -184,6 +243,8 @@ class Vehicle(Block):
         if self._static:
             # only the planet's rotation varies (over days): the mid-step value is the mean
             f, w = self._sense(t_s + 0.5 * dt_s)
+        elif self._turning_at_rest:
+            f, w = self._sense_turning(t_s, dt_s)
         else:  # Simpson mean over the step
             f0, w0 = self._sense(t_s)
             fm, wm = self._sense(t_s + 0.5 * dt_s)
@@ -197,4 +258,3 @@ class Vehicle(Block):
     def _restore_internal_state(self, state: dict) -> None:
         self._g_cache = None
         self._w_nodes = None
-        self._static = self.param("attitude_profile") == "static" and type(self).site_at is Vehicle.site_at
