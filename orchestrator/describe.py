@@ -16,7 +16,8 @@ from .schema import SCHEMA, block_fields, user_default
 __all__ = ["describe_block"]
 
 _ORIGINS = {"scenario": "[scenario]", "site": "[site]", "truth": "[truth]", "seed": "[scenario] seed",
-            "count": "the length of a list"}
+            "count": "the length of a list",
+            "traverse": "[[traverse.legs]]"}
 
 
 def _num(x) -> str:

@@ -38,6 +38,8 @@ RECORD = (
     ("ekf", "n_invalid_input"), ("ekf", "filter_ok"),
     ("imu", "accel_bias_true_mps2"), ("imu", "gyro_bias_true_radps"),
     ("star_sensor", "star_bias_true"), ("star_sensor", "n_stars"),
+    ("vehicle", "distance_true_m"), ("ekf", "n_speed_accepted"), ("ekf", "n_speed_rejected"),
+    ("star_sensor", "n_frames_blurred"),
 )
 
 

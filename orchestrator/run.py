@@ -64,9 +64,12 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
             if key in table:
                 final[key] = float(table[key][k])
         for key in ("n_star_accepted", "n_star_rejected", "n_star_invalid", "n_alt_accepted", "n_alt_rejected",
-                    "n_zupt_accepted", "n_zupt_rejected", "n_invalid_input", "filter_ok"):
+                    "n_zupt_accepted", "n_zupt_rejected", "n_speed_accepted", "n_speed_rejected",
+                    "n_invalid_input", "filter_ok", "star_sensor.n_frames_blurred"):
             if key in table:
-                final[key] = int(table[key][k])
+                final[key.split(".")[-1]] = int(table[key][k])
+        if "distance_true_m" in table:
+            final["distance_m"] = float(table["distance_true_m"][k])
     label = imu_label(scn)
     grav = site_gravity(params)
     out = {
@@ -300,6 +303,9 @@ class ScenarioRun:
                 if self.plot:
                     plot_position_errors(self.out_dir / "position_errors.png", table,
                                          f"{self.scn.name}: {summary['description']}")
+                    if table.get("distance_true_m", [0.0])[-1] > 0.0:  # a traverse: against distance too
+                        from .traverse import plot_vs_distance
+                        plot_vs_distance(self.out_dir / "error_vs_distance.png", table, self.scn.name)
             if self.sensor_log is not None:
                 self.sensor_log.write(self.out_dir / "sensor_log.csv")
             write_json(self.out_dir / "summary.json", summary)

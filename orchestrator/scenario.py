@@ -266,6 +266,12 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     out["vehicle"] = {**common, "lat_rad": lat, "lon_rad": lon, "h_m": h, "q_lc": q_lc,
                       **_section_values(scn, "vehicle", out), "seed": seeds["vehicle"]}
+    legs = scn.values.get("traverse", {}).get("legs")
+    if legs:  # the start attitude is the terrain's: the filter starts from it too
+        from .traverse import vehicle_values
+
+        out["vehicle"].update(vehicle_values(legs, out["vehicle"], s["body"]))
+        q_lc = out["vehicle"]["q_lc"]
     out["imu"] = {**_section_values(scn, "imu", out, IMU_GRADES[s["imu_grade"]].values()), "seed": seeds["imu"]}
     out["star_sensor"] = {**common, **_section_values(scn, "star_sensor", out), "seed": seeds["star_sensor"]}
     out["altimeter"] = {**_section_values(scn, "altimeter", out), "seed": seeds["altimeter"]}
@@ -288,8 +294,9 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
             for n in names:
                 if prefix + n not in set_by_user:
                     ekf[prefix + n] = 0.0
-    if out["vehicle"].get("attitude_profile", "static") != "static" and "coning_sculling" not in set_by_user:
-        ekf["coning_sculling"] = True  # a turning case needs them (sains.ins.Mechanization)
+    turning = out["vehicle"].get("attitude_profile", "static") != "static" or bool(legs)
+    if turning and "motion_corrections" not in set_by_user:
+        ekf["motion_corrections"] = True  # a turning case needs them (sains.ins.Mechanization)
     out["ekf"] = ekf
     _complete(out["vehicle"], "vehicle")
     return out

@@ -160,6 +160,10 @@ SYSTEM_SECTIONS: dict[str, dict[str, Field]] = {
            description="with random = sphere: the latitude band [lo, hi] to draw from"),
     )},
 
+    # [[traverse.legs]]: a scripted traverse (orchestrator/traverse.py; the ranges are the vehicle's leg ports)
+    "traverse": {"legs": _f("legs", "legs", description="drive legs (heading_deg, speed_mps, duration_s or "
+                                                         "distance_m) and stop legs (stop_s, index)")},
+
     # component swaps: name = "path/to/other.fmu"
     "components": {c: _f(c, str, description="FMU that replaces this component") for c in COMPONENTS},
     # parameters of a swapped FMU by FMI scalar name (set after the scenario's own values for that
@@ -210,7 +214,7 @@ def build_schema(blocks: dict[str, type] | None = None) -> dict[str, dict[str, F
     schema["truth"] = truth_fields(blocks)
     for name in COMPONENTS:
         schema[name] = block_fields(blocks[name])
-    return {k: schema[k] for k in ("scenario", "site", "truth", *COMPONENTS, "components",
+    return {k: schema[k] for k in ("scenario", "site", "truth", *COMPONENTS, "traverse", "components",
                                   "component_parameters", "step_multiple")}
 
 
@@ -232,6 +236,10 @@ def check_value(schema: dict, section: str, key: str, value):
                                   else f"was retired: use the {new}")
         raise SainsInputError(where, value, "unknown key; allowed keys are " + ", ".join(schema[section]))
     typ = spec.type
+    if typ == "legs":
+        from .traverse import check_legs
+
+        return check_legs(value)
     if typ == AUTO:
         if value == "auto":
             return value

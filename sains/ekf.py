@@ -141,8 +141,11 @@ class FilterConfig:
     time_tag_jitter_sigma_s: float
     catalogue_sigma_rad: float
     # a turning case: coning/sculling in the mechanization, star smear over the exposure
-    coning_sculling: bool
+    motion_corrections: bool
     star_exposure_s: float
+    # the odometer's scale-factor error and slip, as fractions of the speed (white, in R)
+    odometer_scale_sigma: float
+    odometer_slip_sigma: float
 
     @classmethod
     def from_values(cls, get) -> "FilterConfig":
@@ -301,7 +304,7 @@ class SainsEkf:
         self.body = body
         self.gravity = gravity
         self.cfg = config
-        self.mech = Mechanization(body, gravity, coning_sculling=config.coning_sculling)
+        self.mech = Mechanization(body, gravity, motion_corrections=config.motion_corrections)
         self.star_directions_pf = star_directions_pf
         self.nav = NavState(0.0, 0.0, 0.0)
         self.sens = np.zeros(N_SENS)
@@ -598,7 +601,9 @@ class SainsEkf:
             return False  # |v| is not differentiable at rest; the ZUPT covers that case
         H = np.zeros((1, N_ERR))
         H[0, 3:6] = v / sp
-        r_speed = max(self.cfg.odometer_sigma_mps, MIN_SPEED_SIGMA_MPS) ** 2
+        c = self.cfg
+        r_speed = (max(c.odometer_sigma_mps, MIN_SPEED_SIGMA_MPS) ** 2
+                   + (c.odometer_scale_sigma ** 2 + c.odometer_slip_sigma ** 2) * sp * sp)
         ok, nis = self._apply(np.array([speed_mps - sp]), H, np.array([[r_speed]]), self.gate[1], "speed")
         self.counts["speed_accepted" if ok else "speed_rejected"] += 1
         self.last_nis["speed"] = nis

@@ -97,13 +97,18 @@ class _GravityCache:
     first-order step is below 1e-10 m/s^2 for a 10 m move.
     """
 
-    def __init__(self, body: Body, gravity, move_m: float = 10.0):
+    def __init__(self, body: Body, gravity, move_m: float = 10.0, horizontal_gradient: bool = False):
         self.body = body
         self.gravity = gravity
         self.move_m = move_m
         self.key: tuple[float, float, float] | None = None
         self.g0 = np.zeros(3)
         self.grad_up = 0.0
+        #: also follow the horizontal gradient of every component (central differences over 1 m
+        #: at each evaluation): a moving vehicle, where the 10 m steps of g0 would otherwise be
+        #: errors of ~6e-8 m/s^2 (normal gravity's latitude gradient over 10 m on Mars)
+        self.horizontal_gradient = horizontal_gradient
+        self.grad_ne = np.zeros((3, 2))
 
     def __call__(self, lat: float, lon: float, h: float) -> np.ndarray:
         if self.key is not None:
@@ -114,29 +119,38 @@ class _GravityCache:
             if dn * dn + de * de + (h - h0) ** 2 < self.move_m ** 2:
                 g = self.g0.copy()
                 g[2] += self.grad_up * (h - h0)
+                if self.horizontal_gradient:
+                    g += self.grad_ne[:, 0] * dn + self.grad_ne[:, 1] * de
                 return g
         self.key = (lat, lon, h)
         self.g0 = np.asarray(self.gravity.gravitation_l(lat, lon, h), dtype=float)
         r = float(np.linalg.norm(r_l(self.body, lat, h)))
         self.grad_up = 2.0 * float(np.linalg.norm(self.g0)) / r
+        if self.horizontal_gradient:
+            r_m, r_p = radii_of_curvature(self.body, lat)
+            e_lat, e_lon = 1.0 / r_m, 1.0 / (r_p * math.cos(lat))  # 1 m north, 1 m east
+            gl = self.gravity.gravitation_l
+            self.grad_ne[:, 0] = (np.asarray(gl(lat + e_lat, lon, h)) - np.asarray(gl(lat - e_lat, lon, h))) / 2.0
+            self.grad_ne[:, 1] = (np.asarray(gl(lat, lon + e_lon, h)) - np.asarray(gl(lat, lon - e_lon, h))) / 2.0
         return self.g0.copy()
 
 
 class Mechanization:
     """Integrates corrected IMU increments into the navigation state."""
 
-    def __init__(self, body: Body, gravity, coning_sculling: bool = False):
+    def __init__(self, body: Body, gravity, motion_corrections: bool = False):
         self.body = body
         self.gravity = gravity
-        self._g = _GravityCache(body, gravity)
-        #: two-sample coning and sculling corrections from the previous interval's increments
+        self._g = _GravityCache(body, gravity, horizontal_gradient=motion_corrections)
+        #: corrections for a turning or moving case (``motion_corrections``): the gravity cache
+        #: follows the horizontal gradient, and two-sample coning and sculling corrections from the previous interval's increments
         #: (Ignagni 1990, "Efficient class of optimized coning compensation algorithms", and
         #: Savage 1998, Strapdown Analytics eqs. 7.1.1.1-11 and 7.2.2.2.2-15):
         #: ``phi = dtheta + dtheta_prev x dtheta / 12`` and
         #: ``dv_scul = (dtheta_prev x dv + dv_prev x dtheta) / 12``.  Off (the default), the
         #: attitude is one rotation by dtheta: exact for a case at rest, where both terms vanish
         #: but for noise; a turning case at 5 deg/s drifts 1e-7 rad in 20 min without them.
-        self.coning_sculling = bool(coning_sculling)
+        self.motion_corrections = bool(motion_corrections)
         #: the previous interval's corrected (dv_c, dtheta_c), or None after a reset
         self.prev: tuple[np.ndarray, np.ndarray] | None = None
         #: a deflection of the vertical added to the field, (xi north, eta east) rad: the
@@ -156,7 +170,7 @@ class Mechanization:
         ``omega_ic_c`` over ``dt_s``.  Written in scalar arithmetic: it runs
         at every IMU interval.
         """
-        if self.coning_sculling:
+        if self.motion_corrections:
             dv_c = np.asarray(dv_c, dtype=float)
             dtheta_c = np.asarray(dtheta_c, dtype=float)
             prev, self.prev = self.prev, (dv_c.copy(), dtheta_c.copy())

@@ -98,7 +98,7 @@ def test_index_schedule_headings():
 
 def _closed_loop(coning: bool, duration_s: float = 600.0, dt: float = 0.1) -> tuple[float, float]:
     v = _vehicle(attitude_profile="index", index_dwell_s=60.0, index_rate_radps=5.0 * DEG, lat_rad=30.0 * DEG)
-    mech = Mechanization(v.body, v.gravity, coning_sculling=coning)
+    mech = Mechanization(v.body, v.gravity, motion_corrections=coning)
     nav = NavState(v.lat, v.lon, v.h, np.zeros(3), v.q0.copy())
     rm, rp = radii_of_curvature(v.body, v.lat)
     worst = 0.0
@@ -120,7 +120,7 @@ def test_mechanization_closed_loop_through_the_turns():
 
 def _filter_sigmas(cov_dt_s: float, duration_s: float = 120.0, dt: float = 0.1) -> np.ndarray:
     v = _vehicle(attitude_profile="rotate", profile_rate_radps=5.0 * DEG)
-    cfg = default_config(cov_dt_s=cov_dt_s, coning_sculling=True, accel_bias_sigma_mps2=1e-3,
+    cfg = default_config(cov_dt_s=cov_dt_s, motion_corrections=True, accel_bias_sigma_mps2=1e-3,
                          gyro_bias_sigma_radps=1e-6)
     f = SainsEkf(v.body, v.gravity, cfg)
     nav = NavState(v.lat, v.lon, v.h, np.zeros(3), v.q0.copy())

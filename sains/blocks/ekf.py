@@ -87,7 +87,7 @@ class SainsEkfBlock(Block):
         *mirror_ports(Imu, [p.name for p in IMU_ERROR_PORTS], "", "filter's IMU model"),
         *mirror_ports(StarSensor, STAR_MODEL, "star_", "filter's star-camera model"),
         *mirror_ports(Altimeter, ("sigma_m",), "altimeter_", "filter's altimeter model (R_h)"),
-        *mirror_ports(Odometer, ("sigma_mps",), "odometer_", "filter's odometer model"),
+        *mirror_ports(Odometer, ("sigma_mps", "scale_sigma", "slip_sigma"), "odometer_", "filter's odometer model"),
         real("zupt_sigma_mps", "parameter", 0.001, "m/s", "zero-velocity update 1-sigma per axis",
              min=1e-6, max=100.0),
         real("speed_update_min_mps", "parameter", 0.05, "m/s",
@@ -113,7 +113,7 @@ class SainsEkfBlock(Block):
         real("catalogue_sigma_rad", "parameter", 0.0, "rad",
              "1-sigma per axis of the catalogue's star places at the epoch (added to the almanac error)",
              min=0.0, max=0.01, user_unit="arcsec"),
-        boolean("coning_sculling", "parameter", False,
+        boolean("motion_corrections", "parameter", False,
                 "two-sample coning and sculling corrections in the mechanization (sains.ins.Mechanization); "
                 "on by default when the vehicle's attitude profile turns it"),
         boolean("use_stars", "parameter", True, "process star frames"),

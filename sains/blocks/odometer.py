@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..block import Block
+from ..block import Block, rng_from_state, rng_state
 from ..errors import SainsInputError
 from .common import boolean, integer, real, seed_port
 from .periodic import PeriodicSensor
@@ -25,6 +25,10 @@ class Odometer(PeriodicSensor, Block):
     DESCRIPTION = "Wheel odometer y_v = |v| + u_v (SAINS eq. 11) with a wheels-still flag and dropouts"
     PORTS = (
         real("sigma_mps", "parameter", 0.01, "m/s", "white-noise 1-sigma of the speed", min=0.0, max=100.0),
+        real("scale_sigma", "parameter", 0.0, "1", "wheel-radius scale-factor error 1-sigma (drawn once per run)",
+             min=0.0, max=0.5, user_unit="ppm"),
+        real("slip_sigma", "parameter", 0.0, "1", "wheel slip: each sample over-reads by |N(0, slip_sigma)| of "
+             "the speed (the wheels turn more than the ground passes)", min=0.0, max=0.5),
         real("rate_hz", "parameter", 1.0, "Hz", "sample rate", min=1e-3, max=1e3),
         real("still_threshold_mps", "parameter", 1e-3, "m/s", "speed below which the wheels are still",
              min=0.0, max=10.0),
@@ -40,6 +44,25 @@ class Odometer(PeriodicSensor, Block):
         real("speed_time_s", "output", 0.0, "s", "simulation time of the last sample", depends_on=()),
     )
 
+    def setup(self) -> None:
+        super().setup()
+        # the scale factor and the slips from their own stream: the noise draws stay the paper's
+        self.slip_rng = np.random.Generator(np.random.PCG64([self.param("seed"), 5]))
+        sig = self.param("scale_sigma")
+        self.scale_error = float(sig * self.slip_rng.standard_normal()) if sig > 0.0 else 0.0
+
+    def _internal_state(self) -> dict:
+        st = super()._internal_state()
+        st["slip_rng"] = rng_state(self.slip_rng)
+        return st
+
+    def _restore_internal_state(self, st: dict) -> None:
+        super()._restore_internal_state(st)
+        self.slip_rng = rng_from_state(st["slip_rng"])
+        sig = self.param("scale_sigma")
+        self.scale_error = float(sig * np.random.Generator(np.random.PCG64([self.param("seed"), 5])).standard_normal()) \
+            if sig > 0.0 else 0.0
+
     def sample(self, t1: float) -> None:
         v = np.asarray(self.inp("v_true_l_mps"), dtype=float)
         if not np.all(np.isfinite(v)):
@@ -48,6 +71,9 @@ class Odometer(PeriodicSensor, Block):
         noise = self.rng.standard_normal() * self.param("sigma_mps")
         lost = self.rng.random() < self.param("dropout_probability")
         still = speed < self.param("still_threshold_mps")
+        slip = self.param("slip_sigma")
+        if slip > 0.0 or self.scale_error:
+            speed *= 1.0 + self.scale_error + (abs(self.slip_rng.standard_normal()) * slip if slip > 0.0 else 0.0)
         self.out("speed_mps")[0] = speed + (noise if self.param("noise_enabled") else 0.0)
         self.out("speed_valid")[0] = 0 if lost else 1
         self.out("wheels_still")[0] = 1 if still else 0

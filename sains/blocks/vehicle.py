@@ -24,18 +24,22 @@ import math
 import numpy as np
 
 from ..attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
-from ..geodesy import cross3, mat_lm, r_l
+from ..geodesy import cross3, mat_lm, omega_ml_l, r_l
 from ..block import Block
 from ..constants import ARCSEC
 from ..errors import SainsInputError
 from ..indexing import IndexSchedule
-from .common import (body_ports, gravity_ports, integer, make_gravity, real, resolve_body, seed_port, string,
+from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, real, resolve_body, seed_port, string,
                      unit_quaternion)
 
-__all__ = ["Vehicle", "INDEX_MAX"]
+__all__ = ["Vehicle", "INDEX_MAX", "LEGS_MAX"]
 
 #: most index angles a schedule may list
 INDEX_MAX = 8
+#: most legs a traverse may have
+LEGS_MAX = 64
+#: Gauss-Legendre nodes and weights on [0, 1] of the moving vehicle's step means (exact to degree 7)
+_GL_X, _GL_W = (0.5 * (np.polynomial.legendre.leggauss(4)[0] + 1.0), 0.5 * np.polynomial.legendre.leggauss(4)[1])
 
 
 class Vehicle(Block):
@@ -83,6 +87,28 @@ class Vehicle(Block):
         real("index_dwell_s", "parameter", 300.0, "s", "dwell at each index angle", min=0.0, max=1e6),
         real("index_rate_radps", "parameter", 5.0 * np.pi / 180.0, "rad/s", "turn rate between index angles",
              min=1e-6, max=10.0, user_unit="deg/s"),
+        # a scripted traverse (sains.traverse), set from [[traverse.legs]]
+        integer("leg_count", "parameter", 0, "number of traverse legs (0: no traverse)", min=0, max=LEGS_MAX,
+                origin="traverse"),
+        real("leg_heading_rad", "parameter", [0.0] * LEGS_MAX, "rad", "heading of each drive leg, clockwise "
+             "from north", shape=(LEGS_MAX,), min=-2 * np.pi, max=2 * np.pi, origin="traverse"),
+        real("leg_speed_mps", "parameter", [0.0] * LEGS_MAX, "m/s", "horizontal cruise speed of each leg "
+             "(0: a stop)", shape=(LEGS_MAX,), min=0.0, max=10.0, origin="traverse"),
+        real("leg_duration_s", "parameter", [0.0] * LEGS_MAX, "s", "driving time (ramps included) or stop "
+             "time of each leg", shape=(LEGS_MAX,), min=0.0, max=1e7, origin="traverse"),
+        boolean("leg_index", "parameter", [False] * LEGS_MAX, "a stop that indexes the IMU", shape=(LEGS_MAX,),
+                origin="traverse"),
+        real("turn_rate_radps", "parameter", 5.0 * np.pi / 180.0, "rad/s",
+             "rate at which the rover turns in place to a drive leg's heading", min=1e-4, max=1.0,
+             user_unit="deg/s"),
+        real("ramp_s", "parameter", 10.0, "s", "time to reach a leg's speed from rest (raised-cosine "
+             "acceleration), and to stop", min=0.1, max=1000.0),
+        real("terrain_slope_rad", "parameter", 0.0, "rad", "grade of the terrain along the path",
+             min=-0.5, max=0.5, user_unit="deg"),
+        real("terrain_roughness_rad", "parameter", 0.0, "rad", "RMS of the pitch and of the roll roughness",
+             min=0.0, max=0.3, user_unit="deg"),
+        real("terrain_wavelength_m", "parameter", 20.0, "m", "longest wavelength of the roughness",
+             min=0.1, max=1e5),
         # outputs
         real("f_ic_c_mps2", "output", 0.0, "m/s2", "true specific force of the case, case frame (step mean)",
              shape=(3,)),
@@ -99,6 +125,7 @@ class Vehicle(Block):
         real("astro_lat_true_rad", "output", 0.0, "rad",
              "true astronomic latitude: of the plumb line of the true gravity (field plus deflection error)"),
         real("astro_lon_true_rad", "output", 0.0, "rad", "true astronomic longitude"),
+        real("distance_true_m", "output", 0.0, "m", "horizontal distance travelled"),
     )
 
     def setup(self) -> None:
@@ -111,13 +138,15 @@ class Vehicle(Block):
         self.q0 = unit_quaternion(self, "q_lc")
         self.axis, self.schedule = self._profile()
         self.lat, self.lon, self.h = self.param("lat_rad"), self.param("lon_rad"), self.param("h_m")
+        self.traverse = self._traverse()
         self._g_cache: tuple | None = None
         self._w_nodes = None
-        self._static = self.param("attitude_profile") == "static" and type(self).site_at is Vehicle.site_at
-        self._turning_at_rest = (self.schedule is not None and type(self).site_at is Vehicle.site_at
+        moving = self.traverse is not None or type(self).site_at is not Vehicle.site_at
+        self._static = self.param("attitude_profile") == "static" and not moving
+        self._turning_at_rest = (self.schedule is not None and not moving
                                  and type(self).attitude_profile is Vehicle.attitude_profile)
-        if type(self).site_at is not Vehicle.site_at and self.gravity.degree and self.gravity.degree > 20:
-            # a moving vehicle on a high-degree field: evaluate it on a local grid and interpolate
+        if moving and self.gravity.degree:
+            # a moving vehicle on a spherical-harmonic field: evaluate it on a local grid and interpolate
             # (sains.gravity_cache: below 3e-8 m/s^2 on a 500 m grid, against 0.3-5 ms per direct call)
             from ..gravity_cache import CachedGravity
 
@@ -154,8 +183,42 @@ class Vehicle(Block):
         except ValueError as exc:
             raise SainsInputError(f"{name}.index_angles_rad", angles, str(exc)) from None
 
+    def _traverse(self):
+        """The scripted traverse of the leg ports, or None."""
+        n = int(self.param("leg_count"))
+        if n == 0:
+            return None
+        from ..traverse import MAX_ABS_LAT_RAD, Leg, Traverse, latitude_extent, start_attitude, terrain_from_params
+
+        hd, sp, du = (np.asarray(self.param(k), dtype=float)[:n] for k in ("leg_heading_rad", "leg_speed_mps",
+                                                                        "leg_duration_s"))
+        ix = np.asarray(self.param("leg_index"))[:n]
+        ramp = self.param("ramp_s")
+        legs = [Leg(float(hd[k]), float(sp[k]), float(du[k]), bool(ix[k])) for k in range(n)]
+        for k, leg in enumerate(legs):
+            if leg.speed_mps > 0.0 and not leg.duration_s > 2.0 * ramp:
+                raise SainsInputError(f"{self.instance_name}.leg_duration_s[{k + 1}]", leg.duration_s,
+                                      f"a drive leg must last more than twice ramp_s ({2 * ramp:g} s)")
+        lo, hi = latitude_extent(self.body, self.lat, legs, ramp)
+        if max(-lo, hi) > MAX_ABS_LAT_RAD:
+            raise SainsInputError(f"{self.instance_name}.leg_duration_s", [round(math.degrees(lo), 3),
+                                  round(math.degrees(hi), 3)], "the traverse must stay within latitude +-89.5 deg")
+        terrain = terrain_from_params(self.param)
+        c = quat_to_mat(self.q0)
+        heading0 = math.atan2(c[0, 1], c[1, 1])  # of the case y axis, clockwise from north
+        q_start = start_attitude(heading0, terrain)
+        if not abs(abs(float(q_start @ self.q0)) - 1.0) < 1e-9:
+            raise SainsInputError(f"{self.instance_name}.q_lc", self.q0.tolist(),
+                                  f"must be the traverse's start attitude {q_start.tolist()} (the heading, and the "
+                                  "terrain's pitch and roll at the start: sains.traverse.start_attitude)")
+        sched = self.schedule if self.param("attitude_profile") == "index" else None
+        return Traverse(self.body, self.lat, self.lon, heading0, legs, self.param("turn_rate_radps"), ramp,
+                        terrain, sched)
+
     def attitude_profile(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """``(q_lc, omega_lc_c)`` at time ``t_s``: attitude and its rate relative to l."""
+        if self.traverse is not None:
+            return self.traverse.attitude(t_s, self.axis if self.schedule is not None else None)
         if self.schedule is not None:
             psi, rate = self.schedule.angle_rate(t_s)
             return quat_mult(self.q0, rotvec_to_quat(self.axis * psi)), self.axis * rate
@@ -163,6 +226,9 @@ class Vehicle(Block):
 
     def site_at(self, t_s: float) -> tuple[float, float, float, np.ndarray]:
         """``(lat, lon, h, v_l)`` at ``t_s``; the stationary vehicle stays put."""
+        if self.traverse is not None:
+            lat, lon = self.traverse.lat_lon(t_s)
+            return lat, lon, self.traverse.height(t_s)[0], self.traverse.velocity_l(t_s)[0]
         return self.lat, self.lon, self.h, np.zeros(3)
 
     # -- physics ---------------------------------------------------------------------------
@@ -213,6 +279,34 @@ class Vehicle(Block):
         f_l, w_il = self._sense_l(t_s)
         return c_lc.T @ f_l, c_lc.T @ w_il + w_lc_c
 
+    def _sense_moving(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Instantaneous specific force and inertial rate of a case on the traverse (eq. 16 solved
+        for ``mat_lc a_c``, eq. 20 for ``omega_ic_c``), case frame."""
+        lat, lon, h, v = self.site_at(t_s)
+        _, a_l = self.traverse.velocity_l(t_s)
+        q, w_lc_c = self.attitude_profile(t_s)
+        c_lc = quat_to_mat(q)
+        w_im = self._omega_mj_l(t_s, lat, lon)
+        w_ml = omega_ml_l(self.body, lat, h, v)
+        cen = -cross3(w_im, cross3(w_im, r_l(self.body, lat, h)))
+        f_l = a_l - self._gravitation_l(lat, lon, h) - cen + cross3(w_ml + 2.0 * w_im, v)
+        return c_lc.T @ f_l, c_lc.T @ (w_im + w_ml) + w_lc_c
+
+    def _sense_traverse(self, t_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Step means on the traverse: Gauss-Legendre (4 nodes) on each piece between the times where
+        the motion's derivatives jump."""
+        self.traverse.mark()
+        if self.traverse.phase_kind(t_s, t_s + dt_s) == "rest":  # at rest: the mid-step value is the mean
+            return self._sense(t_s + 0.5 * dt_s)
+        cuts = [t_s, *self.traverse.breakpoints(t_s, t_s + dt_s), t_s + dt_s]
+        f, w = np.zeros(3), np.zeros(3)
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            for x, wt in zip(_GL_X, _GL_W):
+                fk, wk = self._sense_moving(a + x * (b - a))
+                f += (wt * (b - a)) * fk
+                w += (wt * (b - a)) * wk
+        return f / dt_s, w / dt_s
+
     def _sense_turning(self, t_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact step means for the rotate/index profiles of a vehicle at rest
         (:meth:`sains.indexing.IndexSchedule.mean_seen`): ``f_l`` and ``w_il`` change only with
@@ -234,6 +328,8 @@ class Vehicle(Block):
         self.out("q_lc_true")[:] = quat_normalize(q)
         self._gravitation_l(lat, lon, h)
         self.out("astro_lat_true_rad")[0], self.out("astro_lon_true_rad")[0] = self._g_cache[2]
+        if self.traverse is not None:
+            self.out("distance_true_m")[0] = self.traverse.motion(t_s)[0]
         for name, val in (("lat_true_rad", lat), ("lon_true_rad", lon), ("h_true_m", h),
                           ("speed_true_mps", float(np.linalg.norm(v))), ("t_tdb_s", self.epoch_tdb_s + t_s)):
             self.out(name)[0] = val
@@ -245,6 +341,8 @@ class Vehicle(Block):
             f, w = self._sense(t_s + 0.5 * dt_s)
         elif self._turning_at_rest:
             f, w = self._sense_turning(t_s, dt_s)
+        elif self.traverse is not None:
+            f, w = self._sense_traverse(t_s, dt_s)
         else:  # Simpson mean over the step
             f0, w0 = self._sense(t_s)
             fm, wm = self._sense(t_s + 0.5 * dt_s)
