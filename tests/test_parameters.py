@@ -162,13 +162,19 @@ def test_a_renamed_key_names_its_new_name(section, old):
 
 def test_every_block_parameter_is_in_the_schema_or_set_by_the_assembly():
     """No parameter is silently unreachable from a scenario file."""
+    from orchestrator.traverse import vehicle_values
+
     for name, cls in BLOCKS.items():
         keys = {f.port for f in SCHEMA[name].values()}
         resolved = resolve(parse_scenario({}, "d", "test"))[name]
         for p in cls.ports("parameter"):
             truth_ports = {f.port for f in SCHEMA["truth"].values()}
+            counts = {q.count_port for q in cls.ports("parameter") if q.count_port and q.name in keys}
+            legs = set(vehicle_values([{"stop_s": 1.0, "index": False}], {}, "mars")) if name == "vehicle" else set()
             assert p.name in keys or p.origin in ("scenario", "site", "seed") or (
-                p.origin == "truth" and p.name in truth_ports), (name, p.name)
+                p.origin == "truth" and p.name in truth_ports) or (
+                p.origin == "count" and p.name in counts) or (
+                p.origin == "traverse" and p.name in legs), (name, p.name)
             if p.origin in ("scenario", "site", "truth", "seed"):
                 assert p.name in resolved, (name, p.name)
 
