@@ -189,6 +189,9 @@ class Vehicle(Block):
         if n == 0:
             return None
         from ..traverse import MAX_ABS_LAT_RAD, Leg, Traverse, latitude_extent, start_attitude, terrain_from_params
+        if self.param("attitude_profile") == "rotate":
+            raise SainsInputError(f"{self.instance_name}.attitude_profile", "rotate",
+                                  "a traverse allows static or index (indexing at the stops that ask for it)")
 
         hd, sp, du = (np.asarray(self.param(k), dtype=float)[:n] for k in ("leg_heading_rad", "leg_speed_mps",
                                                                         "leg_duration_s"))
