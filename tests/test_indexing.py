@@ -153,3 +153,23 @@ def test_bad_indexing_is_one_line_exit_2(tmp_path, line, text):
     r = orchestrate(str(p), "--backend", "inprocess", "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert r.returncode == 2 and text in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_rover_indexing_turns_about_the_local_vertical():
+    """indexing = "rover": on a tilted site the case turns about the local vertical (l up), so
+    mat_lc(t) mat_lc0^T is a rotation about up by the index angle; a turntable turns about its
+    case axis instead."""
+    q0 = quat_mult(np.array([math.sin(0.1), 0.0, 0.0, math.cos(0.1)]), np.array([0.0, math.sin(0.05), 0.0,
+                                                                                 math.cos(0.05)]))
+    up = np.array([0.0, 0.0, 1.0])
+    for mode in ("rover", "turntable"):
+        v = _vehicle(q_lc=q0.tolist(), attitude_profile="index", indexing=mode, index_dwell_s=10.0,
+                     index_rate_radps=10 * DEG)
+        t = 10.0 + 9.0 + 5.0  # dwelling at 90 deg
+        rel = quat_to_mat(v.attitude_profile(t)[0]) @ quat_to_mat(q0).T
+        if mode == "rover":
+            assert np.allclose(rel @ up, up, atol=1e-14)
+            assert math.degrees(math.atan2(rel[1, 0], rel[0, 0])) == pytest.approx(90.0, abs=1e-9)
+        else:
+            axis_l = quat_to_mat(q0) @ up
+            assert np.allclose(rel @ axis_l, axis_l, atol=1e-14) and not np.allclose(rel @ up, up, atol=1e-3)
