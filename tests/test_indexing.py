@@ -173,3 +173,18 @@ def test_rover_indexing_turns_about_the_local_vertical():
         else:
             axis_l = quat_to_mat(q0) @ up
             assert np.allclose(rel @ axis_l, axis_l, atol=1e-14) and not np.allclose(rel @ up, up, atol=1e-3)
+
+
+def test_indexed_scenario_short_run():
+    """mars_ln100s_indexed, first 600 s (one turn after 300 s): below the 30 m goal, each axis within
+    3 sigma, and the frames taken during the 5 deg/s turns rejected for their smear."""
+    from orchestrator.run import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    res = run_scenario(load_scenario("mars_ln100s_indexed").with_overrides(duration_s=600.0), None,
+                       write=False, plot=False)
+    f = res.summary["final"]
+    assert f["sigma_horizontal_m"] < 30.0
+    for axis in ("north", "east", "up"):
+        assert abs(f[f"error_{axis}_m"]) <= 3.0 * f[f"sigma_{axis}_m"], (axis, f)
+    assert 5 <= f["n_frames_blurred"] <= 10  # the 18 s turn, a frame every 2 s
