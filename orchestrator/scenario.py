@@ -207,6 +207,10 @@ def _section_values(scn: Scenario, section: str, resolved: dict[str, dict[str, A
         if key in given and given[key] != "auto":
             v = given[key]
             out[f.port] = ([f.to_si(x) for x in v] if isinstance(v, list) else f.to_si(v)) if f.to_si else v
+            if f.min_size:  # a variable-length list: padded to its port's size, its length to its count port
+                port = next(p for p in BLOCKS[section].PORTS if p.name == f.port)
+                out[port.count_port] = len(v)
+                out[f.port] = list(out[f.port]) + [0.0] * (f.size - len(v))
         elif f.mirrors:
             blk, port = f.mirrors.split(".")
             out[f.port] = resolved[blk][port]
@@ -262,6 +266,12 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     out["vehicle"] = {**common, "lat_rad": lat, "lon_rad": lon, "h_m": h, "q_lc": q_lc,
                       **_section_values(scn, "vehicle", out), "seed": seeds["vehicle"]}
+    legs = scn.values.get("traverse", {}).get("legs")
+    if legs:  # the start attitude is the terrain's: the filter starts from it too
+        from .traverse import vehicle_values
+
+        out["vehicle"].update(vehicle_values(legs, out["vehicle"], s["body"]))
+        q_lc = out["vehicle"]["q_lc"]
     out["imu"] = {**_section_values(scn, "imu", out, IMU_GRADES[s["imu_grade"]].values()), "seed": seeds["imu"]}
     out["star_sensor"] = {**common, **_section_values(scn, "star_sensor", out), "seed": seeds["star_sensor"]}
     out["altimeter"] = {**_section_values(scn, "altimeter", out), "seed": seeds["altimeter"]}
@@ -284,6 +294,9 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
             for n in names:
                 if prefix + n not in set_by_user:
                     ekf[prefix + n] = 0.0
+    turning = out["vehicle"].get("attitude_profile", "static") != "static" or bool(legs)
+    if turning and "motion_corrections" not in set_by_user:
+        ekf["motion_corrections"] = True  # a turning case needs them (sains.ins.Mechanization)
     out["ekf"] = ekf
     _complete(out["vehicle"], "vehicle")
     return out

@@ -45,6 +45,7 @@ class Field:
     port: str = ""  # the block port it sets ("" = not a block parameter)
     to_si: Callable[[float], float] | None = None
     mirrors: str = ""  # "<block>.<port>" whose value is the default
+    min_size: int = 0  # a variable-length list: min_size..size entries (0: exactly size)
 
 
 def _factor(port) -> float:
@@ -83,7 +84,8 @@ def _port_field(p, default=Ellipsis) -> Field:
     else:
         typ = NUM
     return Field(key, typ, user_default(p) if default is Ellipsis else default, lo, hi, tuple(p.choices),
-                 p.size if p.shape else 0, "" if unit == "1" else unit, p.description, p.name, conv, p.origin)
+                 p.size if p.shape else 0, "" if unit == "1" else unit, p.description, p.name, conv, p.origin,
+                 p.min_count)
 
 
 def block_fields(block_cls) -> dict[str, Field]:
@@ -158,6 +160,10 @@ SYSTEM_SECTIONS: dict[str, dict[str, Field]] = {
            description="with random = sphere: the latitude band [lo, hi] to draw from"),
     )},
 
+    # [[traverse.legs]]: a scripted traverse (orchestrator/traverse.py; the ranges are the vehicle's leg ports)
+    "traverse": {"legs": _f("legs", "legs", description="drive legs (heading_deg, speed_mps, duration_s or "
+                                                         "distance_m) and stop legs (stop_s, index)")},
+
     # component swaps: name = "path/to/other.fmu"
     "components": {c: _f(c, str, description="FMU that replaces this component") for c in COMPONENTS},
     # parameters of a swapped FMU by FMI scalar name (set after the scenario's own values for that
@@ -208,7 +214,7 @@ def build_schema(blocks: dict[str, type] | None = None) -> dict[str, dict[str, F
     schema["truth"] = truth_fields(blocks)
     for name in COMPONENTS:
         schema[name] = block_fields(blocks[name])
-    return {k: schema[k] for k in ("scenario", "site", "truth", *COMPONENTS, "components",
+    return {k: schema[k] for k in ("scenario", "site", "truth", *COMPONENTS, "traverse", "components",
                                   "component_parameters", "step_multiple")}
 
 
@@ -230,6 +236,10 @@ def check_value(schema: dict, section: str, key: str, value):
                                   else f"was retired: use the {new}")
         raise SainsInputError(where, value, "unknown key; allowed keys are " + ", ".join(schema[section]))
     typ = spec.type
+    if typ == "legs":
+        from .traverse import check_legs
+
+        return check_legs(value)
     if typ == AUTO:
         if value == "auto":
             return value
@@ -261,9 +271,11 @@ def check_value(schema: dict, section: str, key: str, value):
                 raise SainsInputError(f"{where}.{k}", v, "must be a string, number or boolean (one FMI scalar)")
         return dict(value)
     elif typ is list:
-        if not (isinstance(value, list) and len(value) == spec.size and all(
+        lo_n = spec.min_size or spec.size
+        if not (isinstance(value, list) and lo_n <= len(value) <= spec.size and all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)):
-            raise SainsInputError(where, value, f"must be a list of {spec.size} finite numbers")
+            n = f"{lo_n} to {spec.size}" if lo_n < spec.size else f"{spec.size}"
+            raise SainsInputError(where, value, f"must be a list of {n} finite numbers")
         value = [float(x) for x in value]
     if spec.choices and value not in spec.choices:
         raise SainsInputError(where, value, "allowed values are " + ", ".join(spec.choices))

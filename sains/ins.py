@@ -97,7 +97,7 @@ class _GravityCache:
     first-order step is below 1e-10 m/s^2 for a 10 m move.
     """
 
-    def __init__(self, body: Body, gravity, move_m: float = 10.0):
+    def __init__(self, body: Body, gravity, move_m: float = 10.0, horizontal_gradient: bool = False):
         self.body = body
         self.gravity = gravity
         self.move_m = move_m
@@ -105,6 +105,11 @@ class _GravityCache:
         self.g0 = np.zeros(3)
         self.grad_up = 0.0
         self._key_terms: tuple | None = None
+        #: also follow the horizontal gradient of every component (central differences over 1 m
+        #: at each evaluation): a moving vehicle, where the 10 m steps of g0 would otherwise be
+        #: errors of ~6e-8 m/s^2 (normal gravity's latitude gradient over 10 m on Mars)
+        self.horizontal_gradient = horizontal_gradient
+        self.grad_ne = np.zeros((3, 2))
 
     def __call__(self, lat: float, lon: float, h: float) -> np.ndarray:
         return np.array(self.components(lat, lon, h))
@@ -119,11 +124,21 @@ class _GravityCache:
             dn = (lat - lat0) * r_m
             de = (lon - lon0) * r_p * cos0
             if dn * dn + de * de + (h - h0) ** 2 < self.move_m ** 2:
+                if self.horizontal_gradient:
+                    gn = self.grad_ne
+                    return (g0[0] + (gn[0, 0] * dn + gn[0, 1] * de), g0[1] + (gn[1, 0] * dn + gn[1, 1] * de),
+                            (g0[2] + self.grad_up * (h - h0)) + (gn[2, 0] * dn + gn[2, 1] * de))
                 return g0[0], g0[1], g0[2] + self.grad_up * (h - h0)
         self.key = (lat, lon, h)
         self.g0 = np.asarray(self.gravity.gravitation_l(lat, lon, h), dtype=float)
         r = float(np.linalg.norm(r_l(self.body, lat, h)))
         self.grad_up = 2.0 * float(np.linalg.norm(self.g0)) / r
+        if self.horizontal_gradient:
+            r_m, r_p = radii_of_curvature(self.body, lat)
+            e_lat, e_lon = 1.0 / r_m, 1.0 / (r_p * math.cos(lat))  # 1 m north, 1 m east
+            gl = self.gravity.gravitation_l
+            self.grad_ne[:, 0] = (np.asarray(gl(lat + e_lat, lon, h)) - np.asarray(gl(lat - e_lat, lon, h))) / 2.0
+            self.grad_ne[:, 1] = (np.asarray(gl(lat, lon + e_lon, h)) - np.asarray(gl(lat, lon - e_lon, h))) / 2.0
         self._set_terms()
         return tuple(self._key_terms[7])
 
@@ -137,10 +152,21 @@ class _GravityCache:
 class Mechanization:
     """Integrates corrected IMU increments into the navigation state."""
 
-    def __init__(self, body: Body, gravity):
+    def __init__(self, body: Body, gravity, motion_corrections: bool = False):
         self.body = body
         self.gravity = gravity
-        self._g = _GravityCache(body, gravity)
+        self._g = _GravityCache(body, gravity, horizontal_gradient=motion_corrections)
+        #: corrections for a turning or moving case (``motion_corrections``): the gravity cache
+        #: follows the horizontal gradient, and two-sample coning and sculling corrections from the previous interval's increments
+        #: (Ignagni 1990, "Efficient class of optimized coning compensation algorithms", and
+        #: Savage 1998, Strapdown Analytics eqs. 7.1.1.1-11 and 7.2.2.2.2-15):
+        #: ``phi = dtheta + dtheta_prev x dtheta / 12`` and
+        #: ``dv_scul = (dtheta_prev x dv + dv_prev x dtheta) / 12``.  Off (the default), the
+        #: attitude is one rotation by dtheta: exact for a case at rest, where both terms vanish
+        #: but for noise; a turning case at 5 deg/s drifts 1e-7 rad in 20 min without them.
+        self.motion_corrections = bool(motion_corrections)
+        #: the previous interval's corrected (dv_c, dtheta_c), or None after a reset
+        self.prev: tuple[np.ndarray, np.ndarray] | None = None
         #: a deflection of the vertical added to the field, (xi north, eta east) rad: the
         #: horizontal gravity becomes g_up * (eta, xi) more (the filter's estimate of what its
         #: field omits)
@@ -158,6 +184,14 @@ class Mechanization:
         ``omega_ic_c`` over ``dt_s``.  Written in scalar arithmetic: it runs
         at every IMU interval.
         """
+        if self.motion_corrections:
+            dv_c = np.asarray(dv_c, dtype=float)
+            dtheta_c = np.asarray(dtheta_c, dtype=float)
+            prev, self.prev = self.prev, (dv_c.copy(), dtheta_c.copy())
+            if prev is not None:
+                dv_p, dth_p = prev
+                dv_c = dv_c + (np.cross(dth_p, dv_c) + np.cross(dv_p, dtheta_c)) / 12.0
+                dtheta_c = dtheta_c + np.cross(dth_p, dtheta_c) / 12.0
         body = self.body
         lat, lon, h = nav.lat_rad, nav.lon_rad, nav.h_m
         ve, vn, vu = _floats(nav.v_l_mps)

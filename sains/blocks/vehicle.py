@@ -24,13 +24,22 @@ import math
 import numpy as np
 
 from ..attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
-from ..geodesy import cross3, mat_lm, r_l
+from ..geodesy import cross3, mat_lm, omega_ml_l, r_l
 from ..block import Block
 from ..constants import ARCSEC
 from ..errors import SainsInputError
-from .common import body_ports, gravity_ports, make_gravity, real, resolve_body, seed_port, string, unit_quaternion
+from ..indexing import IndexSchedule
+from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, real, resolve_body, seed_port, string,
+                     unit_quaternion)
 
-__all__ = ["Vehicle"]
+__all__ = ["Vehicle", "INDEX_MAX", "LEGS_MAX"]
+
+#: most index angles a schedule may list
+INDEX_MAX = 8
+#: most legs a traverse may have
+LEGS_MAX = 64
+#: Gauss-Legendre nodes and weights on [0, 1] of the moving vehicle's step means (exact to degree 7)
+_GL_X, _GL_W = (0.5 * (np.polynomial.legendre.leggauss(4)[0] + 1.0), 0.5 * np.polynomial.legendre.leggauss(4)[1])
 
 
 class Vehicle(Block):
@@ -58,12 +67,48 @@ class Vehicle(Block):
         seed_port("seed of the vehicle's random draws (synthetic tail, deflection error)"),
         string("rotation", "parameter", "iau", "planet rotation truth: iau (full model) or uniform (mean rate)",
                choices=("iau", "uniform")),
-        string("attitude_profile", "parameter", "static", "attitude profile: static or rotate",
-               choices=("static", "rotate")),
-        real("profile_axis_c", "parameter", [0.0, 0.0, 1.0], "1", "rotation axis of the rotate profile (case frame)",
-             shape=(3,)),
+        string("attitude_profile", "parameter", "static",
+               "attitude profile: static, rotate (continuous carouseling at profile_rate) or index (discrete "
+               "indexing: dwell at each of index_angles, turn at index_rate to the next, back to the first)",
+               choices=("static", "rotate", "index")),
+        string("indexing", "parameter", "turntable",
+               "what turns for rotate/index: turntable (the IMU and camera on a turntable, about profile_axis_c "
+               "fixed in the case) or rover (the whole rover turns in place, about the local vertical)",
+               choices=("turntable", "rover")),
+        real("profile_axis_c", "parameter", [0.0, 0.0, 1.0], "1",
+             "turntable axis of the rotate and index profiles (case frame)", shape=(3,)),
         real("profile_rate_radps", "parameter", 0.0, "rad/s", "rate of the rotate profile", min=-10.0, max=10.0,
              user_unit="deg/s"),
+        real("index_angles_rad", "parameter", [0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi, 0.0, 0.0, 0.0, 0.0], "rad",
+             "index angles about the axis (2 to 8; relative to the first, which is the site's attitude)",
+             shape=(INDEX_MAX,), min=-4 * np.pi, max=4 * np.pi, user_unit="deg", min_count=2,
+             count_port="index_count"),
+        integer("index_count", "parameter", 4, "number of index angles used", min=2, max=INDEX_MAX, origin="count"),
+        real("index_dwell_s", "parameter", 300.0, "s", "dwell at each index angle", min=0.0, max=1e6),
+        real("index_rate_radps", "parameter", 5.0 * np.pi / 180.0, "rad/s", "turn rate between index angles",
+             min=1e-6, max=10.0, user_unit="deg/s"),
+        # a scripted traverse (sains.traverse), set from [[traverse.legs]]
+        integer("leg_count", "parameter", 0, "number of traverse legs (0: no traverse)", min=0, max=LEGS_MAX,
+                origin="traverse"),
+        real("leg_heading_rad", "parameter", [0.0] * LEGS_MAX, "rad", "heading of each drive leg, clockwise "
+             "from north", shape=(LEGS_MAX,), min=-2 * np.pi, max=2 * np.pi, origin="traverse"),
+        real("leg_speed_mps", "parameter", [0.0] * LEGS_MAX, "m/s", "horizontal cruise speed of each leg "
+             "(0: a stop)", shape=(LEGS_MAX,), min=0.0, max=10.0, origin="traverse"),
+        real("leg_duration_s", "parameter", [0.0] * LEGS_MAX, "s", "driving time (ramps included) or stop "
+             "time of each leg", shape=(LEGS_MAX,), min=0.0, max=1e7, origin="traverse"),
+        boolean("leg_index", "parameter", [False] * LEGS_MAX, "a stop that indexes the IMU", shape=(LEGS_MAX,),
+                origin="traverse"),
+        real("turn_rate_radps", "parameter", 5.0 * np.pi / 180.0, "rad/s",
+             "rate at which the rover turns in place to a drive leg's heading", min=1e-4, max=1.0,
+             user_unit="deg/s"),
+        real("ramp_s", "parameter", 10.0, "s", "time to reach a leg's speed from rest (raised-cosine "
+             "acceleration), and to stop", min=0.1, max=1000.0),
+        real("terrain_slope_rad", "parameter", 0.0, "rad", "grade of the terrain along the path",
+             min=-0.5, max=0.5, user_unit="deg"),
+        real("terrain_roughness_rad", "parameter", 0.0, "rad", "RMS of the pitch and of the roll roughness",
+             min=0.0, max=0.3, user_unit="deg"),
+        real("terrain_wavelength_m", "parameter", 20.0, "m", "longest wavelength of the roughness",
+             min=0.1, max=1e5),
         # outputs
         real("f_ic_c_mps2", "output", 0.0, "m/s2", "true specific force of the case, case frame (step mean)",
              shape=(3,)),
@@ -80,6 +125,7 @@ class Vehicle(Block):
         real("astro_lat_true_rad", "output", 0.0, "rad",
              "true astronomic latitude: of the plumb line of the true gravity (field plus deflection error)"),
         real("astro_lon_true_rad", "output", 0.0, "rad", "true astronomic longitude"),
+        real("distance_true_m", "output", 0.0, "m", "horizontal distance travelled"),
     )
 
     def setup(self) -> None:
@@ -90,19 +136,17 @@ class Vehicle(Block):
         #: the deflection error added to the field, (xi north, eta east) rad
         self.deflection_error_rad = tuple(float(x) for x in sig * rng.standard_normal(2)) if sig > 0 else (0.0, 0.0)
         self.q0 = unit_quaternion(self, "q_lc")
-        axis = np.asarray(self.param("profile_axis_c"), dtype=float)
-        if self.param("attitude_profile") == "rotate":
-            n = float(np.linalg.norm(axis))
-            if not n > 0.0:
-                raise SainsInputError(f"{self.instance_name}.profile_axis_c", axis.tolist(), "must be a non-zero vector")
-            axis = axis / n
-        self.axis = axis
+        self.axis, self.schedule = self._profile()
         self.lat, self.lon, self.h = self.param("lat_rad"), self.param("lon_rad"), self.param("h_m")
+        self.traverse = self._traverse()
         self._g_cache: tuple | None = None
         self._w_nodes = None
-        self._static = self.param("attitude_profile") == "static" and type(self).site_at is Vehicle.site_at
-        if type(self).site_at is not Vehicle.site_at and self.gravity.degree and self.gravity.degree > 20:
-            # a moving vehicle on a high-degree field: evaluate it on a local grid and interpolate
+        moving = self.traverse is not None or type(self).site_at is not Vehicle.site_at
+        self._static = self.param("attitude_profile") == "static" and not moving
+        self._turning_at_rest = (self.schedule is not None and not moving
+                                 and type(self).attitude_profile is Vehicle.attitude_profile)
+        if moving and self.gravity.degree:
+            # a moving vehicle on a spherical-harmonic field: evaluate it on a local grid and interpolate
             # (sains.gravity_cache: below 3e-8 m/s^2 on a 500 m grid, against 0.3-5 ms per direct call)
             from ..gravity_cache import CachedGravity
 
@@ -111,15 +155,83 @@ class Vehicle(Block):
         self._write(0.0, f, w)
 
     # -- motion hooks ----------------------------------------------------------------------
+    def _profile(self) -> tuple[np.ndarray, IndexSchedule | None]:
+        """The turning axis (case frame, unit) and the angle schedule of the rotate/index profiles."""
+        name = self.instance_name
+        prof = self.param("attitude_profile")
+        if prof == "static":
+            return np.array([0.0, 0.0, 1.0]), None
+        if self.param("indexing") == "rover":  # the local vertical, in the case frame
+            axis = quat_to_mat(self.q0).T @ np.array([0.0, 0.0, 1.0])
+        else:
+            axis = np.asarray(self.param("profile_axis_c"), dtype=float)
+            n = float(np.linalg.norm(axis))
+            if not (math.isfinite(n) and n > 0.0):
+                raise SainsInputError(f"{name}.profile_axis_c", axis.tolist(), "must be a non-zero vector")
+            axis = axis / n
+        if prof == "rotate":
+            return axis, IndexSchedule.continuous(self.param("profile_rate_radps"))
+        n_ang = int(self.param("index_count"))
+        if not 2 <= n_ang <= INDEX_MAX:
+            raise SainsInputError(f"{name}.index_count", n_ang, f"allowed range is [2, {INDEX_MAX}] (index angles)")
+        angles = [float(a) for a in np.asarray(self.param("index_angles_rad"))[:n_ang]]
+        rate, dwell = self.param("index_rate_radps"), self.param("index_dwell_s")
+        if not rate > 0.0:
+            raise SainsInputError(f"{name}.index_rate_radps", rate, "must be > 0")
+        try:
+            return axis, IndexSchedule.discrete(angles, dwell, rate)
+        except ValueError as exc:
+            raise SainsInputError(f"{name}.index_angles_rad", angles, str(exc)) from None
+
+    def _traverse(self):
+        """The scripted traverse of the leg ports, or None."""
+        n = int(self.param("leg_count"))
+        if n == 0:
+            return None
+        from ..traverse import MAX_ABS_LAT_RAD, Leg, Traverse, latitude_extent, start_attitude, terrain_from_params
+        if self.param("attitude_profile") == "rotate":
+            raise SainsInputError(f"{self.instance_name}.attitude_profile", "rotate",
+                                  "a traverse allows static or index (indexing at the stops that ask for it)")
+
+        hd, sp, du = (np.asarray(self.param(k), dtype=float)[:n] for k in ("leg_heading_rad", "leg_speed_mps",
+                                                                        "leg_duration_s"))
+        ix = np.asarray(self.param("leg_index"))[:n]
+        ramp = self.param("ramp_s")
+        legs = [Leg(float(hd[k]), float(sp[k]), float(du[k]), bool(ix[k])) for k in range(n)]
+        for k, leg in enumerate(legs):
+            if leg.speed_mps > 0.0 and not leg.duration_s > 2.0 * ramp:
+                raise SainsInputError(f"{self.instance_name}.leg_duration_s[{k + 1}]", leg.duration_s,
+                                      f"a drive leg must last more than twice ramp_s ({2 * ramp:g} s)")
+        lo, hi = latitude_extent(self.body, self.lat, legs, ramp)
+        if max(-lo, hi) > MAX_ABS_LAT_RAD:
+            raise SainsInputError(f"{self.instance_name}.leg_duration_s", [round(math.degrees(lo), 3),
+                                  round(math.degrees(hi), 3)], "the traverse must stay within latitude +-89.5 deg")
+        terrain = terrain_from_params(self.param)
+        c = quat_to_mat(self.q0)
+        heading0 = math.atan2(c[0, 1], c[1, 1])  # of the case y axis, clockwise from north
+        q_start = start_attitude(heading0, terrain)
+        if not abs(abs(float(q_start @ self.q0)) - 1.0) < 1e-9:
+            raise SainsInputError(f"{self.instance_name}.q_lc", self.q0.tolist(),
+                                  f"must be the traverse's start attitude {q_start.tolist()} (the heading, and the "
+                                  "terrain's pitch and roll at the start: sains.traverse.start_attitude)")
+        sched = self.schedule if self.param("attitude_profile") == "index" else None
+        return Traverse(self.body, self.lat, self.lon, heading0, legs, self.param("turn_rate_radps"), ramp,
+                        terrain, sched)
+
     def attitude_profile(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """``(q_lc, omega_lc_c)`` at time ``t_s``: attitude and its rate relative to l."""
-        if self.param("attitude_profile") == "rotate":
-            rate = self.param("profile_rate_radps")
-            return quat_mult(self.q0, rotvec_to_quat(self.axis * rate * t_s)), self.axis * rate
+        if self.traverse is not None:
+            return self.traverse.attitude(t_s, self.axis if self.schedule is not None else None)
+        if self.schedule is not None:
+            psi, rate = self.schedule.angle_rate(t_s)
+            return quat_mult(self.q0, rotvec_to_quat(self.axis * psi)), self.axis * rate
         return self.q0, np.zeros(3)
 
     def site_at(self, t_s: float) -> tuple[float, float, float, np.ndarray]:
         """``(lat, lon, h, v_l)`` at ``t_s``; the stationary vehicle stays put."""
+        if self.traverse is not None:
+            lat, lon = self.traverse.lat_lon(t_s)
+            return lat, lon, self.traverse.height(t_s)[0], self.traverse.velocity_l(t_s)[0]
         return self.lat, self.lon, self.h, np.zeros(3)
 
     # -- physics ---------------------------------------------------------------------------
@@ -156,15 +268,59 @@ class Vehicle(Block):
         w = self.body.omega_radps
         return np.array([0.0, w * np.cos(lat), w * np.sin(lat)])
 
-    def _sense(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Instantaneous true specific force and inertial rate of the case, case frame."""
+    def _sense_l(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """True specific force and inertial rate of l (a vehicle at rest), l frame."""
         lat, lon, h, _ = self.site_at(t_s)
-        q, w_lc_c = self.attitude_profile(t_s)
-        c_lc = quat_to_mat(q)
         w_il = self._omega_mj_l(t_s, lat, lon)
         cen = -cross3(w_il, cross3(w_il, r_l(self.body, lat, h)))
-        f_l = -self._gravitation_l(lat, lon, h) - cen
+        return -self._gravitation_l(lat, lon, h) - cen, w_il
+
+    def _sense(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Instantaneous true specific force and inertial rate of the case, case frame."""
+        q, w_lc_c = self.attitude_profile(t_s)
+        c_lc = quat_to_mat(q)
+        f_l, w_il = self._sense_l(t_s)
         return c_lc.T @ f_l, c_lc.T @ w_il + w_lc_c
+
+    def _sense_moving(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Instantaneous specific force and inertial rate of a case on the traverse (eq. 16 solved
+        for ``mat_lc a_c``, eq. 20 for ``omega_ic_c``), case frame."""
+        lat, lon, h, v = self.site_at(t_s)
+        _, a_l = self.traverse.velocity_l(t_s)
+        q, w_lc_c = self.attitude_profile(t_s)
+        c_lc = quat_to_mat(q)
+        w_im = self._omega_mj_l(t_s, lat, lon)
+        w_ml = omega_ml_l(self.body, lat, h, v)
+        cen = -cross3(w_im, cross3(w_im, r_l(self.body, lat, h)))
+        f_l = a_l - self._gravitation_l(lat, lon, h) - cen + cross3(w_ml + 2.0 * w_im, v)
+        return c_lc.T @ f_l, c_lc.T @ (w_im + w_ml) + w_lc_c
+
+    def _sense_traverse(self, t_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Step means on the traverse: Gauss-Legendre (4 nodes) on each piece between the times where
+        the motion's derivatives jump."""
+        self.traverse.mark()
+        if self.traverse.phase_kind(t_s, t_s + dt_s) == "rest":  # at rest: the mid-step value is the mean
+            return self._sense(t_s + 0.5 * dt_s)
+        cuts = [t_s, *self.traverse.breakpoints(t_s, t_s + dt_s), t_s + dt_s]
+        f, w = np.zeros(3), np.zeros(3)
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            for x, wt in zip(_GL_X, _GL_W):
+                fk, wk = self._sense_moving(a + x * (b - a))
+                f += (wt * (b - a)) * fk
+                w += (wt * (b - a)) * wk
+        return f / dt_s, w / dt_s
+
+    def _sense_turning(self, t_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact step means for the rotate/index profiles of a vehicle at rest
+        (:meth:`sains.indexing.IndexSchedule.mean_seen`): ``f_l`` and ``w_il`` change only with
+        the planet's rotation (over days), so their mid-step values hold over the step."""
+        f_l, w_il = self._sense_l(t_s + 0.5 * dt_s)
+        c0t = quat_to_mat(self.q0).T
+        sch, t1 = self.schedule, t_s + dt_s
+        f = sch.mean_seen(self.axis, c0t @ f_l, t_s, t1)
+        w = sch.mean_seen(self.axis, c0t @ w_il, t_s, t1)
+        w = w + self.axis * ((sch.angle_rate(t1)[0] - sch.angle_rate(t_s)[0]) / dt_s)
+        return f, w
 
     def _write(self, t_s: float, f_c: np.ndarray, w_c: np.ndarray) -> None:
         lat, lon, h, v = self.site_at(t_s)
@@ -175,6 +331,8 @@ class Vehicle(Block):
         self.out("q_lc_true")[:] = quat_normalize(q)
         self._gravitation_l(lat, lon, h)
         self.out("astro_lat_true_rad")[0], self.out("astro_lon_true_rad")[0] = self._g_cache[2]
+        if self.traverse is not None:
+            self.out("distance_true_m")[0] = self.traverse.motion(t_s)[0]
         for name, val in (("lat_true_rad", lat), ("lon_true_rad", lon), ("h_true_m", h),
                           ("speed_true_mps", float(np.linalg.norm(v))), ("t_tdb_s", self.epoch_tdb_s + t_s)):
             self.out(name)[0] = val
@@ -184,6 +342,10 @@ class Vehicle(Block):
         if self._static:
             # only the planet's rotation varies (over days): the mid-step value is the mean
             f, w = self._sense(t_s + 0.5 * dt_s)
+        elif self._turning_at_rest:
+            f, w = self._sense_turning(t_s, dt_s)
+        elif self.traverse is not None:
+            f, w = self._sense_traverse(t_s, dt_s)
         else:  # Simpson mean over the step
             f0, w0 = self._sense(t_s)
             fm, wm = self._sense(t_s + 0.5 * dt_s)
@@ -197,4 +359,3 @@ class Vehicle(Block):
     def _restore_internal_state(self, state: dict) -> None:
         self._g_cache = None
         self._w_nodes = None
-        self._static = self.param("attitude_profile") == "static" and type(self).site_at is Vehicle.site_at
