@@ -105,7 +105,18 @@ def _report(res, out: Path, plot: bool) -> int:
         r = s["realtime"]
         print(f"  real-time pacing x{r['factor']:g}: {r['overruns']} overruns, worst lag {r['worst_lag_s']:.4f} s")
     print(f"  outputs: {out}/timeseries.csv, summary.json" + ("" if not plot else ", position_errors.png"))
-    return 0
+    return _health_exit(s)
+
+
+def _health_exit(s: dict) -> int:
+    """Exit status 3, with one line saying why, when the filter ends unhealthy (filter_ok = 0)."""
+    f = s["final"]
+    if f.get("filter_ok", 1):
+        return 0
+    from sains.health import describe_health
+    print(f"orchestrate: filter not healthy at t = {s['duration_s']:g} s (filter_ok = 0): "
+          f"{describe_health(f.get('health_code', 1))}", file=sys.stderr)
+    return 3
 
 
 def cmd_run(argv: list[str]) -> int:

@@ -35,7 +35,9 @@ RECORD = (
     ("ekf", "t_nav_s"), ("ekf", "nis_star"), ("ekf", "nis_alt"), ("ekf", "nis_zupt"),
     ("ekf", "n_star_accepted"), ("ekf", "n_star_rejected"), ("ekf", "n_star_invalid"),
     ("ekf", "n_alt_accepted"), ("ekf", "n_alt_rejected"), ("ekf", "n_zupt_accepted"), ("ekf", "n_zupt_rejected"),
-    ("ekf", "n_invalid_input"), ("ekf", "filter_ok"),
+    ("ekf", "n_speed_accepted"), ("ekf", "n_speed_rejected"),
+    ("ekf", "n_invalid_input"), ("ekf", "filter_ok"), ("ekf", "health_code"),
+    ("ekf", "n_recoveries_star"), ("ekf", "n_recoveries_alt"), ("ekf", "n_recoveries_odometer"),
     ("imu", "accel_bias_true_mps2"), ("imu", "gyro_bias_true_radps"),
     ("star_sensor", "star_bias_true"), ("star_sensor", "n_stars"),
 )

@@ -64,7 +64,9 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
             if key in table:
                 final[key] = float(table[key][k])
         for key in ("n_star_accepted", "n_star_rejected", "n_star_invalid", "n_alt_accepted", "n_alt_rejected",
-                    "n_zupt_accepted", "n_zupt_rejected", "n_invalid_input", "filter_ok"):
+                    "n_zupt_accepted", "n_zupt_rejected", "n_speed_accepted", "n_speed_rejected",
+                    "n_invalid_input", "filter_ok", "health_code", "n_recoveries_star", "n_recoveries_alt",
+                    "n_recoveries_odometer"):
             if key in table:
                 final[key] = int(table[key][k])
     label = imu_label(scn)
@@ -291,6 +293,9 @@ class ScenarioRun:
                                    "worst_lag_s": self.status.worst_lag_s}
         if self.status.checkpoints:
             summary["checkpoints"] = self.status.checkpoints
+        if self.scn.values.get("faults"):
+            from .faults_report import fault_responses
+            summary["faults"] = fault_responses(self.scn.values["faults"], table)
         summary["wall_total_s"] = time.perf_counter() - self._t_created
         if summary["error"] is not None:
             summary["error"]["phase"] = "initialisation" if self.failed_initialising else "step"

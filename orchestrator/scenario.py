@@ -24,6 +24,7 @@ from sains.attitude import quat_mult, rotvec_to_quat
 from sains.blocks import BLOCKS
 from sains.constants import DEG
 from sains.errors import SainsInputError
+from sains.faults import CHANNELS, check_fault_table, encode_faults
 from sains.instruments import IMU_GRADES
 
 from .schema import COMPONENTS, RETIRED_SECTIONS, SCHEMA, check_value
@@ -68,7 +69,7 @@ class Scenario:
 
     def with_overrides(self, **kw) -> "Scenario":
         """A copy with ``scenario`` fields replaced (``seed``, ``duration_s`` ...), re-validated."""
-        values = {sec: dict(v) for sec, v in self.values.items()}
+        values = copy.deepcopy(self.values)
         for k, v in kw.items():
             if v is not None:
                 values["scenario"][k] = check_value(SCHEMA, "scenario", k, v)
@@ -81,8 +82,13 @@ class Scenario:
 def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> Scenario:
     if not isinstance(data, dict):
         raise SainsInputError("scenario", source, "must be a TOML table")
-    values: dict[str, dict[str, Any]] = {}
+    values: dict[str, Any] = {}
+    faults = [f.as_dict() for f in check_fault_table(data.get("faults", []))]
+    if faults:
+        values["faults"] = faults
     for section in data:
+        if section == "faults":
+            continue
         if section in RETIRED_SECTIONS:
             raise SainsInputError(f"scenario section [{section}]", data[section], RETIRED_SECTIONS[section])
         if section not in SCHEMA:
@@ -266,6 +272,13 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
     out["star_sensor"] = {**common, **_section_values(scn, "star_sensor", out), "seed": seeds["star_sensor"]}
     out["altimeter"] = {**_section_values(scn, "altimeter", out), "seed": seeds["altimeter"]}
     out["odometer"] = {**_section_values(scn, "odometer", out), "seed": seeds["odometer"]}
+    faults = check_fault_table(scn.values.get("faults", []))
+    for f in faults:
+        if f.start_s >= s["duration_s"]:
+            raise SainsInputError("scenario faults.start_s", f.start_s,
+                                  f"must be inside the run (duration_s = {s['duration_s']:g})")
+    for blk in ("imu", "star_sensor", "altimeter", "odometer"):
+        out[blk]["faults"] = encode_faults([f for f in faults if CHANNELS[f.component] == blk])
     for blk in ("imu", "star_sensor", "altimeter", "odometer"):  # complete, so the filter's mirrors see every value
         _complete(out[blk], blk)
     ekf = _complete({**common, "lat0_rad": lat, "lon0_rad": lon, "h0_m": h, "v0_l_mps": [0.0, 0.0, 0.0],
@@ -286,7 +299,28 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
                     ekf[prefix + n] = 0.0
     out["ekf"] = ekf
     _complete(out["vehicle"], "vehicle")
+    _check_pole(scn, lat, ekf)
     return out
+
+
+#: the site must lie this many initial position sigmas from a pole: the filter's latitude-longitude
+#: mechanization divides by cos(lat), and an initial error that reaches the pole breaks it.  Measured
+#: (mars_ln100s site, 600 s): 89 deg N (59 km from the pole, 5.9 sigma of 10 km) consistent, NEES 5.6;
+#: 89.9 deg N (5.9 km, 0.6 sigma) 1349 of 1500 star updates rejected; 89.99 deg N aborts.
+POLE_MARGIN_SIGMAS = 5.0
+
+
+def _check_pole(scn: Scenario, lat_rad: float, ekf: dict) -> None:
+    from sains.bodies import get_body
+
+    body = get_body(scn["scenario"]["body"], ekf["pck"])
+    dist_m = body.a_m * (math.pi / 2 - abs(lat_rad))
+    need_m = POLE_MARGIN_SIGMAS * max(ekf["init_sigma_north_m"], ekf["init_sigma_east_m"])
+    if dist_m < need_m:
+        raise SainsInputError("scenario site.lat_deg", round(math.degrees(lat_rad), 9),
+                              f"is {dist_m / 1e3:.3g} km from the pole; the filter's latitude-longitude "
+                              f"mechanization needs {need_m / 1e3:.3g} km ({POLE_MARGIN_SIGMAS:g} initial "
+                              f"position sigmas): at most {90 - math.degrees(need_m / body.a_m):.4f} deg")
 
 
 _GRADE_SYSTEMATIC = ("accel_bias_sigma_mps2", "accel_scale_sigma", "accel_nonorth_sigma_rad",

@@ -14,6 +14,7 @@ import math
 
 from ..block import Block
 from ..errors import SainsInputError
+from ..faults import faults_port
 from .common import boolean, integer, real, seed_port
 from .periodic import PeriodicSensor
 
@@ -23,6 +24,7 @@ __all__ = ["Altimeter"]
 class Altimeter(PeriodicSensor, Block):
     NAME = "altimeter"
     DESCRIPTION = "Altimeter y_h = h + u_h (SAINS eq. 10) with dropouts"
+    fault_channel = "altimeter"
     PORTS = (
         real("sigma_m", "parameter", 1.0, "m", "white-noise 1-sigma", min=0.0, max=1e4),
         real("bias_m", "parameter", 0.0, "m", "constant bias (not estimated by the filter)", min=-1e4, max=1e4),
@@ -30,6 +32,7 @@ class Altimeter(PeriodicSensor, Block):
         real("dropout_probability", "parameter", 0.0, "1", "probability that a sample is lost", min=0.0, max=1.0),
         boolean("noise_enabled", "parameter", True, "add the white noise"),
         seed_port("seed of the altimeter's random generator"),
+        faults_port(),
         real("h_true_m", "input", 0.0, "m", "true height above the ellipsoid"),
         real("h_meas_m", "output", 0.0, "m", "measured height of the last sample", depends_on=("h_true_m",)),
         boolean("h_valid", "output", False, "the last sample is valid", depends_on=()),
@@ -47,3 +50,5 @@ class Altimeter(PeriodicSensor, Block):
         self.out("h_valid")[0] = 0 if lost else 1
         self.out("h_count")[0] += 1
         self.out("h_time_s")[0] = t1
+        if self.fault_set:
+            self._apply_faults(t1, "h_meas_m", "h_valid", "h_time_s")

@@ -22,6 +22,7 @@ import numpy as np
 from ..block import Block
 from ..constants import ARCSEC
 from ..ekf import N_ERR, N_SENS, FilterConfig, SainsEkf, inject
+from ..health import HealthMonitor, known_hips
 from ..ins import NavState
 from .altimeter import Altimeter
 from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, mirror_ports, real, resolve_body,
@@ -112,6 +113,18 @@ class SainsEkfBlock(Block):
         real("catalogue_sigma_rad", "parameter", 0.0, "rad",
              "1-sigma per axis of the catalogue's star places at the epoch (added to the almanac error)",
              min=0.0, max=0.01, user_unit="arcsec"),
+        integer("recovery_star_rejections", "parameter", 20, "stars rejected in a row (no star accepted "
+                "between) that trigger a recovery: the attitude covariance is inflated to cover the innovation",
+                min=1, max=10**6),
+        integer("recovery_alt_rejections", "parameter", 5, "altimeter samples rejected in a row that trigger a "
+                "recovery: the height covariance is inflated to cover the innovation", min=1, max=10**6),
+        integer("recovery_odometer_rejections", "parameter", 5, "speed / zero-velocity updates rejected in a "
+                "row that trigger a recovery: the velocity covariance is inflated", min=1, max=10**6),
+        integer("recovery_attempts", "parameter", 3, "recoveries of a sensor that fail in a row (another full "
+                "run of rejections, nothing accepted) before the filter is lost on it (filter_ok = 0)",
+                min=1, max=10**6),
+        boolean("recovery_enabled", "parameter", True, "recover from rejection runs (off: a run only marks "
+                "the filter lost on that sensor)"),
         boolean("use_stars", "parameter", True, "process star frames"),
         boolean("use_altimeter", "parameter", True, "process altimeter samples"),
         boolean("use_odometer", "parameter", True, "process odometer samples (speed and zero-velocity updates)"),
@@ -163,7 +176,12 @@ class SainsEkfBlock(Block):
         real("nis_alt", "output", 0.0, "1", "normalised innovation squared of the last altimeter sample"),
         real("nis_zupt", "output", 0.0, "1", "normalised innovation squared of the last zero-velocity update"),
         *(integer(f"n_{c}", "output", 0, f"count of {c.replace('_', ' ')} measurements") for c in _COUNTERS),
-        boolean("filter_ok", "output", True, "covariance finite, non-negative diagonal, state finite"),
+        *(integer(f"n_recoveries_{k}", "output", 0, f"recoveries after runs of rejected {w} updates")
+          for k, w in (("star", "star"), ("alt", "altimeter"), ("odometer", "odometer"))),
+        integer("health_code", "output", 0, "why the filter is not healthy: 0 healthy; bits 1 covariance or state "
+                "not finite, 2 lost on the stars, 4 on the altimeter, 8 on the odometer (sains.health)"),
+        boolean("filter_ok", "output", True, "healthy: covariance finite, non-negative diagonal, state finite, "
+                "and no sensor lost (health_code = 0)"),
     )
 
     # -- set-up -----------------------------------------------------------------------------
@@ -190,6 +208,9 @@ class SainsEkfBlock(Block):
             d = self.filter.initial_transform(lat0) @ z
             nav0, _ = inject(nav0, np.zeros(N_SENS), -d)  # estimate = truth + sigma randn (eq. 24)
         self.filter.reset(nav0, P0, t_nav_s=self.time_s)
+        self.health = HealthMonitor({k: self.param(f"recovery_{k}_rejections") for k in ("star", "alt", "odometer")},
+                                    self.param("recovery_enabled"), self.param("recovery_attempts"))
+        self._health_dirty = True
         self.last = {"frame": int(self.value("frame_count")), "h": int(self.value("h_count")),
                      "speed": int(self.value("speed_count"))}
         self._lay = self._layout_slots()
@@ -216,26 +237,53 @@ class SainsEkfBlock(Block):
                 hips = np.asarray(self.inp("star_hip"))[valid]
                 s = np.asarray(self.inp("s_c"), dtype=float)[valid]
                 self.out("innov_s_c")[:] = 0.0
+                known = known_hips(self.almanac.catalogue.hip, hips)
+                if not known.all():  # an unknown star ID is an invalid measurement: counted, never fatal
+                    n_unknown = int((~known).sum())
+                    f.counts["star_invalid"] += n_unknown
+                    f.counts["star_rejected"] += n_unknown
+                    valid[np.flatnonzero(valid)[~known]] = False
+                    hips, s = hips[known], s[known]
                 if len(hips):
-                    f.update_stars(self.epoch_tdb_s + self.value("frame_time_s"), hips, s)
+                    inv0 = f.counts["star_invalid"]
+                    acc, rej = f.update_stars(self.epoch_tdb_s + self.value("frame_time_s"), hips, s)
                     innov = f.last_star_innov.reshape(-1, 3)
                     self.out("innov_s_c")[np.flatnonzero(valid)[:len(innov)]] = innov
+                    gated = rej - (f.counts["star_invalid"] - inv0)
+                    rms = float(np.sqrt(np.mean(np.sum(innov ** 2, axis=1)))) if len(innov) else 0.0
+                    self._observe("star", acc, gated, rms)
         hc = int(v["h_count"][0])
         if hc != self.last["h"]:
             self.last["h"] = hc
             if self.param("use_altimeter") and self.value("h_valid"):
                 h_meas = self.value("h_meas_m")
                 self.out("innov_h_m")[0] = h_meas - f.nav.h_m
-                f.update_altitude(h_meas)
+                ok = f.update_altitude(h_meas)
+                if math.isfinite(h_meas):
+                    self._observe("alt", ok, not ok, abs(float(self.out("innov_h_m")[0])))
         sc = int(v["speed_count"][0])
         if sc != self.last["speed"]:
             self.last["speed"] = sc
             if self.param("use_odometer") and self.value("speed_valid"):
-                if self.value("wheels_still"):
+                n0 = f.counts["zupt_rejected"] + f.counts["speed_rejected"] - f.counts["invalid_input"]
+                a0 = f.counts["zupt_accepted"] + f.counts["speed_accepted"]
+                if self.value("wheels_still") and math.isfinite(self.value("speed_mps")):  # NaN: invalid
+                    innov = float(np.linalg.norm(f.nav.v_l_mps))
                     f.update_zupt()
                 else:
+                    innov = abs(self.value("speed_mps") - float(np.linalg.norm(f.nav.v_l_mps)))
                     f.update_speed(self.value("speed_mps"))
+                acc = f.counts["zupt_accepted"] + f.counts["speed_accepted"] - a0
+                rej = f.counts["zupt_rejected"] + f.counts["speed_rejected"] - f.counts["invalid_input"] - n0
+                self._observe("odometer", acc, rej, innov)
         self._write()
+
+    def _observe(self, sensor: str, accepted: int, rejected: int, innovation: float) -> None:
+        """Feed one sensor's update outcome to the health monitor (recovery, lost state)."""
+        h = self.health
+        lost = h.lost[sensor]
+        h.observe(self.filter, sensor, accepted, rejected, innovation)
+        self._health_dirty = self._health_dirty or lost != h.lost[sensor]
 
     def _write(self) -> None:
         f = self.filter
@@ -258,14 +306,20 @@ class SainsEkfBlock(Block):
             r[lay["cov"]] = cov.ravel()
             d = np.sqrt(np.clip(np.diag(cov), 0.0, None))
             r[lay["sig_e"]], r[lay["sig_n"]], r[lay["sig_u"]] = d[0], d[1], d[2]
-            self.i[lay["ok"]] = 1 if f.healthy() else 0
             self._p_written = f.p_version
+            self._health_dirty = True
+        if self._health_dirty:
+            code = self.health.code(f)
+            self.i[lay["code"]] = code
+            self.i[lay["ok"]] = 1 if code == 0 else 0
+            self._health_dirty = False
         r[lay["astro"]] = f.astronomic()
         r[lay["t_nav"]] = f.t_nav_s
         for key, name in (("star", "nis_star"), ("alt", "nis_alt"), ("zupt", "nis_zupt")):
             v = f.last_nis[key]
             r[lay[name]] = v if math.isfinite(v) else 0.0
         self.i[lay["counts"]] = [f.counts[c] for c in _COUNTERS]
+        self.i[lay["recoveries"]] = [self.health.recoveries[k] for k in ("star", "alt", "odometer")]
 
     def _layout_slots(self) -> dict:
         """Store slots of the outputs written at every step (vectorised writes)."""
@@ -290,18 +344,22 @@ class SainsEkfBlock(Block):
                 "sig_att": rs("sigma_att_l_rad"), "cov": rs("cov_enu_m2"), "sig_e": one("sigma_east_m"),
                 "sig_n": one("sigma_north_m"), "sig_u": one("sigma_up_m"), "t_nav": one("t_nav_s"),
                 "nis_star": one("nis_star"), "nis_alt": one("nis_alt"), "nis_zupt": one("nis_zupt"),
-                "counts": np.array(counts), "ok": one("filter_ok"),
+                "counts": np.array(counts), "ok": one("filter_ok"), "code": one("health_code"),
+                "recoveries": np.array([one(f"n_recoveries_{k}") for k in ("star", "alt", "odometer")]),
                 "astro": [one(n) for n in ("astro_lat_rad", "astro_lon_rad", "sigma_astro_north_m",
                                            "sigma_astro_east_m")]}
 
     # -- state ------------------------------------------------------------------------------
     def _internal_state(self) -> dict:
-        return {"filter": self.filter.get_state(), "last": dict(self.last)}
+        return {"filter": self.filter.get_state(), "last": dict(self.last), "health": self.health.get_state()}
 
     def _restore_internal_state(self, st: dict) -> None:
         self.filter.set_state(st["filter"])
         self.last = dict(st["last"])
+        if "health" in st:
+            self.health.set_state(st["health"])
         self._p_written = -1
+        self._health_dirty = True
 
 
 

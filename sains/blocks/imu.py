@@ -21,6 +21,7 @@ import numpy as np
 
 from ..block import Block, rng_from_state, rng_state
 from ..errors import SainsInputError
+from ..faults import FaultSet, faults_port
 from ..instruments import IMU_GRADES, TriadErrors
 from .common import boolean, integer, real, seed_port, triad_truth_ports
 from .periodic import samples_until
@@ -61,6 +62,7 @@ class Imu(Block):
         boolean("errors_enabled", "parameter", True, "draw the systematic errors (bias, scale, non-orthogonality)"),
         boolean("noise_enabled", "parameter", True, "add white noise to every sample"),
         seed_port("seed of the IMU's random generator"),
+        faults_port(),
         real("f_ic_c_mps2", "input", 0.0, "m/s2", "true specific force, case frame", shape=(3,)),
         real("omega_ic_c_radps", "input", 0.0, "rad/s", "true inertial angular rate, case frame", shape=(3,)),
         real("dv_c_mps", "output", 0.0, "m/s", "measured velocity increment over the last step, case frame",
@@ -93,6 +95,7 @@ class Imu(Block):
         self._m_acc = self.acc_err.matrix()
         self._m_gyr = self.gyr_err.matrix()
         self.samples_done = samples_until(self.time_s, self.rate)
+        self.fault_set = FaultSet.for_block(self)
         for pre, err, suf in (("accel", self.acc_err, "_mps2"), ("gyro", self.gyr_err, "_radps")):
             self.out(f"{pre}_bias_true{suf}")[:] = err.bias
             self.out(f"{pre}_scale_true")[:] = err.scale
@@ -118,10 +121,27 @@ class Imu(Block):
             self.out("dtheta_c_rad")[:] = self._m_gyr @ ((w + self.gyr_err.bias) * (n * ts) + eps_g)
         self.out("dt_imu_s")[0] = max(n, 0) * ts
         self.out("imu_sample_count")[0] = max(n, 0)
+        if self.fault_set and n > 0:
+            self._apply_faults(t_s + dt_s, n * ts)
+
+    def _apply_faults(self, t1: float, interval_s: float) -> None:
+        """The scheduled faults (:mod:`sains.faults`), on the rates of the step's increments."""
+        outage = False
+        for channel, port in (("accelerometer", "dv_c_mps"), ("gyro", "dtheta_c_rad")):
+            inc = self.out(port)
+            rate, lost = self.fault_set.apply_values(t1, channel, inc / interval_s)
+            inc[:] = rate * interval_s
+            outage = outage or lost
+        if outage:  # the triads share one interval: either one lost loses the IMU's output
+            self.out("dv_c_mps")[:] = 0.0
+            self.out("dtheta_c_rad")[:] = 0.0
+            self.out("dt_imu_s")[0] = 0.0
+            self.out("imu_sample_count")[0] = 0
 
     def _internal_state(self) -> dict:
         return {"rng": rng_state(self.rng), "samples_done": self.samples_done,
-                "acc": self.acc_err.as_vector(), "gyr": self.gyr_err.as_vector()}
+                "acc": self.acc_err.as_vector(), "gyr": self.gyr_err.as_vector(),
+                "faults": self.fault_set.get_state()}
 
     def _restore_internal_state(self, st: dict) -> None:
         self.rng = rng_from_state(st["rng"])
@@ -132,6 +152,8 @@ class Imu(Block):
         self._m_acc, self._m_gyr = self.acc_err.matrix(), self.gyr_err.matrix()
         self.rate = self.param("sample_rate_hz")
         self._set_noise()
+        if "faults" in st:
+            self.fault_set.set_state(st["faults"])
 
     # -- hooks for variants (the perfect IMU) --------------------------------------------------
     def _errors_on(self) -> bool:

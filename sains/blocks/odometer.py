@@ -14,6 +14,7 @@ import numpy as np
 
 from ..block import Block
 from ..errors import SainsInputError
+from ..faults import faults_port
 from .common import boolean, integer, real, seed_port
 from .periodic import PeriodicSensor
 
@@ -23,6 +24,7 @@ __all__ = ["Odometer"]
 class Odometer(PeriodicSensor, Block):
     NAME = "odometer"
     DESCRIPTION = "Wheel odometer y_v = |v| + u_v (SAINS eq. 11) with a wheels-still flag and dropouts"
+    fault_channel = "odometer"
     PORTS = (
         real("sigma_mps", "parameter", 0.01, "m/s", "white-noise 1-sigma of the speed", min=0.0, max=100.0),
         real("rate_hz", "parameter", 1.0, "Hz", "sample rate", min=1e-3, max=1e3),
@@ -31,6 +33,7 @@ class Odometer(PeriodicSensor, Block):
         real("dropout_probability", "parameter", 0.0, "1", "probability that a sample is lost", min=0.0, max=1.0),
         boolean("noise_enabled", "parameter", True, "add the white noise"),
         seed_port("seed of the odometer's random generator"),
+        faults_port(),
         real("v_true_l_mps", "input", 0.0, "m/s", "true ENU velocity", shape=(3,)),
         real("speed_mps", "output", 0.0, "m/s", "measured speed of the last sample", depends_on=("v_true_l_mps",)),
         boolean("speed_valid", "output", False, "the last sample is valid", depends_on=()),
@@ -53,3 +56,5 @@ class Odometer(PeriodicSensor, Block):
         self.out("wheels_still")[0] = 1 if still else 0
         self.out("speed_count")[0] += 1
         self.out("speed_time_s")[0] = t1
+        if self.fault_set:
+            self._apply_faults(t1, "speed_mps", "speed_valid", "speed_time_s")

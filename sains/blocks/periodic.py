@@ -54,6 +54,8 @@ class PeriodicSensor:
 
         self.rng = np.random.Generator(np.random.PCG64(self.param("seed")))
         self.clock = SampleClock(self.time_s, self.param("rate_hz"))
+        from ..faults import FaultSet
+        self.fault_set = FaultSet.for_block(self)
 
     def setup(self) -> None:
         self._setup_periodic()
@@ -68,9 +70,20 @@ class PeriodicSensor:
 
     def _internal_state(self) -> dict:
         from ..block import rng_state
-        return {"rng": rng_state(self.rng), "clock": self.clock.state()}
+        return {"rng": rng_state(self.rng), "clock": self.clock.state(), "faults": self.fault_set.get_state()}
 
     def _restore_internal_state(self, st: dict) -> None:
         from ..block import rng_from_state
         self.rng = rng_from_state(st["rng"])
         self.clock = SampleClock.from_state(st["clock"])
+        if "faults" in st:
+            self.fault_set.set_state(st["faults"])
+
+    def _apply_faults(self, t1: float, value_port: str, valid_port: str, time_port: str) -> None:
+        """The scheduled faults (:mod:`sains.faults`) on the sample just taken."""
+        fs = self.fault_set
+        x, lost = fs.apply_values(t1, self.fault_channel, self.out(value_port))
+        self.out(value_port)[:] = x
+        if lost:
+            self.out(valid_port)[0] = 0
+        self.out(time_port)[0] += fs.time_shift(t1, self.fault_channel)

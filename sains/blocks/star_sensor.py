@@ -28,6 +28,7 @@ from ..attitude import quat_to_mat
 from ..block import Block, rng_from_state, rng_state
 from ..constants import ARCSEC, DEG
 from ..errors import SainsInputError
+from ..faults import FaultSet, faults_port
 from ..geodesy import cross3, geodetic_to_pf, mat_lm
 from ..instruments import TriadErrors
 from ..units import ppm_to_ratio
@@ -85,6 +86,7 @@ class StarSensor(Block):
         boolean("errors_enabled", "parameter", True, "draw the systematic errors"),
         boolean("noise_enabled", "parameter", True, "add the white noise u_s"),
         seed_port("seed of the star camera's random generator"),
+        faults_port(),
         real("lat_true_rad", "input", 0.0, "rad", "true latitude"),
         real("lon_true_rad", "input", 0.0, "rad", "true longitude"),
         real("h_true_m", "input", 0.0, "m", "true height"),
@@ -128,6 +130,9 @@ class StarSensor(Block):
             self.err = TriadErrors.zero()
         self._m = self.err.matrix()
         self.t0_s = self.time_s
+        self.fault_set = FaultSet.for_block(self)
+        cat = self.almanac.catalogue
+        self._fault_hips = cat.hip[cat.hp_mag <= self.param("mag_max")] if self.fault_set else cat.hip[:0]
         self.next_k = 1  # frame k is taken at t0 + k * frame_interval_s
         self.out("star_bias_true")[:] = self.err.bias
         self.out("star_scale_true")[:] = self.err.scale
@@ -194,9 +199,12 @@ class StarSensor(Block):
             slots_s[k] = self.measure(c_cm @ self._almanac_error(hip[k], s_m[k]))
             slots_hip[k] = hip[k]
             slots_v[k] = 1
+        tag = frame_time_s + self.param("time_tag_bias_s")
+        if self.fault_set:
+            tag += self.fault_set.apply_star_frame(frame_time_s, slots_hip, slots_s, slots_v, self._fault_hips)
+            n = int(np.count_nonzero(slots_v))
         self.out("n_stars")[0] = n
         self.out("frame_count")[0] += 1
-        tag = frame_time_s + self.param("time_tag_bias_s")
         jitter = self.param("time_tag_jitter_s")
         if jitter > 0.0:
             tag += jitter * float(self.time_rng.standard_normal())
@@ -211,7 +219,7 @@ class StarSensor(Block):
 
     def _internal_state(self) -> dict:
         return {"rng": rng_state(self.rng), "time_rng": rng_state(self.time_rng), "t0_s": self.t0_s,
-                "next_k": self.next_k, "err": self.err.as_vector()}
+                "next_k": self.next_k, "err": self.err.as_vector(), "faults": self.fault_set.get_state()}
 
     def _restore_internal_state(self, st: dict) -> None:
         self.rng = rng_from_state(st["rng"])
@@ -220,3 +228,5 @@ class StarSensor(Block):
         e = np.asarray(st["err"])
         self.err = TriadErrors(e[:3], e[3:6], e[6:])
         self._m = self.err.matrix()
+        if "faults" in st:
+            self.fault_set.set_state(st["faults"])
