@@ -317,7 +317,7 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
     stamp = out_dir / f"{name}.fmu.sha256"
     digest = source_hash(name)
     if not _installed_pythonfmu_loaded():
-        if not force and dest.exists() and stamp.exists() and stamp.read_text().strip() == digest:
+        if not force and _up_to_date(dest, stamp, digest):
             return dest
         # this process runs FMUs: its `pythonfmu` is the copy bundled in an FMU's resources,
         # which has no binaries; build with the installed pythonfmu in a fresh interpreter
@@ -329,7 +329,7 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
             raise RuntimeError(f"building {name} in a subprocess failed:\n{res.stderr}")
         return dest
     with _locked(out_dir):
-        if not force and dest.exists() and stamp.exists() and stamp.read_text().strip() == digest:
+        if not force and _up_to_date(dest, stamp, digest):
             return dest
         from pythonfmu import FmuBuilder
 
@@ -390,11 +390,36 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
                     info.compress_type = zipfile.ZIP_DEFLATED
                     info.external_attr = 0o644 << 16
                     zout.writestr(info, entries[n])
-            tmp_dest = dest.with_suffix(".fmu.tmp")
-            shutil.copyfile(final, tmp_dest)
-            tmp_dest.replace(dest)
-            stamp.write_text(digest + "\n")
+            _replace_from(final.read_bytes(), dest)  # a fresh temporary file: never through a planted link
+            _replace_from(f"{digest} {hashlib.sha256(dest.read_bytes()).hexdigest()}\n".encode(), stamp)
     return dest
+
+
+def _up_to_date(dest: Path, stamp: Path, digest: str) -> bool:
+    """The FMU is the one built from these sources: the stamp names the source hash and the sha256 of
+    the FMU file itself (a planted FMU, or one changed after its build, is rebuilt)."""
+    try:
+        if dest.is_symlink() or stamp.is_symlink() or not (dest.is_file() and stamp.is_file()):
+            return False
+        if stamp.stat().st_size > 1024:
+            return False
+        fields = stamp.read_text().split()
+        return len(fields) == 2 and fields[0] == digest and fields[1] == hashlib.sha256(dest.read_bytes()).hexdigest()
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def _replace_from(data: bytes, dest: Path) -> None:
+    """Write ``data`` to a new temporary file beside ``dest`` and rename it over ``dest``."""
+    fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, dest)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def _installed_pythonfmu_loaded() -> bool:

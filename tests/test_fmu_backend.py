@@ -92,7 +92,12 @@ def test_build_skips_unchanged_and_rebuilds_changed(tmp_path, monkeypatch):
     assert fbuild.source_hash("altimeter") != h1
     p2 = fbuild.build_fmu("altimeter", out)
     assert p2.stat().st_mtime_ns != m1
-    assert (out / "altimeter.fmu.sha256").read_text().strip() == fbuild.source_hash("altimeter")
+    import hashlib
+    assert (out / "altimeter.fmu.sha256").read_text().split() == [fbuild.source_hash("altimeter"),
+                                                                  hashlib.sha256(p2.read_bytes()).hexdigest()]
+    # an FMU planted over the built one (same sources, other content) is not trusted: it is rebuilt
+    p2.write_bytes(b"PK\x05\x06" + bytes(18))
+    assert fbuild.build_fmu("altimeter", out).stat().st_size > 100_000
 
 
 def test_orchestrate_build_lists_every_fmu(tmp_path):
