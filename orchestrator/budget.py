@@ -333,5 +333,6 @@ def run_budget(scenario, out_dir: Path | None, command: str | None = None) -> di
         if command:
             b["command"] = command
         write_json(out_dir / "budget.json", b)
-        (out_dir / "budget.md").write_text(budget_markdown(b, command=command))
+        from .outdir import write_bytes_atomic
+        write_bytes_atomic(out_dir / "budget.md", budget_markdown(b, command=command).encode())
     return b

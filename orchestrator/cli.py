@@ -21,7 +21,13 @@ from pathlib import Path
 from sains.argtypes import EXIT_USAGE, OneLineParser, nonnegative_int, positive_float, positive_int
 from sains.errors import SainsInputError
 
-from .scenario import resolve, list_scenarios, load_scenario
+
+
+def load_scenario(name_or_path: str):
+    """:func:`orchestrator.scenario.load_scenario`, imported on first use (the import is slow; a Ctrl-C
+    during it is then caught by :func:`main`)."""
+    from .scenario import load_scenario as load
+    return load(name_or_path)
 
 _seed = nonnegative_int("seed")
 
@@ -63,11 +69,16 @@ def _run_parser() -> argparse.ArgumentParser:
     mc.add_argument("--workers", type=positive_int("workers"), default=None, metavar="W",
                     help="worker processes of the local Dask cluster (default 2)")
     mc.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                    help="use an existing Dask cluster instead of a local one")
+                    help="use an existing Dask cluster instead of a local one (tcp:// or tls://)")
+    mc.add_argument("--dashboard", action="store_true", help="local cluster: serve the Dask dashboard on "
+                    "127.0.0.1:8787 (without it the cluster opens no HTTP port)")
+    for opt, what in (("ca-file", "CA certificate"), ("cert", "client certificate"), ("key", "client key")):
+        mc.add_argument(f"--tls-{opt}", type=Path, default=None, help=f"tls:// scheduler: the {what} (PEM)")
     return p
 
 
 def _print_list() -> None:
+    from .scenario import list_scenarios
     for name in list_scenarios():
         scn = load_scenario(name)
         print(f"{name:26s} {scn['scenario'].get('description', '')}")
@@ -80,6 +91,12 @@ def _report(res, out: Path, plot: bool) -> int:
         msg = " ".join(s["error"]["message"].splitlines())
         print(f"orchestrate: error: component {s['error']['component']}: {msg}", file=sys.stderr)
         return EXIT_USAGE
+    if s.get("interrupted"):
+        from .signals import EXIT_SIGNAL
+        i = s["interrupted"]
+        print(f"orchestrate: {i['signal']} at t = {i['t_s']:g} s: results so far and a checkpoint are in {out}; "
+              f"continue with 'orchestrate resume {out}'", file=sys.stderr)
+        return EXIT_SIGNAL.get(getattr(__import__("signal"), i["signal"]), 130)
     if s["error"]:
         print(f"orchestrate: run stopped at t = {s['duration_s']:g} s: component {s['error']['component']}: "
               f"{s['error']['message']}", file=sys.stderr)
@@ -111,6 +128,9 @@ def _report(res, out: Path, plot: bool) -> int:
 def _health_exit(s: dict) -> int:
     """Exit status 3, with one line saying why, when the filter ends unhealthy (filter_ok = 0)."""
     f = s["final"]
+    if f.get("n_star_accepted", 1) + f.get("n_star_rejected", 0) == 0:
+        print(f"orchestrate: warning: the run saw no stars in {s['duration_s']:g} s (field of view, elevation "
+              "mask, Sun exclusion, magnitude limit or frame interval): no star updates", file=sys.stderr)
     if f.get("filter_ok", 1):
         return 0
     from sains.health import describe_health
@@ -134,6 +154,7 @@ def cmd_run(argv: list[str]) -> int:
 
     scn = load_scenario(args.scenario)
     scn = scn.with_overrides(seed=args.seed, duration_s=args.duration_s, coupling=args.coupling)
+    from .scenario import resolve
     resolve(scn)  # every model and parameter checked before anything is written
     if args.monte_carlo is not None:
         return _monte_carlo(scn, args)
@@ -156,9 +177,18 @@ def _monte_carlo(scn, args) -> int:
 
     if args.workers and args.scheduler:
         _run_parser().error("give --workers (local cluster) or --scheduler (existing cluster), not both")
-    out = args.out or Path("results") / f"{scn.name}-mc{args.monte_carlo}-{_time.strftime('%Y%m%dT%H%M%SZ', _time.gmtime())}"
+    from .dask_cluster import check_address, tls_security
+
+    security = None
+    if args.scheduler:
+        if check_address(args.scheduler)[0] == "tls" or args.tls_ca_file or args.tls_cert or args.tls_key:
+            security = tls_security(args.tls_ca_file, args.tls_cert, args.tls_key)
+    elif args.tls_ca_file or args.tls_cert or args.tls_key:
+        _run_parser().error("--tls-ca-file, --tls-cert and --tls-key need --scheduler tls://HOST:PORT")
+    from .outdir import default_out
+    out = args.out or default_out(Path("results"), f"{scn.name}-mc{args.monte_carlo}")
     mc = run_study(scn, args.monte_carlo, out, workers=args.workers, scheduler=args.scheduler, progress=True,
-                   backend=args.backend)
+                   backend=args.backend, security=security, dashboard=args.dashboard)
     print(f"{scn.name}: {mc['runs']} runs ({mc['runs_computed_now']} computed now) in {mc['wall_s']:.1f} s, "
           f"seed {mc['seed']}")
     for a, f in mc["final"].items():
@@ -177,7 +207,9 @@ def cmd_build(argv: list[str]) -> int:
     args = p.parse_args(argv)
     from fmus.build import DEFAULT_BUILD_DIR, FMU_SCRIPTS, build_fmu
 
-    out = args.out or DEFAULT_BUILD_DIR
+    from .outdir import check_path
+    from .results import make_writable_dir
+    out = make_writable_dir(check_path("out", args.out or DEFAULT_BUILD_DIR))
     for name in FMU_SCRIPTS:
         if not FMU_SCRIPTS[name].exists():
             continue
@@ -288,6 +320,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("orchestrate: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a full disk, a directory that vanished: one line, no traceback
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"orchestrate: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

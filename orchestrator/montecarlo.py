@@ -32,6 +32,7 @@ from sains.errors import SainsInputError
 from .ensemble import AXES, consistency, ensemble_seeds
 from .results import (make_writable_dir, new_figure, read_timeseries, save_figure, versions, write_json,
                       write_timeseries)
+from .dask_cluster import connect, probe as _probe
 from .scenario import Scenario, load_scenario, parse_scenario
 
 __all__ = ["run_study", "RUN_COLUMNS", "connect"]
@@ -73,6 +74,8 @@ def _is_done(out_dir: Path, index: int, seed: int) -> bool:
 def _prepare_dir(out_dir: Path, scn: Scenario, n_runs: int) -> None:
     study = {"scenario": scn.name, "seed": scn.seed, "duration_s": scn["scenario"]["duration_s"],
              "scenario_values": scn.as_dict()}
+    from .outdir import check_path
+    check_path("out", out_dir)
     meta = out_dir / "study.json"
     if out_dir.exists() and not out_dir.is_dir():
         raise SainsInputError("out", str(out_dir), "is not a directory")
@@ -85,45 +88,18 @@ def _prepare_dir(out_dir: Path, scn: Scenario, n_runs: int) -> None:
             raise SainsInputError("out", str(out_dir), f"holds a study of another scenario "
                                   f"({old.get('scenario')}, seed {old.get('seed')}, "
                                   f"{old.get('duration_s')} s); choose another directory")
+        more = sorted(int(p.stem) for p in (out_dir / "runs").glob("[0-9][0-9][0-9][0-9].json")
+                      if int(p.stem) >= n_runs) if (out_dir / "runs").is_dir() else []
+        if more:
+            raise SainsInputError("monte-carlo", n_runs, f"is fewer runs than the study in {out_dir} holds (run "
+                                  f"{more[-1]} is done): give --monte-carlo {more[-1] + 1} or more to add runs, "
+                                  "or choose another directory (a study is never shortened)")
     elif out_dir.exists() and any(out_dir.iterdir()):
         raise SainsInputError("out", str(out_dir), "already exists and holds no study; choose a new directory")
     make_writable_dir(out_dir)
     (out_dir / "runs").mkdir(exist_ok=True)
     if not meta.exists():
         write_json(meta, {**study, "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
-
-
-def _probe(address: str, timeout_s: float = 5.0) -> None:
-    """Fail fast, naming the address, when nothing listens there."""
-    import socket
-    from urllib.parse import urlparse
-
-    u = urlparse(address if "://" in address else f"tcp://{address}")
-    if u.scheme not in ("tcp", "tls") or not u.hostname or not u.port:
-        raise SainsInputError("scheduler", address, "must be a Dask scheduler address such as tcp://HOST:PORT")
-    try:
-        with socket.create_connection((u.hostname, u.port), timeout=timeout_s):
-            pass
-    except OSError as exc:
-        raise SainsInputError("scheduler", address,
-                              f"unreachable ({exc.strerror or type(exc).__name__}); is a Dask scheduler running there?") from None
-
-
-def connect(scheduler: str | None, workers: int | None):
-    """A Dask client: an existing cluster by address (10 s timeout), or a LocalCluster."""
-    from dask.distributed import Client, LocalCluster
-
-    if scheduler:
-        _probe(scheduler)
-        try:
-            return Client(scheduler, timeout="8s"), None
-        except Exception as exc:  # noqa: BLE001 - whatever answered there is not a usable scheduler
-            raise SainsInputError("scheduler", scheduler,
-                                  f"unreachable: no Dask scheduler answered within 8 s ({type(exc).__name__})") from None
-    n = workers or 2
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=40)
-    return Client(cluster), cluster
 
 
 def _write_run(out_dir: Path, result: dict) -> None:
@@ -134,7 +110,7 @@ def _write_run(out_dir: Path, result: dict) -> None:
 
 def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int | None = None,
               scheduler: str | None = None, progress: bool = False, duration_s: float | None = None,
-              backend: str = "fmu", on_result=None) -> dict:
+              backend: str = "fmu", on_result=None, security=None, dashboard: bool = False) -> dict:
     """Run (or resume) a Monte Carlo study; returns the montecarlo.json content."""
     if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
         raise SainsInputError("monte-carlo", n_runs, "must be a positive number of runs")
@@ -161,7 +137,7 @@ def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int
     t0 = time.perf_counter()
     n_workers = None
     if todo:
-        client, cluster = connect(scheduler, workers)
+        client, cluster = connect(scheduler, workers, security, dashboard)
         try:
             from dask.distributed import as_completed
 

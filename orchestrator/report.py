@@ -229,8 +229,9 @@ REALISTIC = "_realistic"
 def make_report(out: Path, summaries: dict, budget: dict | None, mc: dict | None, meta: dict) -> tuple[Path, Path]:
     blocks = report_blocks(out, summaries, budget, mc, meta)
     md, html = out / "report.md", out / "report.html"
-    md.write_text(render_markdown(blocks, base=out))
-    html.write_text(render_html(blocks, "sains reproduction report"))
+    from .outdir import write_bytes_atomic
+    write_bytes_atomic(md, render_markdown(blocks, base=out).encode())
+    write_bytes_atomic(html, render_html(blocks, "sains reproduction report").encode())
     return html, md
 
 

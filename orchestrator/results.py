@@ -142,14 +142,14 @@ FIRST = ["time_s", "error_north_m", "error_east_m", "error_up_m", "sigma_north_m
 def write_timeseries(path: Path, table: dict[str, np.ndarray], order: bool = True) -> None:
     """CSV with full float precision (repr), written atomically."""
     cols = ([c for c in FIRST if c in table] + [c for c in table if c not in FIRST]) if order else list(table)
-    tmp = Path(str(path) + ".tmp")
-    with open(tmp, "w", newline="") as fh:
+    from .outdir import atomic_open
+
+    with atomic_open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         data = np.stack([np.asarray(table[c], dtype=float) for c in cols], axis=1) if cols else np.zeros((0, 0))
         for row in data:
             w.writerow([repr(float(x)) for x in row])
-    tmp.replace(path)
 
 
 def read_timeseries(path: Path) -> dict[str, np.ndarray]:
@@ -194,9 +194,9 @@ def make_writable_dir(path: Path) -> Path:
 
 
 def write_json(path: Path, obj: Any) -> None:
-    tmp = Path(str(path) + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(obj), indent=2, sort_keys=False) + "\n")
-    tmp.replace(path)
+    from .outdir import write_bytes_atomic
+
+    write_bytes_atomic(path, (json.dumps(_jsonable(obj), indent=2, sort_keys=False) + "\n").encode())
 
 
 def versions() -> dict[str, str]:
@@ -247,6 +247,7 @@ def new_figure(figsize: tuple[float, float]):
 
 def save_figure(fig, path: Path, dpi: int = 110) -> None:
     """Write ``fig`` as a PNG, atomically."""
-    tmp = Path(str(path) + ".tmp.png")
-    fig.savefig(tmp, dpi=dpi)
-    tmp.replace(path)
+    from .outdir import atomic_open
+
+    with atomic_open(path) as fh:
+        fig.savefig(fh, dpi=dpi, format="png")

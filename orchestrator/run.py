@@ -16,7 +16,9 @@ from sains.errors import SainsInputError
 from sains.floors import floors, site_gravity
 
 from .master import ComponentError, Master, RunStatus, terminating
-from .results import Recorder, derive, make_writable_dir, plot_position_errors, versions, write_json, write_timeseries
+from .outdir import prepare_out_dir, write_bytes_atomic
+from .signals import Interrupted, StopOnSignal
+from .results import Recorder, derive, plot_position_errors, versions, write_json, write_timeseries
 from .scenario import Scenario, imu_label, resolve
 from .ssp import read_ssd, write_ssd
 # the system assembly, also importable from here (tests, export and benchmarks import it from orchestrator.run)
@@ -33,22 +35,6 @@ class RunResult:
     summary: dict
     table: dict[str, np.ndarray]
     status: RunStatus
-
-
-def prepare_out_dir(out: Path | None, scenario_name: str, results_root: Path = Path("results")) -> Path:
-    """A fresh output directory; an existing non-empty one is refused (earlier results stay intact)."""
-    if out is None:
-        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        out = results_root / f"{scenario_name}-{stamp}"
-        k = 1
-        while out.exists():
-            out = results_root / f"{scenario_name}-{stamp}-{k}"
-            k += 1
-    out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise SainsInputError("out", str(out), "already exists and is not empty; choose a new directory "
-                              "(earlier results are never overwritten)")
-    return make_writable_dir(out)
 
 
 def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, backend: str, ssd_path: Path | None,
@@ -177,6 +163,7 @@ class ScenarioRun:
         self.ssd_path: Path | None = None
         self.adapters: dict = {}  # filled by _build; terminated if the run fails (see terminating)
         self._t_created = time.perf_counter()
+        self.interrupted: int | None = None  # the signal that stopped the run (SIGINT, SIGTERM)
 
     # -- set-up -------------------------------------------------------------------------------
     def _build(self, resume_ssd: Path | None = None) -> None:
@@ -195,7 +182,7 @@ class ScenarioRun:
             if self.write:
                 self.ssd_path = write_ssd(system, self.out_dir / "SystemStructure.ssd", 0.0, s["duration_s"], self.dt)
                 system = read_ssd(self.ssd_path)  # the run goes through the written description
-                (self.out_dir / "scenario.toml").write_text(self.scn.text or "")
+                write_bytes_atomic(self.out_dir / "scenario.toml", (self.scn.text or "").encode())
                 write_json(self.out_dir / "run.json", {
                     "scenario": self.scn.name, "scenario_source": self.scn.source,
                     "scenario_values": self.scn.as_dict(), "backend": self.backend,
@@ -272,13 +259,26 @@ class ScenarioRun:
             if bar is not None and k % 100 == 0:
                 bar.update(100)
 
+        def on_step_or_stop(k: int, t: float) -> None:
+            on_step(k, t)
+            if stop.signum is not None:
+                raise Interrupted(stop.signum)
+
         wall0 = self.status.wall_s
         self.status.wall_s = 0.0
-        self.master.run(remaining, on_step=on_step, realtime_factor=self.realtime_factor, status=self.status)
+        with StopOnSignal() as stop:
+            try:
+                self.master.run(remaining, on_step=on_step_or_stop, realtime_factor=self.realtime_factor,
+                                status=self.status)
+            except Interrupted as exc:  # between two steps: every component's state is consistent
+                self.interrupted = exc.signum
+                self.status.t_s, self.status.steps_done = self.master.time_s, self.master.step_index
+                if self.write:
+                    self.checkpoint()
         self.status.wall_s += wall0
         if bar is not None:
             bar.close()
-        if self.status.error is not None and (not self.rec.rows or self.rec.rows[-1][0] != self.master.time_s):
+        if not self.rec.rows or self.rec.rows[-1][0] != self.master.time_s:  # "final" is the last step
             self.rec.record(self.master.time_s)
         return self
 
@@ -293,6 +293,9 @@ class ScenarioRun:
                                    "worst_lag_s": self.status.worst_lag_s}
         if self.status.checkpoints:
             summary["checkpoints"] = self.status.checkpoints
+        if self.interrupted is not None:
+            import signal
+            summary["interrupted"] = {"signal": signal.Signals(self.interrupted).name, "t_s": self.master.time_s}
         if self.scn.values.get("faults"):
             from .faults_report import fault_responses
             summary["faults"] = fault_responses(self.scn.values["faults"], table)
@@ -325,23 +328,22 @@ def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess"
 
 def resume_run(out_dir: Path, duration_s: float | None = None, progress: bool = False) -> RunResult:
     """Continue the run in ``out_dir`` from its last checkpoint (to its duration, or ``duration_s``)."""
-    import json
     import pickle
 
     from .scenario import parse_scenario
 
+    from .resume_checks import check_identity, check_not_shortening, read_run_meta
+
     out_dir = Path(out_dir)
-    meta_path = out_dir / "run.json"
-    if not meta_path.is_file():
-        raise SainsInputError("resume", str(out_dir), "holds no run (run.json is missing)")
+    meta = read_run_meta(out_dir)
     ckpts = sorted((out_dir / "checkpoints").glob("step*.pkl")) if (out_dir / "checkpoints").is_dir() else []
     if not ckpts:
         raise SainsInputError("resume", str(out_dir), "holds no checkpoint (run with --checkpoint-every-s)")
-    meta = json.loads(meta_path.read_text())
     scn = parse_scenario(meta["scenario_values"], meta["scenario"], meta["scenario_source"],
                          (out_dir / "scenario.toml").read_text() if (out_dir / "scenario.toml").exists() else "")
     if duration_s is not None:
         scn = scn.with_overrides(duration_s=duration_s)
+    check_not_shortening(out_dir, scn["scenario"]["duration_s"])
     ckpt = pickle.loads(ckpts[-1].read_bytes())
     run = ScenarioRun(scn, out_dir, meta["backend"], progress, realtime_factor=meta.get("realtime_factor"),
                       checkpoint_every_s=meta.get("checkpoint_every_s"), record_sensors=meta.get("record_sensors"))
@@ -349,5 +351,7 @@ def resume_run(out_dir: Path, duration_s: float | None = None, progress: bool = 
         raise SainsInputError("duration-s", scn["scenario"]["duration_s"],
                               f"must be at least the checkpoint's time ({ckpt['time_s']:g} s)")
     with terminating(run.adapters):
-        run.resume(ckpt).advance()
+        run.resume(ckpt)
+        check_identity(run)
+        run.advance()
     return run.finish()

@@ -105,8 +105,10 @@ def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> S
                 if key not in out and f.default is not None:
                     out[key] = copy.deepcopy(f.default)
         values[section] = out
+    from .outdir import check_name, sanitise_name
     if "name" not in values["scenario"]:
-        values["scenario"]["name"] = name_hint
+        values["scenario"]["name"] = sanitise_name(name_hint)
+    check_name(values["scenario"]["name"])
     for comp in values["component_parameters"]:
         if comp not in values["components"]:
             raise SainsInputError(f"scenario component_parameters.{comp}", values["component_parameters"][comp],
@@ -130,16 +132,23 @@ def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> S
     return Scenario(values["scenario"]["name"], source, values, text)
 
 
+MAX_SCENARIO_BYTES = 1 << 20  #: a scenario file is a few kB; a larger one is not a scenario
+
+
 def list_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
 def load_scenario(name_or_path: str) -> Scenario:
     """A built-in scenario by name, or a scenario file by path."""
-    p = Path(name_or_path)
+    from .outdir import check_path
+    p = check_path("scenario file", name_or_path)
     if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
         if not p.is_file():
-            raise SainsInputError("scenario file", str(name_or_path), "does not exist")
+            raise SainsInputError("scenario file", str(name_or_path), "does not exist or is not a regular file")
+        if p.stat().st_size > MAX_SCENARIO_BYTES:
+            raise SainsInputError("scenario file", str(p), f"is {p.stat().st_size} bytes; at most "
+                                  f"{MAX_SCENARIO_BYTES} (a scenario is a short text file)")
         source = str(p)
     else:
         p = SCENARIO_DIR / f"{name_or_path}.toml"
@@ -153,6 +162,8 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise SainsInputError("scenario file", str(p), f"cannot be read ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise SainsInputError("scenario file", str(p), f"is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise SainsInputError("scenario file", str(p), "nests arrays or tables too deeply to be a scenario") from None
     return parse_scenario(data, p.stem, source, text)
 
 

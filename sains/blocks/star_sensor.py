@@ -56,7 +56,8 @@ class StarSensor(Block):
         real("frame_interval_s", "parameter", 2.0, "s", "time between frames", min=0.01, max=86400.0),
         integer("max_stars", "parameter", N_SLOTS, f"stars reported per frame (at most {N_SLOTS})",
                 min=0, max=N_SLOTS),
-        real("boresight_c", "parameter", [0.0, 0.0, 1.0], "1", "camera boresight in the case frame", shape=(3,)),
+        real("boresight_c", "parameter", [0.0, 0.0, 1.0], "1", "camera boresight in the case frame (any length; "
+             "components within +-1000 so that its norm is finite)", shape=(3,), min=-1e3, max=1e3),
         real("fov_half_angle_rad", "parameter", 10.0 * DEG, "rad", "half-angle of the field of view",
              min=0.0, max=np.pi / 2, user_unit="deg"),
         real("mag_max", "parameter", 5.5, "1", "faintest Hipparcos Hp magnitude detected", min=-2.0, max=12.0),
@@ -108,7 +109,7 @@ class StarSensor(Block):
         self.body, self.epoch_tdb_s = resolve_body(self)
         b = np.asarray(self.param("boresight_c"), dtype=float)
         nb = float(np.linalg.norm(b))
-        if not nb > 0.0:
+        if not nb > 1e-9:
             raise SainsInputError(f"{self.instance_name}.boresight_c", b.tolist(), "must be a non-zero vector")
         self.boresight = b / nb
         catalogue = None

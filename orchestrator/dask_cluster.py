@@ -1,0 +1,125 @@
+"""The Dask cluster of a Monte Carlo study: an existing scheduler (tcp:// or tls://) or a LocalCluster.
+
+* An address is checked before any connection (scheme, host, port 1..65535), probed with
+  a plain TCP connect, and then connected to with Dask's connect and TCP timeouts at
+  :data:`TIMEOUT_S`, so that a server that accepts and never answers fails within that
+  time instead of hanging (measured without the timeouts: no answer after 300 s).
+* ``tls://`` goes through Dask's own security configuration
+  (:class:`distributed.security.Security` with ``require_encryption``), from a CA file,
+  a client certificate and its key (:func:`tls_security`).
+* The LocalCluster opens no HTTP port unless ``dashboard`` is set: distributed starts an
+  HTTP server (dashboard, /health, /metrics) in the scheduler and in every worker even
+  with ``dashboard_address=None`` (measured, distributed 2026.11: 127.0.0.1:8787 and a
+  random port per worker), so while the cluster starts, and in the workers through the
+  preload :mod:`orchestrator.dask_nohttp`, that server is not started.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+
+from sains.errors import SainsInputError
+
+__all__ = ["connect", "probe", "tls_security", "TIMEOUT_S", "check_address"]
+
+TIMEOUT_S = 8.0  #: connect and handshake timeout of an existing scheduler (s)
+_SCHEMES = ("tcp", "tls")
+
+
+def check_address(address: str) -> tuple[str, str, int]:
+    """(scheme, host, port) of a scheduler address, or one clear error."""
+    from urllib.parse import urlparse
+
+    text = address if "://" in address else f"tcp://{address}"
+    allowed = "must be a Dask scheduler address such as tcp://HOST:PORT or tls://HOST:PORT (port 1-65535)"
+    if "\0" in text or len(text) > 1024:
+        raise SainsInputError("scheduler", address, allowed)
+    try:
+        u = urlparse(text)
+        port = u.port
+    except ValueError:
+        raise SainsInputError("scheduler", address, allowed) from None
+    if u.scheme not in _SCHEMES or not u.hostname or not port or not 0 < port < 65536:
+        raise SainsInputError("scheduler", address, allowed)
+    return u.scheme, u.hostname, port
+
+
+def probe(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast, naming the address, when nothing listens there."""
+    import socket
+
+    _, host, port = check_address(address)
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise SainsInputError("scheduler", address, f"unreachable ({exc.strerror or type(exc).__name__}); "
+                              "is a Dask scheduler running there?") from None
+
+
+def tls_security(ca_file: Path | None, cert: Path | None, key: Path | None):
+    """Dask ``Security`` for a tls:// scheduler (every file required, readable, regular)."""
+    from distributed.security import Security
+
+    files = {"tls-ca-file": ca_file, "tls-cert": cert, "tls-key": key}
+    for opt, p in files.items():
+        if p is None:
+            raise SainsInputError(opt, None, "is required with a tls:// scheduler (with --tls-ca-file, --tls-cert "
+                                  "and --tls-key)")
+        p = Path(p)
+        if not p.is_file() or p.stat().st_size > 1 << 20:
+            raise SainsInputError(opt, str(p), "must be a readable PEM file (at most 1 MiB)")
+    try:
+        return Security(tls_ca_file=str(ca_file), tls_client_cert=str(cert), tls_client_key=str(key),
+                        require_encryption=True)
+    except (OSError, ValueError) as exc:
+        raise SainsInputError("tls-cert", str(cert), f"cannot be used ({exc})") from None
+
+
+@contextlib.contextmanager
+def _no_http_server():
+    """Within the block, distributed servers start no HTTP server (see the module doc)."""
+    import distributed.node as node
+
+    from . import dask_nohttp
+
+    saved = node.ServerNode.start_http_server
+    node.ServerNode.start_http_server = dask_nohttp.no_http_server
+    try:
+        yield
+    finally:
+        node.ServerNode.start_http_server = saved
+
+
+def connect(scheduler: str | None, workers: int | None, security=None, dashboard: bool = False):
+    """A Dask client and its LocalCluster (None for an existing scheduler)."""
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        scheme, _, _ = check_address(scheduler)
+        if scheme == "tls" and security is None:
+            raise SainsInputError("scheduler", scheduler, "is a tls:// address: give --tls-ca-file, --tls-cert "
+                                  "and --tls-key")
+        if scheme == "tcp" and security is not None:
+            raise SainsInputError("scheduler", scheduler, "is a tcp:// address: the TLS options need tls://")
+        probe(scheduler)
+        timeouts = {"distributed.comm.timeouts.connect": f"{TIMEOUT_S:g}s",
+                    "distributed.comm.timeouts.tcp": f"{TIMEOUT_S:g}s"}
+        try:
+            with dask.config.set(timeouts):
+                return Client(scheduler, timeout=f"{TIMEOUT_S:g}s", security=security), None
+        except Exception as exc:  # noqa: BLE001 - whatever answered there is not a usable scheduler
+            raise SainsInputError("scheduler", scheduler, f"unreachable: no Dask scheduler answered within "
+                                  f"{TIMEOUT_S:g} s ({type(exc).__name__})") from None
+    n = workers or 2
+    kw = dict(n_workers=n, threads_per_worker=1, processes=True, silence_logs=40)
+    if dashboard:
+        cluster = LocalCluster(dashboard_address="127.0.0.1:8787", **kw)
+        print(f"orchestrate: Dask dashboard at {cluster.dashboard_link}")
+    else:
+        with _no_http_server():
+            cluster = LocalCluster(dashboard_address=None, worker_kwargs={"preload": ["orchestrator.dask_nohttp"]},
+                                   **kw)
+    return Client(cluster), cluster
