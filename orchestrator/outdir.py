@@ -22,7 +22,8 @@ from pathlib import Path
 
 from sains.errors import SainsInputError
 
-__all__ = ["atomic_open", "check_path", "check_name", "default_out", "prepare_out_dir", "write_bytes_atomic", "NAME_MAX",
+__all__ = ["atomic_open", "make_writable_dir", "check_path", "check_name", "default_out", "prepare_out_dir",
+           "write_bytes_atomic", "NAME_MAX",
            "PATH_MAX", "SCENARIO_NAME_MAX", "sanitise_name"]
 
 NAME_MAX = 255  #: bytes per path component (Linux NAME_MAX)
@@ -78,8 +79,6 @@ def default_out(root: Path, name: str) -> Path:
 
 def prepare_out_dir(out: Path | None, scenario_name: str, results_root: Path = Path("results")) -> Path:
     """A fresh output directory; an existing non-empty one is refused (earlier results stay intact)."""
-    from .results import make_writable_dir
-
     out = default_out(results_root, scenario_name) if out is None else check_path("out", out)
     try:
         busy = out.exists() and (not out.is_dir() or any(out.iterdir()))
@@ -108,6 +107,18 @@ def atomic_open(path: Path, mode: str = "wb", **kw):
         except OSError:
             pass
         raise
+
+
+def make_writable_dir(path: Path) -> Path:
+    """Create ``path`` (and parents) and check that a file can be written in it."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-test"):
+            pass
+    except OSError as exc:
+        raise SainsInputError("out", str(path), f"is not writable ({exc.strerror})") from None
+    return path
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:

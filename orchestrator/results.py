@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 
 from sains.bodies import get_body
+
+from .outdir import atomic_open, make_writable_dir, write_bytes_atomic
 from sains.geodesy import radii_of_curvature
 
 __all__ = ["RECORD", "Recorder", "derive", "write_timeseries", "write_json", "versions", "plot_position_errors",
@@ -142,8 +144,6 @@ FIRST = ["time_s", "error_north_m", "error_east_m", "error_up_m", "sigma_north_m
 def write_timeseries(path: Path, table: dict[str, np.ndarray], order: bool = True) -> None:
     """CSV with full float precision (repr), written atomically."""
     cols = ([c for c in FIRST if c in table] + [c for c in table if c not in FIRST]) if order else list(table)
-    from .outdir import atomic_open
-
     with atomic_open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
@@ -178,24 +178,7 @@ def _jsonable(x: Any):
     return x
 
 
-def make_writable_dir(path: Path) -> Path:
-    """Create ``path`` (and parents) and check that a file can be written in it."""
-    import tempfile
-
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-test"):
-            pass
-    except OSError as exc:
-        from sains.errors import SainsInputError
-        raise SainsInputError("out", str(path), f"is not writable ({exc.strerror})") from None
-    return path
-
-
 def write_json(path: Path, obj: Any) -> None:
-    from .outdir import write_bytes_atomic
-
     write_bytes_atomic(path, (json.dumps(_jsonable(obj), indent=2, sort_keys=False) + "\n").encode())
 
 
@@ -247,7 +230,5 @@ def new_figure(figsize: tuple[float, float]):
 
 def save_figure(fig, path: Path, dpi: int = 110) -> None:
     """Write ``fig`` as a PNG, atomically."""
-    from .outdir import atomic_open
-
     with atomic_open(path) as fh:
         fig.savefig(fh, dpi=dpi, format="png")
