@@ -1,9 +1,9 @@
 """The Dask cluster of a Monte Carlo study: an existing scheduler (tcp:// or tls://) or a LocalCluster.
 
 * An address is checked before any connection (scheme, host, port 1..65535), probed with
-  a plain TCP connect, and then connected to with Dask's connect and TCP timeouts at
+  a plain TCP connect, then Dask's comm handshake is made under a hard deadline of
   :data:`TIMEOUT_S`, so that a server that accepts and never answers fails within that
-  time instead of hanging (measured without the timeouts: no answer after 300 s).
+  time instead of hanging (measured without it: no answer after 300 s).
 * ``tls://`` goes through Dask's own security configuration
   (:class:`distributed.security.Security` with ``require_encryption``), from a CA file,
   a client certificate and its key (:func:`tls_security`).
@@ -77,6 +77,21 @@ def tls_security(ca_file: Path | None, cert: Path | None, key: Path | None):
         raise SainsInputError("tls-cert", str(cert), f"cannot be used ({exc})") from None
 
 
+def _handshake(address: str, security) -> None:
+    """Dask's comm handshake with the scheduler, under a hard deadline: distributed's Client waits
+    for it without end when a server accepts and never answers (measured: no answer after 300 s)."""
+    import asyncio
+
+    from distributed.comm import connect as comm_connect
+
+    async def shake():
+        kw = security.get_connection_args("client") if security is not None else {}
+        comm = await asyncio.wait_for(comm_connect(address, timeout=TIMEOUT_S, **kw), TIMEOUT_S)
+        await comm.close()
+
+    asyncio.run(shake())
+
+
 @contextlib.contextmanager
 def _no_http_server():
     """Within the block, distributed servers start no HTTP server (see the module doc)."""
@@ -105,10 +120,10 @@ def connect(scheduler: str | None, workers: int | None, security=None, dashboard
         if scheme == "tcp" and security is not None:
             raise SainsInputError("scheduler", scheduler, "is a tcp:// address: the TLS options need tls://")
         probe(scheduler)
-        timeouts = {"distributed.comm.timeouts.connect": f"{TIMEOUT_S:g}s",
-                    "distributed.comm.timeouts.tcp": f"{TIMEOUT_S:g}s"}
+        timeouts = {"distributed.comm.timeouts.connect": f"{TIMEOUT_S:g}s"}
         try:
             with dask.config.set(timeouts):
+                _handshake(scheduler, security)
                 return Client(scheduler, timeout=f"{TIMEOUT_S:g}s", security=security), None
         except Exception as exc:  # noqa: BLE001 - whatever answered there is not a usable scheduler
             raise SainsInputError("scheduler", scheduler, f"unreachable: no Dask scheduler answered within "
@@ -120,6 +135,6 @@ def connect(scheduler: str | None, workers: int | None, security=None, dashboard
         print(f"orchestrate: Dask dashboard at {cluster.dashboard_link}")
     else:
         with _no_http_server():
-            cluster = LocalCluster(dashboard_address=None, worker_kwargs={"preload": ["orchestrator.dask_nohttp"]},
+            cluster = LocalCluster(dashboard_address=None, preload=["orchestrator.dask_nohttp"],
                                    **kw)
     return Client(cluster), cluster

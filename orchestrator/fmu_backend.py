@@ -46,14 +46,21 @@ def open_fmu(path: Path):
     path = Path(path)
     if not path.exists():
         raise SainsInputError("fmu", str(path), "does not exist")
+    if not path.is_file():
+        raise SainsInputError("fmu", str(path), "is not a regular file")
+    if path.stat().st_size > MAX_FMU_BYTES:
+        raise SainsInputError("fmu", str(path), f"is larger than {MAX_FMU_BYTES >> 20} MiB")
     if not zipfile.is_zipfile(path):
         raise SainsInputError("fmu", str(path), "is not an FMU (not a zip archive)")
-    with zipfile.ZipFile(path) as z:
-        for n in z.namelist():
-            pp = PurePosixPath(n.replace("\\", "/"))
-            if pp.is_absolute() or ".." in pp.parts or (len(n) > 1 and n[1] == ":"):
-                raise SainsInputError("fmu", str(path), f"has an unsafe entry {n!r} (path traversal)")
-        if "modelDescription.xml" not in z.namelist():
+    try:
+        z = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+        raise SainsInputError("fmu", str(path), f"is not a readable zip archive ({exc})") from None
+    with z:
+        infos = z.infolist()
+        _check_entries(path, infos)
+        names = z.namelist()
+        if "modelDescription.xml" not in names:
             raise SainsInputError("fmu", str(path), "is not an FMU (no modelDescription.xml)")
     try:
         md = read_model_description(str(path), validate=False)
@@ -61,7 +68,51 @@ def open_fmu(path: Path):
         raise SainsInputError("fmu", str(path), f"has an unreadable modelDescription.xml ({exc})") from None
     if md.fmiVersion != "2.0" or md.coSimulation is None:
         raise SainsInputError("fmu", str(path), "must be an FMI 2.0 co-simulation FMU")
+    so = f"binaries/linux64/{md.coSimulation.modelIdentifier}.so"
+    if so not in names:
+        raise SainsInputError("fmu", str(path), f"has no binary for this platform ({so} is missing)")
+    if "resources/sains_build.json" in names:
+        _check_sains_guid(path, md.guid)
     return md
+
+
+#: bounds of an FMU archive (a sains FMU is 2.6 MB, 60 entries): the file, the entries, their sizes
+MAX_FMU_BYTES = 1 << 30
+MAX_FMU_ENTRIES = 20000
+MAX_ENTRY_BYTES = 256 << 20
+MAX_UNZIPPED_BYTES = 1 << 30
+
+
+def _check_entries(path: Path, infos) -> None:
+    """Refuse path traversal, and archives whose entries are too many or too large to extract."""
+    if len(infos) > MAX_FMU_ENTRIES:
+        raise SainsInputError("fmu", str(path), f"has {len(infos)} entries; at most {MAX_FMU_ENTRIES}")
+    total = 0
+    for info in infos:
+        n = info.filename
+        pp = PurePosixPath(n.replace("\\", "/"))
+        if pp.is_absolute() or ".." in pp.parts or (len(n) > 1 and n[1] == ":") or "\0" in n:
+            raise SainsInputError("fmu", str(path), f"has an unsafe entry {n!r} (path traversal)")
+        if info.file_size > MAX_ENTRY_BYTES:
+            raise SainsInputError("fmu", str(path), f"has an entry {n!r} of {info.file_size} bytes unpacked; "
+                                  f"at most {MAX_ENTRY_BYTES >> 20} MiB")
+        total += info.file_size
+    if total > MAX_UNZIPPED_BYTES:
+        raise SainsInputError("fmu", str(path), f"unpacks to {total} bytes; at most {MAX_UNZIPPED_BYTES >> 20} MiB")
+
+
+def _check_sains_guid(path: Path, guid: str) -> None:
+    """A sains-built FMU's GUID is the hash of its content (fmus.build.content_guid): a different one
+    means the FMU was changed after its build."""
+    from fmus.build import content_guid
+
+    with zipfile.ZipFile(path) as z:
+        entries = {i.filename: z.read(i.filename) for i in z.infolist() if not i.is_dir()}
+    entries["documentation/index.html"] = b""  # the build hashes a placeholder: the page quotes the GUID
+    want = content_guid(entries)
+    if guid != want:
+        raise SainsInputError("fmu", str(path), f"has GUID {guid}, not the {want} of its content: the FMU was "
+                              "changed after it was built; rebuild it")
 
 
 def extract_fmu(path: Path, root: Path | None = None) -> Path:
@@ -126,8 +177,12 @@ class FmuComponent:
         self.messages: list[tuple[int, str]] = []
         self.vars = {v.name: v for v in self.md.modelVariables}
         unzip = extract_fmu(self.path, unzip_root)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(unzip),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        try:
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(unzip),
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        except Exception as exc:  # noqa: BLE001 - fmpy: "Cannot find shared library", OSError of a bad .so
+            raise SainsInputError(f"components.{name}", str(self.path), "has a binary that cannot be loaded "
+                                  f"({' '.join(str(exc).split())[:200]})") from None
         self._cache: dict[tuple, tuple] = {}
         self._instantiate()
         self._raw = self._raw_functions()

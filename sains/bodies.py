@@ -8,6 +8,7 @@ names of its gravity fields.  Nothing about a body is a module global.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -24,15 +25,19 @@ _BODY_FACTS = {
     "mars": dict(
         naif_id=499,
         gm_m3ps2=42828.37285418775e9,  # GMM-3 header (Genova et al. 2016), km^3/s^2 -> m^3/s^2
+        mean_radius_km=3389.50,  # IAU WGCCRE 2015 (Archinal et al. 2018), mean radius
         default_gravity="gmm3",
     ),
     "moon": dict(
         naif_id=301,
         gm_m3ps2=4902.8001218467998e9,  # GRGM1200L header (Goossens et al. 2021), km^3/s^2 -> m^3/s^2
+        mean_radius_km=1737.4,  # IAU WGCCRE 2015 (Archinal et al. 2018), mean radius
         default_gravity="grgm1200l",
     ),
 }
 BODY_NAMES = tuple(_BODY_FACTS)
+#: a kernel's radii may differ from the IAU mean radius by this fraction (real ellipsoids: Mars 0.6 %)
+RADIUS_TOLERANCE = 0.05
 
 
 @dataclass(frozen=True)
@@ -90,6 +95,11 @@ def _get_body(name: str, pck: str) -> Body:
     radii = kv.get(key)
     if not radii or len(radii) != 3 or not all(isinstance(r, float) for r in radii):
         raise SainsInputError("kernel file", str(pck), f"must define {key} as three numbers")
+    r0 = facts["mean_radius_km"]
+    if not all(math.isfinite(r) and abs(r / r0 - 1.0) <= RADIUS_TOLERANCE for r in radii) or radii[2] > radii[0]:
+        raise SainsInputError(f"kernel file {pck}: {key}", list(radii),
+                              f"must be {name}'s radii in km (within {RADIUS_TOLERANCE:.0%} of its mean radius "
+                              f"{r0:g} km; polar at most equatorial)")
     rot = load_rotation_model(facts["naif_id"], path)
     return Body(name, facts["naif_id"], facts["gm_m3ps2"], radii[0] * 1e3, radii[2] * 1e3, rot,
                 facts["default_gravity"])

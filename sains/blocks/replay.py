@@ -38,6 +38,8 @@ __all__ = ["make_replay_block", "replayed_outputs", "read_sensor_log", "REPLAY_B
 
 #: a row matches the communication point t if |time_s - t| <= TIME_TOL * max(1, |t|)
 TIME_TOL = 1e-9
+#: a sensor log of 24 h at 10 Hz is ~2 GB; a larger file is refused before it is read
+MAX_LOG_BYTES = 8 << 30
 
 
 def replayed_outputs(original: type[Block]) -> list[Port]:
@@ -55,8 +57,18 @@ def read_sensor_log(path: str, columns: list[str], field: str) -> tuple[np.ndarr
     if not path:
         raise SainsInputError(field, path, "must name a sensor log CSV (sensor_log.csv of a run with "
                               "--record-sensors)")
+    import os
+    import stat
+
     try:
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):
+            raise SainsInputError(field, path, "is not a regular file (a sensor log CSV)")
+        if st.st_size > MAX_LOG_BYTES:
+            raise SainsInputError(field, path, f"is {st.st_size} bytes; at most {MAX_LOG_BYTES >> 30} GiB")
         fh = open(path, newline="", encoding="utf-8")
+    except (ValueError, TypeError):  # a NUL in the path
+        raise SainsInputError(field, path, "is not a valid path") from None
     except FileNotFoundError:
         raise SainsInputError(field, path, "does not exist") from None
     except OSError as exc:
