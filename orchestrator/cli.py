@@ -228,6 +228,8 @@ def cmd_export(argv: list[str]) -> int:
     p.add_argument("--seed", type=_seed, default=None)
     args = p.parse_args(argv)
     from .export import export_ssp
+    from .outdir import check_path, make_writable_dir
+    make_writable_dir(check_path("out", args.out))  # before the FMUs are built
 
     scn = load_scenario(args.scenario).with_overrides(seed=args.seed, duration_s=args.duration_s)
     ssp, exp = export_ssp(scn, args.out)
