@@ -32,6 +32,9 @@ def main() -> int:
     ap.add_argument("--show-failures", action="store_true")
     a = ap.parse_args()
     os.environ.setdefault("SAINS_BUILD_DIR", str((REPO / "build" / "fmus").resolve()))
+    from orchestrator.run import fmu_sources
+    from orchestrator.scenario import load_scenario
+    fmu_sources(load_scenario("mars_ln100s"))  # build the FMUs first: a build is not a hang
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="sains-fuzz-") as tmp:
         root = Path(tmp)

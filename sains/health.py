@@ -82,6 +82,7 @@ class HealthMonitor:
         self.failed = {s: 0 for s in SENSORS}  # recoveries in a row with no accepted update since
         self.pending = {s: False for s in SENSORS}  # a recovery awaits its first accepted update
         self.lost = {s: False for s in SENSORS}
+        self.since = {s: 0.0 for s in SENSORS}  # filter time of the first rejection of the current run
 
     def observe(self, filt, sensor: str, accepted: int, rejected: int, innovation: float) -> bool:
         """Record one sensor's updates (``innovation``: the magnitude of the last rejected one, in
@@ -94,6 +95,8 @@ class HealthMonitor:
             return False
         if not rejected:
             return False
+        if self.run[sensor] == 0:
+            self.since[sensor] = float(filt.t_nav_s)
         self.run[sensor] += rejected
         if self.run[sensor] < self.threshold[sensor]:
             return False
@@ -104,7 +107,7 @@ class HealthMonitor:
             self.lost[sensor] = True
             if not self.enabled:
                 return False
-        inflate(filt, AFFECTED[sensor], INFLATION_FACTOR * innovation)
+        recover(filt, sensor, INFLATION_FACTOR * innovation, max(float(filt.t_nav_s) - self.since[sensor], 1.0))
         self.recoveries[sensor] += 1
         self.pending[sensor] = True
         return True
@@ -119,11 +122,40 @@ class HealthMonitor:
 
     def get_state(self) -> dict:
         return {"run": dict(self.run), "recoveries": dict(self.recoveries), "failed": dict(self.failed),
-                "pending": dict(self.pending), "lost": dict(self.lost)}
+                "pending": dict(self.pending), "lost": dict(self.lost), "since": dict(self.since)}
 
     def set_state(self, st: dict) -> None:
-        for key in ("run", "recoveries", "failed", "pending", "lost"):
+        for key in ("run", "recoveries", "failed", "pending", "lost", "since"):
             setattr(self, key, dict(st[key]))
+
+
+def recover(filt, sensor: str, sigma: float, run_s: float) -> None:
+    """Inflate the states ``sensor`` observes to ``sigma``, and the states their error drove during
+    the ``run_s`` seconds of rejections (kinematics: a velocity error ``dv`` moves the position by
+    ``dv T``; a height error ``dh`` that grew over ``T`` needs a vertical velocity error ``dh / T``; a
+    tilt ``da`` mis-resolves gravity into ``g da T`` of velocity and ``g da T^2 / 2`` of position).
+    Without the position, an altimeter update after a velocity recovery read the height error that
+    built up before the recovery as a velocity error of that size per second, and the filter
+    diverged (measured: 4 of 20 runs of a 10 s accelerometer saturation on Mars)."""
+    if not (math.isfinite(sigma) and sigma > 0.0):
+        return
+    r = filt.body.a_m + filt.nav.h_m
+    horizontal = np.array([1.0 / r, 1.0 / (r * max(math.cos(filt.nav.lat_rad), 1e-6))])  # m -> rad
+    if sensor == "odometer":
+        inflate(filt, AFFECTED["odometer"], sigma)
+        pos = sigma * run_s
+    elif sensor == "alt":
+        inflate(filt, AFFECTED["alt"], sigma)
+        inflate(filt, np.array([5]), sigma / run_s)
+        return
+    else:  # stars: the attitude, and what a tilt did through gravity
+        g = filt.body.gm_m3ps2 / r ** 2
+        inflate(filt, AFFECTED["star"], sigma)
+        inflate(filt, AFFECTED["odometer"], g * sigma * run_s)
+        pos = 0.5 * g * sigma * run_s ** 2
+    for k, scale in enumerate(horizontal):
+        inflate(filt, np.array([k]), pos * scale)
+    inflate(filt, np.array([2]), pos)
 
 
 def inflate(filt, idx: np.ndarray, sigma_min: float) -> None:
