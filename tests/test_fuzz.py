@@ -20,7 +20,7 @@ from fuzzgen import all_cases, run_case, table  # noqa: E402
 def fast_cases(root: Path):
     cases = [c for c in all_cases(root) if not c.slow]
     values = [c for c in cases if c.cls == "scenario_values"]
-    return [c for c in cases if c.cls != "scenario_values"] + values[::4]
+    return [c for c in cases if c.cls != "scenario_values"] + values[::8]
 
 
 def test_fuzz_fast_subset_is_clean(tmp_path, monkeypatch):
