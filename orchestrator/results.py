@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from sains.bodies import get_body
+
+from .outdir import atomic_open, make_writable_dir, write_bytes_atomic
 from sains.geodesy import radii_of_curvature
 
 __all__ = ["RECORD", "Recorder", "derive", "write_timeseries", "write_json", "versions", "plot_position_errors",
@@ -36,7 +38,9 @@ RECORD = (
     ("ekf", "t_nav_s"), ("ekf", "nis_star"), ("ekf", "nis_alt"), ("ekf", "nis_zupt"),
     ("ekf", "n_star_accepted"), ("ekf", "n_star_rejected"), ("ekf", "n_star_invalid"),
     ("ekf", "n_alt_accepted"), ("ekf", "n_alt_rejected"), ("ekf", "n_zupt_accepted"), ("ekf", "n_zupt_rejected"),
-    ("ekf", "n_invalid_input"), ("ekf", "filter_ok"),
+    ("ekf", "n_speed_accepted"), ("ekf", "n_speed_rejected"),
+    ("ekf", "n_invalid_input"), ("ekf", "filter_ok"), ("ekf", "health_code"),
+    ("ekf", "n_recoveries_star"), ("ekf", "n_recoveries_alt"), ("ekf", "n_recoveries_odometer"),
     ("imu", "accel_bias_true_mps2"), ("imu", "gyro_bias_true_radps"),
     ("star_sensor", "star_bias_true"), ("star_sensor", "n_stars"),
     ("vehicle", "distance_true_m"), ("ekf", "n_speed_accepted"), ("ekf", "n_speed_rejected"),
@@ -154,14 +158,12 @@ FIRST = ["time_s", "error_north_m", "error_east_m", "error_up_m", "sigma_north_m
 def write_timeseries(path: Path, table: dict[str, np.ndarray], order: bool = True) -> None:
     """CSV with full float precision (repr), written atomically."""
     cols = ([c for c in FIRST if c in table] + [c for c in table if c not in FIRST]) if order else list(table)
-    tmp = Path(str(path) + ".tmp")
-    with open(tmp, "w", newline="") as fh:
+    with atomic_open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         data = np.stack([np.asarray(table[c], dtype=float) for c in cols], axis=1) if cols else np.zeros((0, 0))
         for row in data:
             w.writerow([repr(float(x)) for x in row])
-    tmp.replace(path)
 
 
 def read_timeseries(path: Path) -> dict[str, np.ndarray]:
@@ -190,25 +192,8 @@ def _jsonable(x: Any):
     return x
 
 
-def make_writable_dir(path: Path) -> Path:
-    """Create ``path`` (and parents) and check that a file can be written in it."""
-    import tempfile
-
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-test"):
-            pass
-    except OSError as exc:
-        from sains.errors import SainsInputError
-        raise SainsInputError("out", str(path), f"is not writable ({exc.strerror})") from None
-    return path
-
-
 def write_json(path: Path, obj: Any) -> None:
-    tmp = Path(str(path) + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(obj), indent=2, sort_keys=False) + "\n")
-    tmp.replace(path)
+    write_bytes_atomic(path, (json.dumps(_jsonable(obj), indent=2, sort_keys=False) + "\n").encode())
 
 
 def versions() -> dict[str, str]:
@@ -266,6 +251,5 @@ def new_figure(figsize: tuple[float, float]):
 
 def save_figure(fig, path: Path, dpi: int = 110) -> None:
     """Write ``fig`` as a PNG, atomically."""
-    tmp = Path(str(path) + ".tmp.png")
-    fig.savefig(tmp, dpi=dpi)
-    tmp.replace(path)
+    with atomic_open(path) as fh:
+        fig.savefig(fh, dpi=dpi, format="png")

@@ -17,7 +17,9 @@ from sains.floors import floors, site_gravity
 
 from .checkpoint import load_latest, rows_of, save_checkpoint
 from .master import ComponentError, Master, RunStatus, terminating
-from .results import Recorder, derive, make_writable_dir, plot_position_errors, versions, write_json, write_timeseries
+from .outdir import prepare_out_dir, write_bytes_atomic
+from .signals import Interrupted, StopOnSignal
+from .results import Recorder, derive, plot_position_errors, versions, write_json, write_timeseries
 from .scenario import Scenario, imu_label, resolve
 from .ssp import read_ssd, write_ssd
 # the system assembly, also importable from here (tests, export and benchmarks import it from orchestrator.run)
@@ -36,22 +38,6 @@ class RunResult:
     status: RunStatus
 
 
-def prepare_out_dir(out: Path | None, scenario_name: str, results_root: Path = Path("results")) -> Path:
-    """A fresh output directory; an existing non-empty one is refused (earlier results stay intact)."""
-    if out is None:
-        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        out = results_root / f"{scenario_name}-{stamp}"
-        k = 1
-        while out.exists():
-            out = results_root / f"{scenario_name}-{stamp}-{k}"
-            k += 1
-    out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise SainsInputError("out", str(out), "already exists and is not empty; choose a new directory "
-                              "(earlier results are never overwritten)")
-    return make_writable_dir(out)
-
-
 def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, backend: str, ssd_path: Path | None,
              extra: dict | None = None) -> dict:
     s = scn["scenario"]
@@ -66,7 +52,8 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
                 final[key] = float(table[key][k])
         for key in ("n_star_accepted", "n_star_rejected", "n_star_invalid", "n_alt_accepted", "n_alt_rejected",
                     "n_zupt_accepted", "n_zupt_rejected", "n_speed_accepted", "n_speed_rejected",
-                    "n_invalid_input", "filter_ok", "star_sensor.n_frames_blurred"):
+                    "n_invalid_input", "filter_ok", "health_code", "n_recoveries_star", "n_recoveries_alt",
+                    "n_recoveries_odometer", "star_sensor.n_frames_blurred"):
             if key in table:
                 final[key.split(".")[-1]] = int(table[key][k])
         if "distance_true_m" in table:
@@ -180,6 +167,7 @@ class ScenarioRun:
         self.adapters: dict = {}  # filled by _build; terminated if the run fails (see terminating)
         self._t_created = time.perf_counter()
         self.summary_extra = None  # a callable returning more summary.json sections (the HIL run's)
+        self.interrupted: int | None = None  # the signal that stopped the run (SIGINT, SIGTERM)
 
     # -- set-up -------------------------------------------------------------------------------
     def _build(self, resume_ssd: Path | None = None) -> None:
@@ -198,7 +186,7 @@ class ScenarioRun:
             if self.write:
                 self.ssd_path = write_ssd(system, self.out_dir / "SystemStructure.ssd", 0.0, s["duration_s"], self.dt)
                 system = read_ssd(self.ssd_path)  # the run goes through the written description
-                (self.out_dir / "scenario.toml").write_text(self.scn.text or "")
+                write_bytes_atomic(self.out_dir / "scenario.toml", (self.scn.text or "").encode())
                 write_json(self.out_dir / "run.json", {
                     "scenario": self.scn.name, "scenario_source": self.scn.source,
                     "scenario_values": self.scn.as_dict(), "backend": self.backend,
@@ -266,13 +254,26 @@ class ScenarioRun:
             if bar is not None and k % 100 == 0:
                 bar.update(100)
 
+        def on_step_or_stop(k: int, t: float) -> None:
+            on_step(k, t)
+            if stop.signum is not None:
+                raise Interrupted(stop.signum)
+
         wall0 = self.status.wall_s
         self.status.wall_s = 0.0
-        self.master.run(remaining, on_step=on_step, realtime_factor=self.realtime_factor, status=self.status)
+        with StopOnSignal() as stop:
+            try:
+                self.master.run(remaining, on_step=on_step_or_stop, realtime_factor=self.realtime_factor,
+                                status=self.status)
+            except Interrupted as exc:  # between two steps: every component's state is consistent
+                self.interrupted = exc.signum
+                self.status.t_s, self.status.steps_done = self.master.time_s, self.master.step_index
+                if self.write:
+                    self.checkpoint()
         self.status.wall_s += wall0
         if bar is not None:
             bar.close()
-        if self.status.error is not None and (not self.rec.rows or self.rec.rows[-1][0] != self.master.time_s):
+        if not self.rec.rows or self.rec.rows[-1][0] != self.master.time_s:  # "final" is the last step
             self.rec.record(self.master.time_s)
         return self
 
@@ -289,6 +290,12 @@ class ScenarioRun:
             summary["checkpoints"] = self.status.checkpoints
         if self.summary_extra is not None:
             summary.update(self.summary_extra())
+        if self.interrupted is not None:
+            import signal
+            summary["interrupted"] = {"signal": signal.Signals(self.interrupted).name, "t_s": self.master.time_s}
+        if self.scn.values.get("faults"):
+            from .faults_report import fault_responses
+            summary["faults"] = fault_responses(self.scn.values["faults"], table)
         summary["wall_total_s"] = time.perf_counter() - self._t_created
         if summary["error"] is not None:
             summary["error"]["phase"] = "initialisation" if self.failed_initialising else "step"
@@ -321,25 +328,26 @@ def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess"
 
 def resume_run(out_dir: Path, duration_s: float | None = None, progress: bool = False) -> RunResult:
     """Continue the run in ``out_dir`` from its last checkpoint (to its duration, or ``duration_s``)."""
-    import json
 
     from .scenario import parse_scenario
 
+    from .resume_checks import check_identity, check_not_shortening, read_run_meta
+
     out_dir = Path(out_dir)
-    meta_path = out_dir / "run.json"
-    if not meta_path.is_file():
-        raise SainsInputError("resume", str(out_dir), "holds no run (run.json is missing)")
-    ckpt, _ = load_latest(out_dir)  # the newest readable one; refuses pickles
-    meta = json.loads(meta_path.read_text())
+    meta = read_run_meta(out_dir)
     scn = parse_scenario(meta["scenario_values"], meta["scenario"], meta["scenario_source"],
                          (out_dir / "scenario.toml").read_text() if (out_dir / "scenario.toml").exists() else "")
     if duration_s is not None:
         scn = scn.with_overrides(duration_s=duration_s)
+    check_not_shortening(out_dir, scn["scenario"]["duration_s"])
+    ckpt, _ = load_latest(out_dir)  # the newest readable one; refuses pickles
     run = ScenarioRun(scn, out_dir, meta["backend"], progress, realtime_factor=meta.get("realtime_factor"),
                       checkpoint_every_s=meta.get("checkpoint_every_s"), record_sensors=meta.get("record_sensors"))
     if run.n_total < ckpt["master"]["step_index"]:
         raise SainsInputError("duration-s", scn["scenario"]["duration_s"],
                               f"must be at least the checkpoint's time ({ckpt['time_s']:g} s)")
     with terminating(run.adapters):
-        run.resume(ckpt).advance()
+        run.resume(ckpt)
+        check_identity(run)
+        run.advance()
     return run.finish()

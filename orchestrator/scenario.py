@@ -24,6 +24,7 @@ from sains.attitude import quat_mult, rotvec_to_quat
 from sains.blocks import BLOCKS
 from sains.constants import DEG
 from sains.errors import SainsInputError
+from sains.faults import CHANNELS, check_fault_table, encode_faults
 from sains.instruments import IMU_GRADES
 
 from .schema import COMPONENTS, RETIRED_SECTIONS, SCHEMA, check_value
@@ -68,7 +69,7 @@ class Scenario:
 
     def with_overrides(self, **kw) -> "Scenario":
         """A copy with ``scenario`` fields replaced (``seed``, ``duration_s`` ...), re-validated."""
-        values = {sec: dict(v) for sec, v in self.values.items()}
+        values = copy.deepcopy(self.values)
         for k, v in kw.items():
             if v is not None:
                 values["scenario"][k] = check_value(SCHEMA, "scenario", k, v)
@@ -81,8 +82,13 @@ class Scenario:
 def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> Scenario:
     if not isinstance(data, dict):
         raise SainsInputError("scenario", source, "must be a TOML table")
-    values: dict[str, dict[str, Any]] = {}
+    values: dict[str, Any] = {}
+    faults = [f.as_dict() for f in check_fault_table(data.get("faults", []))]
+    if faults:
+        values["faults"] = faults
     for section in data:
+        if section == "faults":
+            continue
         if section in RETIRED_SECTIONS:
             raise SainsInputError(f"scenario section [{section}]", data[section], RETIRED_SECTIONS[section])
         if section not in SCHEMA:
@@ -99,8 +105,10 @@ def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> S
                 if key not in out and f.default is not None:
                     out[key] = copy.deepcopy(f.default)
         values[section] = out
+    from .outdir import check_name, sanitise_name
     if "name" not in values["scenario"]:
-        values["scenario"]["name"] = name_hint
+        values["scenario"]["name"] = sanitise_name(name_hint)
+    check_name(values["scenario"]["name"])
     for comp in values["component_parameters"]:
         if comp not in values["components"]:
             raise SainsInputError(f"scenario component_parameters.{comp}", values["component_parameters"][comp],
@@ -124,16 +132,23 @@ def parse_scenario(data: dict, name_hint: str, source: str, text: str = "") -> S
     return Scenario(values["scenario"]["name"], source, values, text)
 
 
+MAX_SCENARIO_BYTES = 1 << 20  #: a scenario file is a few kB; a larger one is not a scenario
+
+
 def list_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
 def load_scenario(name_or_path: str) -> Scenario:
     """A built-in scenario by name, or a scenario file by path."""
-    p = Path(name_or_path)
+    from .outdir import check_path
+    p = check_path("scenario file", name_or_path)
     if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
         if not p.is_file():
-            raise SainsInputError("scenario file", str(name_or_path), "does not exist")
+            raise SainsInputError("scenario file", str(name_or_path), "does not exist or is not a regular file")
+        if p.stat().st_size > MAX_SCENARIO_BYTES:
+            raise SainsInputError("scenario file", str(p), f"is {p.stat().st_size} bytes; at most "
+                                  f"{MAX_SCENARIO_BYTES} (a scenario is a short text file)")
         source = str(p)
     else:
         p = SCENARIO_DIR / f"{name_or_path}.toml"
@@ -147,6 +162,8 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise SainsInputError("scenario file", str(p), f"cannot be read ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise SainsInputError("scenario file", str(p), f"is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise SainsInputError("scenario file", str(p), "nests arrays or tables too deeply to be a scenario") from None
     return parse_scenario(data, p.stem, source, text)
 
 
@@ -276,6 +293,13 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
     out["star_sensor"] = {**common, **_section_values(scn, "star_sensor", out), "seed": seeds["star_sensor"]}
     out["altimeter"] = {**_section_values(scn, "altimeter", out), "seed": seeds["altimeter"]}
     out["odometer"] = {**_section_values(scn, "odometer", out), "seed": seeds["odometer"]}
+    faults = check_fault_table(scn.values.get("faults", []))
+    for f in faults:
+        if f.start_s >= s["duration_s"]:
+            raise SainsInputError("scenario faults.start_s", f.start_s,
+                                  f"must be inside the run (duration_s = {s['duration_s']:g})")
+    for blk in ("imu", "star_sensor", "altimeter", "odometer"):
+        out[blk]["faults"] = encode_faults([f for f in faults if CHANNELS[f.component] == blk])
     for blk in ("imu", "star_sensor", "altimeter", "odometer"):  # complete, so the filter's mirrors see every value
         _complete(out[blk], blk)
     ekf = _complete({**common, "lat0_rad": lat, "lon0_rad": lon, "h0_m": h, "v0_l_mps": [0.0, 0.0, 0.0],
@@ -299,7 +323,28 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
         ekf["motion_corrections"] = True  # a turning case needs them (sains.ins.Mechanization)
     out["ekf"] = ekf
     _complete(out["vehicle"], "vehicle")
+    _check_pole(scn, lat, ekf)
     return out
+
+
+#: the site must lie this many initial position sigmas from a pole: the filter's latitude-longitude
+#: mechanization divides by cos(lat), and an initial error that reaches the pole breaks it.  Measured
+#: (mars_ln100s site, 600 s): 89 deg N (59 km from the pole, 5.9 sigma of 10 km) consistent, NEES 5.6;
+#: 89.9 deg N (5.9 km, 0.6 sigma) 1349 of 1500 star updates rejected; 89.99 deg N aborts.
+POLE_MARGIN_SIGMAS = 5.0
+
+
+def _check_pole(scn: Scenario, lat_rad: float, ekf: dict) -> None:
+    from sains.bodies import get_body
+
+    body = get_body(scn["scenario"]["body"], ekf["pck"])
+    dist_m = body.a_m * (math.pi / 2 - abs(lat_rad))
+    need_m = POLE_MARGIN_SIGMAS * max(ekf["init_sigma_north_m"], ekf["init_sigma_east_m"])
+    if dist_m < need_m:
+        raise SainsInputError("scenario site.lat_deg", round(math.degrees(lat_rad), 9),
+                              f"is {dist_m / 1e3:.3g} km from the pole; the filter's latitude-longitude "
+                              f"mechanization needs {need_m / 1e3:.3g} km ({POLE_MARGIN_SIGMAS:g} initial "
+                              f"position sigmas): at most {90 - math.degrees(need_m / body.a_m):.4f} deg")
 
 
 _GRADE_SYSTEMATIC = ("accel_bias_sigma_mps2", "accel_scale_sigma", "accel_nonorth_sigma_rad",
