@@ -30,16 +30,18 @@ SUFFIX = ".state"
 def save_checkpoint(ck_dir: Path, step_index: int, master_state: dict, record_rows, sensor_rows,
                     wall_s: float, time_s: float) -> Path:
     """Write ``ck_dir/step<step_index>.state`` atomically and durably; returns its path."""
+    from .outdir import atomic_open
+
+    if ck_dir.is_symlink():  # never follow a link planted in the output directory
+        raise SainsInputError("out", str(ck_dir), "is a symbolic link; checkpoints go into a real directory")
     ck_dir.mkdir(exist_ok=True)
     blob = {"master": master_state, "record_rows": _stack(record_rows), "sensor_rows": _stack(sensor_rows),
             "wall_s": float(wall_s), "time_s": float(time_s)}
     path = ck_dir / f"step{step_index:09d}{SUFFIX}"
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "wb") as fh:
+    with atomic_open(path) as fh:  # a fresh temporary file, synced, then renamed over path
         fh.write(state_codec.dumps(blob))
         fh.flush()
         os.fsync(fh.fileno())
-    tmp.replace(path)
     return path
 
 
