@@ -147,8 +147,10 @@ def test_killing_a_worker_loses_and_duplicates_nothing(cluster, tmp_path):
 
 
 def test_interrupted_study_resumes(tmp_path):
+    # runs long enough (~1.5 s each on an idle machine) that the six left after the interrupt cannot
+    # all finish while the client shuts its workers down
     out = tmp_path / "study"
-    cmd = [sys.executable, "-m", "orchestrator.cli", "mars_mimu", "--monte-carlo", "8", "--duration-s", "120",
+    cmd = [sys.executable, "-m", "orchestrator.cli", "mars_mimu", "--monte-carlo", "8", "--duration-s", "400",
            "--workers", "2", "--out", str(out)]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 300
