@@ -243,9 +243,10 @@ def cmd_export(argv: list[str]) -> int:
     args = p.parse_args(argv)
     from .export import export_ssp
     from .outdir import check_path, make_writable_dir
-    make_writable_dir(check_path("out", args.out))  # before the FMUs are built
 
+    # the scenario first (bad input writes nothing), then the directory, before the FMUs are built
     scn = load_scenario(args.scenario).with_overrides(seed=args.seed, duration_s=args.duration_s)
+    make_writable_dir(check_path("out", args.out))
     ssp, exp = export_ssp(scn, args.out)
     print(f"{ssp}\n{exp}")
     return 0

@@ -70,17 +70,20 @@ def read_sensor_log(path: str, columns: list[str], field: str) -> tuple[np.ndarr
 
     try:
         st = os.stat(path)
-        if not stat.S_ISREG(st.st_mode):
-            raise SainsInputError(field, path, "is not a regular file (a sensor log CSV)")
-        if st.st_size > MAX_LOG_BYTES:
-            raise SainsInputError(field, path, f"is {st.st_size} bytes; at most {MAX_LOG_BYTES >> 30} GiB")
-        fh = open(path, newline="", encoding="utf-8")
+        if stat.S_ISREG(st.st_mode) and st.st_size <= MAX_LOG_BYTES:
+            fh = open(path, newline="", encoding="utf-8")
+    except SainsInputError:
+        raise
     except (ValueError, TypeError):  # a NUL in the path
         raise SainsInputError(field, path, "is not a valid path") from None
     except FileNotFoundError:
         raise SainsInputError(field, path, "does not exist") from None
     except OSError as exc:
         raise SainsInputError(field, path, f"cannot be read ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(st.st_mode):  # (SainsInputError is a ValueError: raised outside the try above)
+        raise SainsInputError(field, path, "cannot be read: it is not a regular file (a sensor log CSV)")
+    if st.st_size > MAX_LOG_BYTES:
+        raise SainsInputError(field, path, f"is {st.st_size} bytes; at most {MAX_LOG_BYTES >> 30} GiB")
     with fh:
         try:
             reader = csv.reader(fh)
