@@ -185,8 +185,6 @@ def cmd_run(argv: list[str]) -> int:
 
 
 def _monte_carlo(scn, args) -> int:
-    import time as _time
-
     from .montecarlo import run_study
 
     if args.workers and args.scheduler:
@@ -201,8 +199,15 @@ def _monte_carlo(scn, args) -> int:
         _run_parser().error("--tls-ca-file, --tls-cert and --tls-key need --scheduler tls://HOST:PORT")
     from .outdir import default_out
     out = args.out or default_out(Path("results"), f"{scn.name}-mc{args.monte_carlo}")
-    mc = run_study(scn, args.monte_carlo, out, workers=args.workers, scheduler=args.scheduler, progress=True,
-                   backend=args.backend, security=security, dashboard=args.dashboard)
+    from .signals import EXIT_SIGNAL, Interrupted
+    try:
+        mc = run_study(scn, args.monte_carlo, out, workers=args.workers, scheduler=args.scheduler, progress=True,
+                       backend=args.backend, security=security, dashboard=args.dashboard)
+    except Interrupted as exc:
+        n_done = len(list((Path(out) / "runs").glob("*.json")))
+        print(f"orchestrate: {exc}: {n_done} of {args.monte_carlo} runs are in {out}; the same command adds the "
+              f"rest", file=sys.stderr)
+        return EXIT_SIGNAL.get(exc.signum, 130)
     print(f"{scn.name}: {mc['runs']} runs ({mc['runs_computed_now']} computed now) in {mc['wall_s']:.1f} s, "
           f"seed {mc['seed']}")
     for a, f in mc["final"].items():

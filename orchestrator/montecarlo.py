@@ -32,6 +32,7 @@ import numpy as np
 from sains.errors import SainsInputError
 
 from .ensemble import AXES, consistency, ensemble_seeds
+from .signals import Interrupted, StopOnSignal
 from .results import (make_writable_dir, new_figure, read_timeseries, save_figure, versions, write_json,
                       write_timeseries)
 from .dask_cluster import connect, probe as _probe
@@ -164,8 +165,6 @@ def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int
     if todo:
         client, cluster = connect(scheduler, workers, security, dashboard)
         try:
-            from dask.distributed import as_completed
-
             n_workers = len(client.scheduler_info().get("workers", {}))
             per = runs_per_task(len(todo), n_workers or 1)
             values = scn.as_dict()
@@ -178,13 +177,26 @@ def run_study(scenario: str | Scenario, n_runs: int, out_dir: Path, workers: int
                 from tqdm import tqdm
                 bar = tqdm(total=n_runs, initial=n_runs - len(todo), unit="run", desc=f"{scn.name} Monte Carlo",
                            smoothing=0.1)
-            for fut in as_completed(futures):
-                for result in fut.result():  # each run written as soon as its task returns
-                    _write_run(out_dir, result)
-                    if bar is not None:
-                        bar.update(1)
-                    if on_result is not None:
-                        on_result(result)
+            # each run is written as soon as its task returns; SIGINT / SIGTERM stop the study between
+            # two results (the runs written so far stay, the same command adds the rest)
+            with StopOnSignal() as stop:
+                pending = list(futures)
+                while pending and stop.signum is None:
+                    ready = [f for f in pending if f.done()]
+                    if not ready:
+                        time.sleep(0.2)
+                        continue
+                    for fut in ready:
+                        pending.remove(fut)
+                        for result in fut.result():
+                            _write_run(out_dir, result)
+                            if bar is not None:
+                                bar.update(1)
+                            if on_result is not None:
+                                on_result(result)
+                if stop.signum is not None:
+                    client.cancel(pending)
+                    raise Interrupted(stop.signum)
             if bar is not None:
                 bar.close()
         finally:

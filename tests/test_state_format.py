@@ -160,14 +160,17 @@ def test_pickled_checkpoints_are_refused_with_one_line(tmp_path):
     from orchestrator.run import resume_run
     from sains.errors import SainsInputError
 
-    out = tmp_path / "old"
-    (out / "checkpoints").mkdir(parents=True)
-    (out / "run.json").write_text("{}")  # the checkpoints are read before the run's description
+    out = tmp_path / "old"  # a real run of 2 s with checkpoints, whose checkpoints are then old pickles
+    r = _orchestrate("mars_mimu", "--backend", "inprocess", "--duration-s", "2", "--checkpoint-every-s", "1",
+                     "--no-plot", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    for f in (out / "checkpoints").glob("*.state"):
+        f.unlink()
     (out / "checkpoints" / "step000000010.pkl").write_bytes(pickle.dumps({"master": {}}))
-    r = _orchestrate("resume", str(out))
+    r = _orchestrate("resume", str(out), "--duration-s", "4")
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1 and "pickled checkpoint" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "pickled checkpoint" in r.stderr, r.stderr
     for bad in (b"", b"junk"):  # only unreadable checkpoints: refused as well
         (out / "checkpoints" / "step000000020.state").write_bytes(bad)
         with pytest.raises(SainsInputError, match="no readable checkpoint"):
-            resume_run(out)
+            resume_run(out, 4.0)
