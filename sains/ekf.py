@@ -208,9 +208,12 @@ def reset_rows(nav0: NavState, nav1: NavState, dx: np.ndarray) -> np.ndarray:
     moves the estimate by kilometres (after a 10 km start the first levelling update moves it by
     ~10 km) and are ~1e-9 for the metre-size corrections of a converged filter.
     """
-    c0 = mat_lm(nav0.lat_rad, nav0.lon_rad)
-    c1 = mat_lm(nav1.lat_rad, nav1.lon_rad)
-    psi0 = _psi_m(nav0.lat_rad, nav0.lon_rad)
+    return _reset_rows(mat_lm(nav0.lat_rad, nav0.lon_rad), _psi_m(nav0.lat_rad, nav0.lon_rad),
+                       mat_lm(nav1.lat_rad, nav1.lon_rad), nav1, dx)
+
+
+def _reset_rows(c0: np.ndarray, psi0: np.ndarray, c1: np.ndarray, nav1: NavState, dx: np.ndarray) -> np.ndarray:
+    """:func:`reset_rows` from the level frames ``c0``, ``c1`` and ``Psi0`` that :func:`_inject` made."""
     dphi = c0.T @ dx[6:9] + psi0 @ dx[0:2]
     jl = _left_jacobian(dphi)
     rows = np.zeros((3, 9))
@@ -236,17 +239,28 @@ def inject(nav: NavState, sens: np.ndarray, dx: np.ndarray) -> tuple[NavState, n
     several arcseconds against a 0.5" sigma, and the next star frame pulled the
     position along the direction the stars cannot see.)
     """
+    out, sens1, _ = _inject(nav, sens, dx)
+    return out, sens1
+
+
+def _inject(nav: NavState, sens: np.ndarray, dx: np.ndarray):
+    """:func:`inject`, and the level frames it made (``mat_lm0``, ``Psi0``, ``mat_lm1``; None when the
+    position does not move), which :func:`_reset_rows` needs as well."""
     lat1, lon1 = nav.lat_rad + dx[0], nav.lon_rad + dx[1]
     dth = dx[6:9]
     if dx[0] == 0.0 and dx[1] == 0.0:
         q = quat_normalize(quat_mult(rotvec_to_quat(dth), nav.q_lc))
+        frames = None
     else:
         c_lm0 = mat_lm(nav.lat_rad, nav.lon_rad)
-        phi_l = dth + c_lm0 @ (_psi_m(nav.lat_rad, nav.lon_rad) @ dx[0:2])  # the turn of mat_mc, level axes
-        rho_l = quat_to_rotvec(mat_to_quat(mat_lm(lat1, lon1) @ c_lm0.T))  # old level frame to new
+        psi0 = _psi_m(nav.lat_rad, nav.lon_rad)
+        c_lm1 = mat_lm(lat1, lon1)
+        phi_l = dth + c_lm0 @ (psi0 @ dx[0:2])  # the turn of mat_mc, level axes
+        rho_l = quat_to_rotvec(mat_to_quat(c_lm1 @ c_lm0.T))  # old level frame to new
         q = quat_normalize(quat_mult(rotvec_to_quat(rho_l), quat_mult(rotvec_to_quat(phi_l), nav.q_lc)))
+        frames = (c_lm0, psi0, c_lm1)
     out = NavState(lat1, lon1, nav.h_m + dx[2], nav.v_l_mps + dx[3:6], q)
-    return out, sens + dx[9:]
+    return out, sens + dx[9:], frames
 
 
 def difference(nav: NavState, sens: np.ndarray, nav_true: NavState, sens_true: np.ndarray) -> np.ndarray:
@@ -669,9 +683,9 @@ class SainsEkf:
         if self.recorder is not None:
             self.recorder.append(("update", kind, H, R, K))
         nav0 = self.nav
-        self.nav, self.sens = inject(self.nav, self.sens, dx)  # dx is zero on the consider states
+        self.nav, self.sens, frames = _inject(self.nav, self.sens, dx)  # dx is zero on the consider states
         # the covariance follows the estimate: P <- J P J^T, J the identity but for rows 6-8
-        a = reset_rows(nav0, self.nav, dx)
+        a = (reset_rows(nav0, self.nav, dx) if frames is None else _reset_rows(*frames, self.nav, dx))
         P = self.P
         P[6:9, :] = a @ P[0:9, :]
         P[:, 6:9] = P[:, 0:9] @ a.T
