@@ -31,6 +31,8 @@ from pathlib import Path
 from orchestrator.run import fmu_sources, make_adapters, run_scenario
 from orchestrator.scenario import load_scenario
 
+from interleave import interleaved  # benchmarks/interleave.py, beside this script
+
 
 class Timed:
     """Wraps an adapter and accumulates the time spent in its calls."""
@@ -104,18 +106,11 @@ def main() -> None:
     a = ap.parse_args()
     trees = [HERE] + ([a.baseline.resolve()] if a.baseline else [])
     backends = ("inprocess", "fmu")
-    res = {(t, b): [] for t in trees for b in backends}
     with tempfile.TemporaryDirectory(prefix="sains-bench-") as tmp:
-        for t in trees:  # build and unzip each tree's FMUs, warm the caches (untimed)
-            (Path(tmp) / t.name).mkdir()
-            for b in backends:
-                whole_process(t, a.scenario, 1.0, b, Path(tmp) / t.name, -1)
-        load0 = os.getloadavg()[0]
-        for k in range(a.repeat):
-            for t in trees:
-                for b in backends:
-                    res[(t, b)].append(whole_process(t, a.scenario, a.duration_s, b, Path(tmp) / t.name, k))
-        load1 = os.getloadavg()[0]
+        res, load0, load1 = interleaved(
+            trees, backends, a.repeat, Path(tmp),
+            lambda t, b, d, k: whole_process(t, a.scenario, a.duration_s, b, d, k),
+            warm=lambda t, b, d: whole_process(t, a.scenario, 1.0, b, d, -1))
     med = statistics.median
     scn = load_scenario(a.scenario).with_overrides(duration_s=a.duration_s)
     steps = round(a.duration_s / scn["scenario"]["step_size_s"])

@@ -24,6 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from interleave import interleaved  # benchmarks/interleave.py, beside this script
+
 HERE = Path(__file__).resolve().parents[1]
 
 
@@ -47,21 +49,12 @@ def main() -> None:
     a = ap.parse_args()
     trees = [HERE] + ([a.baseline.resolve()] if a.baseline else [])
     backends = ("inprocess", "fmu")
-    walls = {(t, b): [] for t in trees for b in backends}
     with tempfile.TemporaryDirectory(prefix="sains-startup-") as tmp:
-        work = Path(tmp)
-        for t in trees:  # each tree builds and unzips its FMUs in its own working directory
-            (work / t.name).mkdir(exist_ok=True)
-            for b in backends:
-                one_run(t, b, a.scenario, work / t.name, -1)
-        load0 = os.getloadavg()
-        for k in range(a.repeat):
-            for t in trees:
-                for b in backends:
-                    walls[(t, b)].append(one_run(t, b, a.scenario, work / t.name, k))
-        load1 = os.getloadavg()
+        # each tree builds and unzips its FMUs in its own working directory (the untimed first run)
+        walls, load0, load1 = interleaved(trees, backends, a.repeat, Path(tmp),
+                                          lambda t, b, d, k: one_run(t, b, a.scenario, d, k))
     print(f"{a.scenario} --duration-s 1, whole process, position_errors.png written; median of {a.repeat} "
-          f"interleaved runs; {os.cpu_count()} cores, load average {load0[0]:.2f} -> {load1[0]:.2f}; "
+          f"interleaved runs; {os.cpu_count()} cores, load average {load0:.2f} -> {load1:.2f}; "
           f"PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE', '(unset)')}")
     for t in trees:
         for b in backends:
