@@ -121,6 +121,23 @@ def budget_markdown(b: dict, heading_level: int = 1, command: str | None = None)
     return render_markdown(budget_blocks(b, heading_level, command))
 
 
+#: an accelerometer-bias row below this fraction of the floor (R sigma_b/g)^2 in both latitude and
+#: longitude means the bias was made observable (indexing, motion): the budget then names what dominates
+BIAS_REMOVED = 0.1
+
+
+def _dominant(b: dict, n: int = 3) -> str:
+    """The ``n`` largest modelled rows in horizontal variance, with their 1-sigma and share."""
+    tot = b["total"]
+    rn, re = b["radii_m"]["north"], b["radii_m"]["east"]
+    t_h2 = tot["var_lat_rad2"] * rn ** 2 + tot["var_lon_rad2"] * re ** 2
+    rows = sorted((r for r in b["rows"] if r["modelled"]),
+                  key=lambda r: -(r["sigma_north_m"] ** 2 + r["sigma_east_m"] ** 2))[:n]
+    return "; ".join(f"{r['source']} ({math.hypot(r['sigma_north_m'], r['sigma_east_m']):.3g} m, "
+                     f"{100 * (r['sigma_north_m'] ** 2 + r['sigma_east_m'] ** 2) / t_h2:.1f} % of the horizontal "
+                     f"variance)" for r in rows)
+
+
 def _explanation(b: dict, paper_case: bool) -> list[str]:
     g = b["paper_groups"]
     ba = next(r for r in b["rows"] if r["key"] == "imu_ba")
@@ -140,6 +157,10 @@ def _explanation(b: dict, paper_case: bool) -> list[str]:
     out = []
     if not paper_case:
         out.append(_text("not_paper_case", scenario=b["scenario"], duration=f"{b['duration_s']:g}"))
+    if fl["accel_bias_row_over_floor_lat"] < BIAS_REMOVED and fl["accel_bias_row_over_floor_lon"] < BIAS_REMOVED:
+        return out + [_text("bias_removed", dominant=_dominant(b),
+                            ratio_lat=f"{fl['accel_bias_row_over_floor_lat']:.2g}",
+                            ratio_lon=f"{fl['accel_bias_row_over_floor_lon']:.2g}")]
     out.append(_text("what_we_find", ba_lat=_pct(ba["pct_lat"]), ba_lon=_pct(ba["pct_lon"]),
                      imu_lat=_pct(g["IMU"]["pct_lat"]), imu_lon=_pct(g["IMU"]["pct_lon"]),
                      rs_lat=_pct(g["R_s"]["pct_lat"]), rs_lon=_pct(g["R_s"]["pct_lon"]),

@@ -1,7 +1,8 @@
 """The paper's cases: the built-in scenarios whose ``[scenario]`` table names a figure of the paper.
 
 The scenario files are the one list: a built-in scenario with ``paper_figure = "Figure N"`` and
-``paper_sigma_horizontal_m`` is a paper case.  The files are read with :mod:`tomllib` directly
+``paper_sigma_horizontal_m`` is a paper case, and one with ``beyond_paper_of = "<paper case>"``
+goes beyond that case (indexing, roving: issue 10) and is set beside it in the report.  The files are read with :mod:`tomllib` directly
 (only those two keys and the name), so this does not depend on the scenario schema.
 """
 
@@ -15,7 +16,7 @@ from pathlib import Path
 
 from .scenario import SCENARIO_DIR
 
-__all__ = ["PaperCase", "paper_cases"]
+__all__ = ["PaperCase", "paper_cases", "BeyondCase", "beyond_cases"]
 
 
 @dataclass(frozen=True)
@@ -35,17 +36,43 @@ class PaperCase:
         return f"{x / 1000:g} km" if x >= 1000 else f"{x:g} m"
 
 
+@dataclass(frozen=True)
+class BeyondCase:
+    name: str  #: the built-in scenario
+    paper_case: str  #: the paper case it goes beyond
+    moves: bool  #: a traverse (``[[traverse.legs]]``), not a stationary vehicle
+    world: str  #: "gravity known to 1 arcsec" (the stated assumption) or "independent" (the _gmm3 twins)
+
+
 @lru_cache(maxsize=4)
-def _read(scenario_dir: Path) -> tuple[PaperCase, ...]:
-    cases = []
+def _read(scenario_dir: Path) -> tuple[tuple[PaperCase, ...], tuple[BeyondCase, ...]]:
+    cases, beyond = [], []
     for path in sorted(scenario_dir.glob("*.toml")):
         with open(path, "rb") as fh:
-            s = tomllib.load(fh).get("scenario", {})
+            data = tomllib.load(fh)
+        s = data.get("scenario", {})
         if s.get("paper_figure"):
             cases.append(PaperCase(path.stem, s["paper_figure"], float(s["paper_sigma_horizontal_m"])))
-    return tuple(sorted(cases, key=lambda c: c.figure_number))
+        if s.get("beyond_paper_of"):
+            known = "deflection_error_sigma_arcsec" in data.get("truth", {})
+            beyond.append(BeyondCase(path.stem, s["beyond_paper_of"], bool(data.get("traverse", {}).get("legs")),
+                                     "gravity known to 1 arcsec" if known else "independent"))
+    cases.sort(key=lambda c: c.figure_number)
+    names = {c.name for c in cases}
+    for b in beyond:
+        if b.paper_case not in names:
+            raise ValueError(f"scenario {b.name}: beyond_paper_of = {b.paper_case!r} is not a paper case "
+                             f"({', '.join(sorted(names))})")
+    order = {c.name: k for k, c in enumerate(cases)}
+    beyond.sort(key=lambda b: (b.moves, b.world != "gravity known to 1 arcsec", order[b.paper_case]))
+    return tuple(cases), tuple(beyond)
 
 
 def paper_cases(scenario_dir: Path = SCENARIO_DIR) -> tuple[PaperCase, ...]:
     """The paper cases among the built-in scenarios, in figure order."""
-    return _read(Path(scenario_dir))
+    return _read(Path(scenario_dir))[0]
+
+
+def beyond_cases(scenario_dir: Path = SCENARIO_DIR) -> tuple[BeyondCase, ...]:
+    """The scenarios that go beyond a paper case: stationary indexed ones first, then traverses."""
+    return _read(Path(scenario_dir))[1]

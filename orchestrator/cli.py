@@ -307,21 +307,24 @@ def cmd_report(argv: list[str]) -> int:
     from .report import MONTE_CARLO_SCENARIO
 
     p = OneLineParser(prog="orchestrate report", description=(
-        "Run the paper's five cases (Figures 2-6) and the mars_ln100s error budget (Tables 3-4), optionally a "
-        "Monte Carlo study, and write DIR/report.html (self-contained) and DIR/report.md beside the paper's "
-        "numbers."))
+        "Run the paper's five cases (Figures 2-6) and the mars_ln100s error budget (Tables 3-4), the "
+        "scenarios that go beyond the paper (indexing, traverses) with their budget, optionally a Monte Carlo "
+        "study, and write DIR/report.html (self-contained) and DIR/report.md beside the paper's numbers."))
     p.add_argument("--monte-carlo", type=positive_int("monte-carlo"), default=None, metavar="N",
                    help=f"also run an N-run Monte Carlo consistency study of {MONTE_CARLO_SCENARIO} (2 workers)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default results/report-<UTC timestamp>)")
     p.add_argument("--duration-s", type=positive_float("duration-s"), default=None,
-                   help="simulated time of every run (default: the scenarios', 1000 s, the paper's)")
+                   help="simulated time of every run (default: the scenarios': 1000 s for the paper's cases, "
+                        "1 h indexed, the traverses' own)")
     p.add_argument("--backend", choices=("fmu", "inprocess"), default="fmu",
-                   help="backend of the five cases and the study (default fmu); the budget is in-process")
+                   help="backend of the cases and the study (default fmu); the budgets are in-process")
+    p.add_argument("--paper-only", action="store_true",
+                   help="only the paper's cases and budget, not the indexed and traverse scenarios")
     args = p.parse_args(argv)
     from .report import run_report
 
     html, md = run_report(args.out, argv, duration_s=args.duration_s, backend=args.backend,
-                          monte_carlo=args.monte_carlo)
+                          monte_carlo=args.monte_carlo, paper_only=args.paper_only)
     print(f"report: {html}\n        {md}")
     return 0
 

@@ -1,6 +1,6 @@
 """The reproduction report: the paper's five cases, its error budget, and optionally a Monte Carlo study.
 
-    orchestrate report [--monte-carlo N] [--out DIR] [--duration-s T] [--backend fmu|inprocess]
+    orchestrate report [--monte-carlo N] [--out DIR] [--duration-s T] [--backend fmu|inprocess] [--paper-only]
 
 :func:`run_report` runs the paper's cases (:func:`orchestrator.cases.paper_cases`,
 Figures 2-6) two at a time on two cores, the
@@ -9,6 +9,8 @@ gains it stores), and with ``--monte-carlo N`` an N-run consistency study of
 mars_ln100s (:func:`orchestrator.montecarlo.run_study`, two workers).  Writes
 ``DIR/report.html`` (self-contained: every figure embedded as a base64 PNG)
 and ``DIR/report.md`` (figures linked from the run directories beside it),
+and, unless ``--paper-only``, the scenarios that go beyond the paper (indexing, traverses:
+:mod:`orchestrator.report_beyond`) beside their paper cases, with the indexed scenario's budget;
 each figure and table beside the paper's numbers, the analytic floors, the
 versions, seeds and the commands that made them.  Each case's own outputs
 are in ``DIR/<scenario>/``, the budget in ``DIR/budget/``, the study in
@@ -29,6 +31,7 @@ from sains.errors import SainsInputError
 from .budget_doc import budget_blocks
 from .cases import paper_cases
 from .document import render_html, render_markdown
+from .report_beyond import BEYOND_BUDGET_SCENARIO, beyond_blocks
 
 __all__ = ["run_report", "make_report", "report_blocks", "BUDGET_SCENARIO", "MONTE_CARLO_SCENARIO"]
 
@@ -226,8 +229,11 @@ def _realistic_blocks(summaries: dict) -> list:
 REALISTIC = "_realistic"
 
 
-def make_report(out: Path, summaries: dict, budget: dict | None, mc: dict | None, meta: dict) -> tuple[Path, Path]:
+def make_report(out: Path, summaries: dict, budget: dict | None, mc: dict | None, meta: dict,
+                beyond_budget: dict | None = None) -> tuple[Path, Path]:
     blocks = report_blocks(out, summaries, budget, mc, meta)
+    k = next(i for i, b in enumerate(blocks) if b[:3] == ("h", 2, "Reproducibility"))
+    blocks[k:k] = beyond_blocks(out, summaries, budget, beyond_budget)
     md, html = out / "report.md", out / "report.html"
     from .outdir import write_bytes_atomic
     write_bytes_atomic(md, render_markdown(blocks, base=out).encode())
@@ -236,7 +242,7 @@ def make_report(out: Path, summaries: dict, budget: dict | None, mc: dict | None
 
 
 def run_report(out: Path, argv: list[str], duration_s: float | None = None, backend: str = "fmu",
-               monte_carlo: int | None = None) -> tuple[Path, Path]:
+               monte_carlo: int | None = None, paper_only: bool = False) -> tuple[Path, Path]:
     """Run the cases, the budget and (with ``monte_carlo``) the study; write the report into ``out``.
 
     ``argv`` is the report command's arguments, recorded in the report.
@@ -248,6 +254,9 @@ def run_report(out: Path, argv: list[str], duration_s: float | None = None, back
     t0 = time.perf_counter()
     names = [c.name for c in paper_cases()]
     names += [n + REALISTIC for n in names]  # each paper case's twin with an independent world
+    if not paper_only:
+        from .cases import beyond_cases
+        names += [c.name for c in beyond_cases()]
     scns = {name: load_scenario(name).with_overrides(duration_s=duration_s) for name in names}
     if backend == "fmu":  # build or check every FMU once, before any worker starts
         from .system import fmu_sources
@@ -266,16 +275,24 @@ def run_report(out: Path, argv: list[str], duration_s: float | None = None, back
     bdur = bscn["scenario"]["duration_s"]
     budget_cmd = (f"orchestrate budget {BUDGET_SCENARIO} --duration-s {bdur:g} --seed {bscn.seed} "
                   f"--out {shlex.quote(str(out / 'budget'))}")
+    xscn = None if paper_only else scns[BEYOND_BUDGET_SCENARIO]
     summaries: dict = {}
     with ProcessPoolExecutor(2) as ex:
         futs = {name: ex.submit(_run_case, scns[name], str(out / name), backend) for name in names}
         fut_b = ex.submit(_run_budget, bscn, str(out / "budget"), budget_cmd)
+        fut_x = None
+        if xscn is not None:
+            xdir = out / ("budget_" + xscn.name)
+            fut_x = ex.submit(_run_budget, xscn, str(xdir), (
+                f"orchestrate budget {xscn.name} --duration-s {xscn['scenario']['duration_s']:g} --seed {xscn.seed} "
+                f"--out {shlex.quote(str(xdir))}"))
         for name, fut in futs.items():
             summaries[name] = fut.result()
             s = summaries[name]
             print(f"  {name:24s} sigma_H {s['final'].get('sigma_horizontal_m', float('nan')):8.1f} m "
                   f"(floor {s['analytic_floor']['sigma_horizontal_m']:.0f} m) in {s['wall_s']:.1f} s", flush=True)
         budget = fut_b.result()
+        beyond_budget = fut_x.result() if fut_x is not None else None
     mc = None
     mc_cmd = None
     if run_study is not None:
@@ -290,4 +307,4 @@ def run_report(out: Path, argv: list[str], duration_s: float | None = None, back
             "wall_s": time.perf_counter() - t0, "backend": backend,
             "duration_text": f"{duration_s:g} s" if duration_s else "1000 s (the scenarios')",
             "versions": versions(), "mc_command": mc_cmd}
-    return make_report(out, summaries, budget, mc, meta)
+    return make_report(out, summaries, budget, mc, meta, beyond_budget)

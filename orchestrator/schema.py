@@ -137,6 +137,8 @@ SYSTEM_SECTIONS: dict[str, dict[str, Field]] = {
         _f("description", str, "", description="one line on what the scenario is"),
         _f("paper_figure", str, "", description="the paper's figure this scenario reproduces"),
         _f("paper_sigma_horizontal_m", NUM, None, 0.0, 1e7, unit="m", description="the paper's final 1-sigma"),
+        _f("beyond_paper_of", str, "", description="the paper case this scenario goes beyond (indexing, roving); "
+                                                  "the report sets the two side by side"),
         _f("body", str, "mars", choices=("mars", "moon"), description="central body"),
         _f("epoch_utc", str, "2030-01-01T00:00:00", description="UTC of simulation time 0"),
         _f("imu_grade", str, "mimu", choices=("mimu", "ln100s"),

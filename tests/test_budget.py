@@ -185,3 +185,27 @@ def test_bad_scenario_is_one_line(capsys):
     assert cli.main(["budget", "no_such_scenario"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("orchestrate: error:")
+
+
+def test_indexing_removes_the_bias_row_and_the_deflection_knowledge_dominates():
+    """mars_ln100s_indexed after two index positions (0 and 90 deg, 400 s): the accelerometer-bias
+    row falls below a tenth of the floor (R sigma_b/g)^2 it equals without indexing, and the largest
+    horizontal row is the stated gravity knowledge, a 1" deflection: R x 1" per axis (closed form,
+    R_m = b^2/a north and R_p = a east at 0 N), within 1 m of its ~16 m."""
+    from orchestrator.budget_doc import budget_markdown
+    from sains.constants import ARCSEC
+
+    scn = load_scenario("mars_ln100s_indexed").with_overrides(duration_s=400.0)
+    b = run_budget(scn, None)
+    r = _rows(b)
+    fl = b["accel_bias_floor"]
+    assert fl["accel_bias_row_over_floor_lat"] < 0.1 and fl["accel_bias_row_over_floor_lon"] < 0.1
+    body = get_body("mars", "pck00011.tpc")
+    a = body.a_m
+    for k, radius in (("var_lat_rad2", body.b_m**2 / a), ("var_lon_rad2", a)):
+        assert r["model_dfl"][k] == max(x[k] for x in b["rows"] if x["modelled"]), k
+        assert abs(math.sqrt(r["model_dfl"][k]) * radius - radius * 1.0 * ARCSEC) < 1.0, k  # metres
+        assert b["sum"][k] == pytest.approx(b["total"][k], rel=1e-6)
+    md = budget_markdown(b)
+    assert "The accelerometer bias is no longer the floor" in md
+    assert "instead: Model: deflection of the vertical" in md

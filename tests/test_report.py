@@ -16,12 +16,13 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cases import paper_cases
+from orchestrator.cases import beyond_cases, paper_cases
 from orchestrator.cli import cmd_report
 from orchestrator.report import make_report
 from sains.errors import SainsInputError
 
 CASES = paper_cases()
+BEYOND = beyond_cases()
 #: the paper's horizontal 1-sigma as printed in Figures 2-6
 PAPER = ("1.4 km", "400 m", "1.2 km", "300 m", "50 m")
 
@@ -74,7 +75,9 @@ def test_html_is_self_contained(report):
     out, _ = report
     html = (out / "report.html").read_text()
     imgs = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
-    assert len(imgs) == 5 + 2  # Figures 2-6 and the study's two plots
+    # Figures 2-6, the study's two plots and each beyond-the-paper case's position errors (at 60 s the
+    # traverses have not driven yet, so they have no error-against-distance plot)
+    assert len(imgs) == 5 + 2 + len(BEYOND)
     assert all(base64.b64decode(b[:64])[:8] == b"\x89PNG\r\n\x1a\n" for b in imgs)
     assert "<img" in html and 'src="' not in html.replace('src="data:image/png;base64,', "")
 
@@ -83,9 +86,35 @@ def test_markdown_links_the_figures_beside_it(report):
     out, _ = report
     md = (out / "report.md").read_text()
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
-    assert len(links) == 7
+    assert len(links) == 7 + len(BEYOND)
     assert all((out / link).is_file() for link in links)
     assert "mars_mimu/position_errors.png" in links
+
+
+def test_beyond_the_paper_beside_its_cases(report):
+    """Each indexed and traverse scenario is run and set beside its paper case, and the indexed
+    scenario's budget is compared with the paper case's, row by row."""
+    out, _ = report
+    md = (out / "report.md").read_text()
+    sec = md[md.index("## Beyond the paper: indexing and roving"):md.index("## Reproducibility")]
+    assert len(BEYOND) >= 8 and {b.paper_case for b in BEYOND} <= {c.name for c in CASES}
+    for b in BEYOND:
+        s = json.loads((out / b.name / "summary.json").read_text())
+        assert s["final"]["time_s"] == pytest.approx(60.0)
+        assert f"| `{b.name}` | `{b.paper_case}` |" in sec
+        assert f"orchestrate {b.name} --duration-s 60 --seed 1" in sec
+    xb = json.loads((out / "budget_mars_ln100s_indexed" / "budget.json").read_text())
+    assert xb["scenario"] == "mars_ln100s_indexed" and abs(max(xb["sum_minus_total_relative"].values())) < 1e-6
+    assert "What dominates once the bias is gone: mars_ln100s against mars_ln100s_indexed" in sec
+    assert "Position error budget: mars_ln100s_indexed" in sec
+
+
+def test_a_beyond_case_must_name_a_paper_case(tmp_path):
+    (tmp_path / "p.toml").write_text('[scenario]\nname = "p"\npaper_figure = "Figure 2"\n'
+                                     'paper_sigma_horizontal_m = 300.0\n')
+    (tmp_path / "x.toml").write_text('[scenario]\nname = "x"\nbeyond_paper_of = "q"\n')
+    with pytest.raises(ValueError, match="beyond_paper_of = 'q' is not a paper case"):
+        beyond_cases(tmp_path)
 
 
 def test_monte_carlo_called_through_its_interface(report):
