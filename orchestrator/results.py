@@ -37,6 +37,7 @@ RECORD = (
     ("vehicle", "astro_lat_true_rad"), ("vehicle", "astro_lon_true_rad"),
     ("ekf", "t_nav_s"), ("ekf", "nis_star"), ("ekf", "nis_alt"), ("ekf", "nis_zupt"),
     ("ekf", "n_star_accepted"), ("ekf", "n_star_rejected"), ("ekf", "n_star_invalid"),
+    ("ekf", "n_star_skipped_moving"),
     ("ekf", "n_alt_accepted"), ("ekf", "n_alt_rejected"), ("ekf", "n_zupt_accepted"), ("ekf", "n_zupt_rejected"),
     ("ekf", "n_speed_accepted"), ("ekf", "n_speed_rejected"),
     ("ekf", "n_invalid_input"), ("ekf", "filter_ok"), ("ekf", "health_code"),

@@ -50,8 +50,8 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
                     "astro_error_east_m", "sigma_astro_north_m", "sigma_astro_east_m"):
             if key in table:
                 final[key] = float(table[key][k])
-        for key in ("n_star_accepted", "n_star_rejected", "n_star_invalid", "n_alt_accepted", "n_alt_rejected",
-                    "n_zupt_accepted", "n_zupt_rejected", "n_speed_accepted", "n_speed_rejected",
+        for key in ("n_star_accepted", "n_star_rejected", "n_star_invalid", "n_star_skipped_moving", "n_alt_accepted",
+                    "n_alt_rejected", "n_zupt_accepted", "n_zupt_rejected", "n_speed_accepted", "n_speed_rejected",
                     "n_invalid_input", "filter_ok", "health_code", "n_recoveries_star", "n_recoveries_alt",
                     "n_recoveries_odometer", "star_sensor.n_frames_blurred"):
             if key in table:

@@ -480,7 +480,7 @@ class SainsEkf:
         self._omega_c = np.zeros(3)  # the last corrected inertial rate, case frame (star smear)
         self.counts = {k: 0 for k in ("star_accepted", "star_rejected", "star_invalid", "alt_accepted",
                                       "alt_rejected", "zupt_accepted", "zupt_rejected", "speed_accepted",
-                                      "speed_rejected", "invalid_input")}
+                                      "speed_rejected", "invalid_input", "star_skipped_moving")}
         self.last_nis = {"star": float("nan"), "alt": float("nan"), "zupt": float("nan"), "speed": float("nan")}
         self.last_star_innov = np.zeros(0)
         self._defl_cache: tuple | None = None

@@ -145,3 +145,28 @@ def test_bad_traverse_is_one_line_exit_2(tmp_path, legs, text):
     r = orchestrate(str(p), "--backend", "inprocess", "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and text in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_star_fixes_only_at_stops(tmp_path):
+    """``[ekf] stars_while_moving = false``: while the odometer says the wheels turn, no star is used
+    (the star count stays flat over the drive and the skipped stars are counted), and the stops' fixes
+    still bring the run home within 3 sigma."""
+    from orchestrator.results import read_timeseries
+
+    legs = ("[[traverse.legs]]\nstop_s = 130.0\nindex = true\n"
+            "[[traverse.legs]]\nheading_deg = 30.0\nspeed_mps = 0.2\ndistance_m = 20.0\n"
+            "[[traverse.legs]]\nstop_s = 60.0\n")
+    p = tmp_path / "stops.toml"
+    p.write_text(SHORT.format(duration=300.0, legs=legs).replace(
+        'pck = "pck00011.tpc"', 'pck = "pck00011.tpc"\nstars_while_moving = false'))
+    r = orchestrate(str(p), "--backend", "inprocess", "--out", str(tmp_path / "o"), "--no-plot")
+    assert r.returncode == 0, r.stderr
+    f = json.loads((tmp_path / "o" / "summary.json").read_text())["final"]
+    t = read_timeseries(tmp_path / "o" / "timeseries.csv")
+    d, n = t["distance_true_m"], t["n_star_accepted"]
+    k0, k1 = int(np.argmax(d > 0.05)), int(np.argmax(d > 19.95))  # rolling at full speed, both ends
+    assert 100.0 < t["time_s"][k1] - t["time_s"][k0] < 110.0
+    assert n[k1] == n[k0 + 1] and n[-1] > n[k1] and n[k0] > 0
+    assert f["n_star_skipped_moving"] > 40 * 5  # ~100 s of frames every 2 s, several stars each
+    for axis in ("north", "east", "up"):
+        assert abs(f[f"error_{axis}_m"]) <= 3.0 * f[f"sigma_{axis}_m"], (axis, f)

@@ -55,7 +55,8 @@ SENSOR_PORTS = (
 )
 
 _COUNTERS = ("star_accepted", "star_rejected", "star_invalid", "alt_accepted", "alt_rejected",
-             "zupt_accepted", "zupt_rejected", "speed_accepted", "speed_rejected", "invalid_input")
+             "zupt_accepted", "zupt_rejected", "speed_accepted", "speed_rejected", "invalid_input",
+             "star_skipped_moving")
 
 
 class SainsEkfBlock(Block):
@@ -130,6 +131,9 @@ class SainsEkfBlock(Block):
         boolean("recovery_enabled", "parameter", True, "recover from rejection runs (off: a run only marks "
                 "the filter lost on that sensor)"),
         boolean("use_stars", "parameter", True, "process star frames"),
+        boolean("stars_while_moving", "parameter", True, "process star frames while the rover drives (the "
+                "smear is bounded by the star sensor's blur limit); off: star fixes only at stops, judged by "
+                "the odometer's last sample (the stars of a skipped frame are counted in n_star_skipped_moving)"),
         boolean("use_altimeter", "parameter", True, "process altimeter samples"),
         boolean("use_odometer", "parameter", True, "process odometer samples (speed and zero-velocity updates)"),
         # inputs
@@ -236,7 +240,10 @@ class SainsEkfBlock(Block):
         frame = int(v["frame_count"][0])
         if frame != self.last["frame"]:
             self.last["frame"] = frame
-            if self.param("use_stars"):
+            moving = self.last["speed"] > 0 and not self.value("wheels_still")
+            if self.param("use_stars") and moving and not self.param("stars_while_moving"):
+                f.counts["star_skipped_moving"] += int(np.count_nonzero(np.asarray(self.inp("star_valid"))))
+            elif self.param("use_stars"):
                 valid = np.asarray(self.inp("star_valid")) != 0
                 hips = np.asarray(self.inp("star_hip"))[valid]
                 s = np.asarray(self.inp("s_c"), dtype=float)[valid]
