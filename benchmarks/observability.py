@@ -4,7 +4,8 @@
 
 Runs the base scenario (in-process) with each attitude pattern below and prints, as a Markdown
 table, the filter's 1-sigma of the accelerometer and gyro biases, scale factors and
-non-orthogonalities before (the prior, eq. 25) and at the end of the run.  Biases and scale
+non-orthogonalities, and the star camera's (its bias is the camera-to-IMU misalignment: the camera
+rides the turntable with the IMU), before (the prior, eq. 25) and at the end of the run.  Biases and scale
 factors per axis (x/y/z), non-orthogonalities as the largest of the six.  The patterns:
 
 * static: the case at rest (the paper's);
@@ -37,7 +38,10 @@ PATTERNS = {
 }
 #: (state, unit factor from SI, unit)
 GROUPS = (("ba", 1e6 / 9.80665, "ug"), ("bg", 3600.0 * 180.0 / math.pi, "deg/h"), ("xa", 1e6, "ppm"),
-          ("xg", 1e6, "ppm"), ("na", 1.0 / ARCSEC, "arcsec"), ("ng", 1.0 / ARCSEC, "arcsec"))
+          ("xg", 1e6, "ppm"), ("na", 1.0 / ARCSEC, "arcsec"), ("ng", 1.0 / ARCSEC, "arcsec"),
+          # the star camera rides the turntable with the IMU: its bias (a unit-vector bias, i.e. a small
+          # angle) is the camera-to-IMU misalignment
+          ("bs", 1.0 / ARCSEC, "arcsec"), ("xs", 1e6, "ppm"), ("ns", 1.0 / ARCSEC, "arcsec"))
 
 
 def final_sigmas(scn) -> tuple[np.ndarray, np.ndarray, dict]:

@@ -696,7 +696,18 @@ class SainsEkf:
         return True, nis
 
     def update_stars(self, t_tdb_s: float, hips, s_meas: np.ndarray) -> tuple[int, int]:
-        """Sequential star updates (eq. 9).  Returns (accepted, rejected)."""
+        """The star updates of one frame (eq. 9), batched: one stacked ``H``.  Returns (accepted, rejected).
+
+        Every star is predicted and linearised at the frame's prior estimate and gated on its own
+        normalised innovation (3 dof, against its block of ``S = H P H^T + R``); the accepted stars
+        then update the filter at once with the stacked ``H`` and the block-diagonal ``R``.  For
+        uncorrelated star noise this is the sequential update of the same stars but for the point of
+        linearisation (sequential updates relinearise after each star) and the gate, which sees the
+        prior rather than the partly updated covariance.  A star the gate rejects at the prior is
+        tried again, alone, at the updated estimate (the sequential update's behaviour when the prior
+        is far off).  The differences from the sequential update are measured in the README
+        ("Measured speed", batched star updates).
+        """
         self.propagate_covariance()
         hips = [int(h) for h in hips]
         s_meas = np.asarray(s_meas, dtype=float).reshape(-1, 3)
@@ -708,26 +719,49 @@ class SainsEkf:
             return 0, n_bad
         site = geodetic_to_pf(self.body, self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)
         s_m_all = np.atleast_2d(self.star_directions_pf(t_tdb_s, site, [hips[k] for k in good]))
-        acc = rej = 0
-        innovs = []
-        nis_sum = 0.0
+        n = len(good)
+        H = np.empty((3 * n, N_ERR))
+        r = np.empty(3 * n)
+        R = np.zeros((3 * n, 3 * n))
+        eye = np.eye(3)
         for j, k in enumerate(good):
-            y, H = star_prediction(self.nav, self.sens, s_m_all[j])
-            r = s_meas[k] - y
+            y, Hj = star_prediction(self.nav, self.sens, s_m_all[j])
+            rows = slice(3 * j, 3 * j + 3)
+            H[rows] = Hj
+            r[rows] = s_meas[k] - y
             u = y / np.linalg.norm(y)
-            R = (self._r_star + star_smear_variance(self.cfg.star_exposure_s, self._omega_c, u)) * np.eye(3) \
-                + self._r_almanac * (np.eye(3) - np.outer(u, u))
-            ok, nis = self._apply(r, H, R, self.gate[3], "star")
-            innovs.append(r)
-            if ok:
-                acc += 1
-                nis_sum += nis
-            else:
-                rej += 1
+            R[rows, rows] = ((self._r_star + star_smear_variance(self.cfg.star_exposure_s, self._omega_c, u)) * eye
+                             + self._r_almanac * (eye - np.outer(u, u)))
+        # each star's gate: its own 3x3 block of S
+        PHt = self.P @ H.T
+        blocks = np.einsum("jai,jib->jab", H.reshape(n, 3, N_ERR), PHt.reshape(N_ERR, n, 3).transpose(1, 0, 2))
+        blocks += R.reshape(n, 3, n, 3)[np.arange(n), :, np.arange(n), :]
+        rj = r.reshape(n, 3)
+        with np.errstate(all="ignore"):
+            try:
+                nis = np.einsum("ja,ja->j", rj, np.linalg.solve(blocks, rj[:, :, None])[:, :, 0])
+            except np.linalg.LinAlgError:
+                nis = np.full(n, np.nan)
+        ok = np.isfinite(nis) & (nis <= self.gate[3])
+        if ok.any():
+            sel = np.repeat(ok, 3)
+            applied, _ = self._apply(r[sel], H[sel], R[np.ix_(sel, sel)], math.inf, "star")
+            if not applied:  # a singular stacked S: nothing applied
+                ok[:] = False
+        # a star gated out at the prior gets a second look at the updated estimate, one at a time (what
+        # the sequential update does): a large prior error (the first frames) makes the prior's
+        # linearisation of a good star too far off, where an outlier stays out
+        for j in np.flatnonzero(~ok):
+            y, Hj = star_prediction(self.nav, self.sens, s_m_all[j])
+            rows = slice(3 * j, 3 * j + 3)
+            r[rows] = s_meas[good[j]] - y
+            ok[j], nis[j] = self._apply(r[rows], Hj, R[rows, rows], self.gate[3], "star")
+        acc = int(ok.sum())
+        rej = n - acc
         self.counts["star_accepted"] += acc
         self.counts["star_rejected"] += rej
-        self.last_nis["star"] = nis_sum / acc if acc else float("nan")
-        self.last_star_innov = np.concatenate(innovs)
+        self.last_nis["star"] = float(nis[ok].mean()) if acc else float("nan")
+        self.last_star_innov = r
         return acc, rej + n_bad
 
     def update_altitude(self, h_meas_m: float) -> bool:
