@@ -8,6 +8,8 @@ east-north-up.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .bodies import Body
@@ -73,6 +75,15 @@ def r_l(body: Body, lat_rad: float, h_m: float) -> np.ndarray:
 
 def geodetic_to_pf(body: Body, lat_rad, lon_rad, h_m) -> np.ndarray:
     """Planet-fixed Cartesian position (m) of a planetodetic point."""
+    if type(lat_rad) is float and type(lon_rad) is float and type(h_m) is float:
+        # one point (the truth's and the gravity cache's hot path): the same arithmetic in floats
+        # (math.sin/cos/sqrt give numpy's float64 results bit for bit), without np.stack
+        e2 = body.e2
+        sl = math.sin(lat_rad)
+        r_p = body.a_m / math.sqrt(1.0 - e2 * sl ** 2)
+        c = math.cos(lat_rad)
+        return np.array([(r_p + h_m) * c * math.cos(lon_rad), (r_p + h_m) * c * math.sin(lon_rad),
+                         (r_p * (1.0 - e2) + h_m) * sl])
     _, r_p = radii_of_curvature(body, lat_rad)
     c = np.cos(lat_rad)
     return np.stack([

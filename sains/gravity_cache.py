@@ -157,7 +157,7 @@ class CachedGravity:
         if r is None:
             r = geodetic_to_pf(self.body, lat, lon, h)
         site = self._site
-        if site is not None and float(np.max(np.abs(r - site[0]))) <= _SAME_SITE_M:
+        if site is not None and max(abs(a - b) for a, b in zip(r.tolist(), site[0].tolist())) <= _SAME_SITE_M:
             return r, site[1]
         if self._site is None:
             g = self._full_m(r)  # the first site is evaluated exactly and remembered

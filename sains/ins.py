@@ -190,8 +190,8 @@ class Mechanization:
             prev, self.prev = self.prev, (dv_c.copy(), dtheta_c.copy())
             if prev is not None:
                 dv_p, dth_p = prev
-                dv_c = dv_c + (np.cross(dth_p, dv_c) + np.cross(dv_p, dtheta_c)) / 12.0
-                dtheta_c = dtheta_c + np.cross(dth_p, dtheta_c) / 12.0
+                dv_c = dv_c + (cross3(dth_p, dv_c) + cross3(dv_p, dtheta_c)) / 12.0
+                dtheta_c = dtheta_c + cross3(dth_p, dtheta_c) / 12.0
         body = self.body
         lat, lon, h = nav.lat_rad, nav.lon_rad, nav.h_m
         ve, vn, vu = _floats(nav.v_l_mps)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .attitude import quat_mult, rotvec_to_quat
+from .attitude import quat_mult, quat_to_mat, rotvec_to_quat
 from .geodesy import radii_of_curvature
 
 __all__ = ["Leg", "Terrain", "Traverse", "leg_distance_m", "latitude_extent", "MAX_ABS_LAT_RAD",
@@ -146,6 +146,7 @@ class Traverse:
         # RK4 state of (lat, lon): the latest point reached, and the step start to go back to
         self._state = (0.0, lat0_rad, lon0_rad)
         self._mark = self._state
+        self._kcache: dict[float, tuple] = {}
 
     def _all_breakpoints(self) -> list[float]:
         pts = []
@@ -171,6 +172,19 @@ class Traverse:
         k = max(bisect.bisect_right(self.starts, t) - 1, 0)
         return self.phases[k], None
 
+    def _kin(self, t: float) -> tuple:
+        """``motion(t)`` followed by the terrain's ``(h, dh/dS, d2h/dS2)`` at ``S(t)``, computed once
+        per time (the truth asks for the same instants several times: RK4 mid-points, the step
+        nodes' position, velocity and attitude)."""
+        c = self._kcache.get(t)
+        if c is None:
+            m = self._motion(t)
+            c = m + self.terrain.height(m[0])
+            if len(self._kcache) > 256:
+                self._kcache.clear()
+            self._kcache[t] = c
+        return c
+
     def phase_kind(self, t0: float, t1: float) -> str:
         """"rest" if ``[t0, t1]`` lies in one rest phase without indexing, else "moving"."""
         (a, b, kind, data), s_end = self._phase(t0)
@@ -182,12 +196,16 @@ class Traverse:
 
     def motion(self, t: float):
         """``(S, dS/dt, d2S/dt2, psi, dpsi/dt, index_angle, index_rate)`` at ``t``."""
-        (a, b, kind, data), s_end = self._phase(t)
-        if s_end is not None:
-            return s_end, 0.0, 0.0, data[0], 0.0, 0.0, 0.0
+        return self._kin(t)[:7]
+
+    def _motion(self, t: float):
+        if t >= self.t_end:  # after the last leg: at rest where it ended
+            return self.distance_m, 0.0, 0.0, self.final_heading, 0.0, 0.0, 0.0
+        k = max(bisect.bisect_right(self.starts, t) - 1, 0)
+        a, b, kind, data = self.phases[k]
         if kind == "turn":
             psi0, r = data
-            return self.s_at[self.starts.index(a)], 0.0, 0.0, psi0 + r * (t - a), r, 0.0, 0.0
+            return self.s_at[k], 0.0, 0.0, psi0 + r * (t - a), r, 0.0, 0.0
         if kind == "drive":
             s0, v, psi, dur = data
             tau = t - a
@@ -201,7 +219,7 @@ class Traverse:
                 s, sd, sdd = v * (tau - 0.5 * self.ramp), v, 0.0
             return s0 + s, sd, sdd, psi, 0.0, 0.0, 0.0
         psi, idx = data
-        s0 = self.s_at[self.starts.index(a)]
+        s0 = self.s_at[k]
         if idx is not None and idx[0] <= t < idx[1]:
             ang, rate = self.schedule.angle_rate(t - idx[0])
             return s0, 0.0, 0.0, psi, 0.0, ang, rate
@@ -209,14 +227,12 @@ class Traverse:
 
     def height(self, t: float) -> tuple[float, float, float]:
         """``(h, dh/dt, d2h/dt2)``."""
-        s, sd, sdd = self.motion(t)[:3]
-        h, hp, hpp = self.terrain.height(s)
+        s, sd, sdd, _, _, _, _, h, hp, hpp = self._kin(t)
         return h, hp * sd, hpp * sd * sd + hp * sdd
 
     def velocity_l(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """ENU velocity and its time derivative (components)."""
-        s, sd, sdd, psi, _, _, _ = self.motion(t)
-        _, hp, hpp = self.terrain.height(s)
+        s, sd, sdd, psi, _, _, _, _, hp, hpp = self._kin(t)
         sp, cp = math.sin(psi), math.cos(psi)
         v = np.array([sd * sp, sd * cp, hp * sd])
         a = np.array([sdd * sp, sdd * cp, hpp * sd * sd + hp * sdd])
@@ -225,30 +241,25 @@ class Traverse:
     def attitude(self, t: float, axis_c: np.ndarray | None = None):
         """``(q_lc, omega_lc_c)``: heading, pitch along the path, roll, then an indexing turn about
         ``axis_c`` (case frame) on top."""
-        s, sd, _, psi, psid, ang, rate = self.motion(t)
-        _, hp, hpp = self.terrain.height(s)
+        s, sd, _, psi, psid, ang, rate, _, hp, hpp = self._kin(t)
         theta, thetad = math.atan(hp), hpp / (1.0 + hp * hp) * sd
         phi, phip = self.terrain.roll(s)
         phid = phip * sd
-        q = quat_mult(quat_mult(rotvec_to_quat(np.array([0.0, 0.0, -psi])), rotvec_to_quat(np.array([theta, 0, 0]))),
-                      rotvec_to_quat(np.array([0.0, phi, 0.0])))
+        q = np.array(_heading_pitch_roll(psi, theta, phi))
         # omega_lc_c = Ry(phi)^T Rx(theta)^T (-psid z) + Ry(phi)^T (thetad x) + phid y
         ct, st, cf, sf = math.cos(theta), math.sin(theta), math.cos(phi), math.sin(phi)
-        w_x = np.array([0.0, 0.0, -psid])  # about the local vertical, in the heading frame
-        w_p = np.array([w_x[0] + thetad, w_x[1] * ct + w_x[2] * st, -w_x[1] * st + w_x[2] * ct])
-        w = np.array([cf * w_p[0] - sf * w_p[2], w_p[1] + phid, sf * w_p[0] + cf * w_p[2]])
+        w_x0, w_x1, w_x2 = 0.0, 0.0, -psid  # about the local vertical, in the heading frame
+        w_p0, w_p1, w_p2 = w_x0 + thetad, w_x1 * ct + w_x2 * st, -w_x1 * st + w_x2 * ct
+        w = np.array([cf * w_p0 - sf * w_p2, w_p1 + phid, sf * w_p0 + cf * w_p2])
         if axis_c is not None and (ang or rate):
             qi = rotvec_to_quat(axis_c * ang)
             q = quat_mult(q, qi)
-            from .attitude import quat_to_mat
-
             w = quat_to_mat(qi).T @ w + axis_c * rate
         return q, w
 
     # -- latitude and longitude (eq. 13, RK4) ------------------------------------------------
     def _rate(self, t: float, lat: float) -> tuple[float, float]:
-        s, sd, _, psi = self.motion(t)[:4]
-        h = self.terrain.height(s)[0]
+        _, sd, _, psi, _, _, _, h, _, _ = self._kin(t)
         rm, rp = radii_of_curvature(self.body, lat)
         return sd * math.cos(psi) / (rm + h), sd * math.sin(psi) / ((rp + h) * math.cos(lat))
 
@@ -283,6 +294,31 @@ class Traverse:
         return s_end is not None or (kind != "drive" and tb <= b)
 
 
+def _axis_quat(i: int, angle: float) -> tuple[float, float, float, float]:
+    """``rotvec_to_quat`` of ``angle`` about case axis ``i``, the same arithmetic in floats."""
+    ang = math.sqrt(angle * angle)
+    if ang < 1e-8:
+        sc, c = 0.5 - ang * ang / 48.0, 1.0 - ang * ang / 8.0
+    else:
+        sc, c = math.sin(0.5 * ang) / ang, math.cos(0.5 * ang)
+    q = [0.0 * sc, 0.0 * sc, 0.0 * sc, c]
+    q[i] = angle * sc
+    return q[0], q[1], q[2], q[3]
+
+
+def _qmul(a, b) -> tuple[float, float, float, float]:
+    """:func:`sains.attitude.quat_mult` in floats (the same arithmetic)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def _heading_pitch_roll(psi: float, theta: float, phi: float) -> tuple[float, float, float, float]:
+    """``q_lc`` of heading ``psi`` (clockwise from north), pitch ``theta`` about x, roll ``phi`` about y."""
+    return _qmul(_qmul(_axis_quat(2, -psi), _axis_quat(0, theta)), _axis_quat(1, phi))
+
+
 #: the valid latitude range of a traverse: the ENU mechanization divides by cos(lat) (eq. 13),
 #: 1/cos = 115 at 89.5 deg
 MAX_ABS_LAT_RAD = math.radians(89.5)
@@ -312,6 +348,4 @@ def start_attitude(heading_rad: float, terrain: Terrain) -> np.ndarray:
     """``q_lc`` at the start of a traverse: the heading, and the terrain's pitch and roll at S = 0."""
     _, hp, _ = terrain.height(0.0)
     phi, _ = terrain.roll(0.0)
-    return quat_mult(quat_mult(rotvec_to_quat(np.array([0.0, 0.0, -heading_rad])),
-                               rotvec_to_quat(np.array([math.atan(hp), 0.0, 0.0]))),
-                     rotvec_to_quat(np.array([0.0, phi, 0.0])))
+    return np.array(_heading_pitch_roll(heading_rad, math.atan(hp), phi))

@@ -140,6 +140,7 @@ class Vehicle(Block):
         self.lat, self.lon, self.h = self.param("lat_rad"), self.param("lon_rad"), self.param("h_m")
         self.traverse = self._traverse()
         self._g_cache: tuple | None = None
+        self._astro_cache: tuple | None = None
         self._w_nodes = None
         moving = self.traverse is not None or type(self).site_at is not Vehicle.site_at
         self._static = self.param("attitude_profile") == "static" and not moving
@@ -242,10 +243,19 @@ class Vehicle(Block):
             xi, eta = self.deflection_error_rad
             if xi or eta:  # the horizontal gravity of a zenith tilted by (xi north, eta east)
                 g = g + np.array([g[2] * eta, g[2] * xi, 0.0])
-            xi_f, eta_f = self.gravity.deflection(lat, lon, h)  # arcsec, of gravity (centrifugal included)
-            astro = (lat + xi_f * ARCSEC + xi, lon + (eta_f * ARCSEC + eta) / math.cos(lat))
-            self._g_cache = (key, g, astro)
+            self._g_cache = (key, g)
         return self._g_cache[1]
+
+    def _astronomic(self, lat: float, lon: float, h: float) -> tuple[float, float]:
+        """True astronomic latitude and longitude at a point: of the plumb line of the field plus
+        the deflection error (only at the communication points: the field's deflection costs
+        more than its gravitation)."""
+        key = (lat, lon, h)
+        if self._astro_cache is None or self._astro_cache[0] != key:
+            xi, eta = self.deflection_error_rad
+            xi_f, eta_f = self.gravity.deflection(lat, lon, h)  # arcsec, of gravity (centrifugal included)
+            self._astro_cache = (key, (lat + xi_f * ARCSEC + xi, lon + (eta_f * ARCSEC + eta) / math.cos(lat)))
+        return self._astro_cache[1]
 
     def _omega_m(self, t_s: float) -> np.ndarray:
         """The planet's inertial angular velocity in m, linear between 1-s nodes.
@@ -285,8 +295,10 @@ class Vehicle(Block):
     def _sense_moving(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Instantaneous specific force and inertial rate of a case on the traverse (eq. 16 solved
         for ``mat_lc a_c``, eq. 20 for ``omega_ic_c``), case frame."""
-        lat, lon, h, v = self.site_at(t_s)
-        _, a_l = self.traverse.velocity_l(t_s)
+        tr = self.traverse
+        lat, lon = tr.lat_lon(t_s)
+        h = tr.height(t_s)[0]
+        v, a_l = tr.velocity_l(t_s)
         q, w_lc_c = self.attitude_profile(t_s)
         c_lc = quat_to_mat(q)
         w_im = self._omega_mj_l(t_s, lat, lon)
@@ -329,8 +341,7 @@ class Vehicle(Block):
         self.out("omega_ic_c_radps")[:] = w_c
         self.out("v_true_l_mps")[:] = v
         self.out("q_lc_true")[:] = quat_normalize(q)
-        self._gravitation_l(lat, lon, h)
-        self.out("astro_lat_true_rad")[0], self.out("astro_lon_true_rad")[0] = self._g_cache[2]
+        self.out("astro_lat_true_rad")[0], self.out("astro_lon_true_rad")[0] = self._astronomic(lat, lon, h)
         if self.traverse is not None:
             self.out("distance_true_m")[0] = self.traverse.motion(t_s)[0]
         for name, val in (("lat_true_rad", lat), ("lon_true_rad", lon), ("h_true_m", h),
@@ -358,4 +369,5 @@ class Vehicle(Block):
 
     def _restore_internal_state(self, state: dict) -> None:
         self._g_cache = None
+        self._astro_cache = None
         self._w_nodes = None
