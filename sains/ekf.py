@@ -26,6 +26,8 @@ idx   name        meaning (true minus estimate)
                   up component of the gravity vector (m/s^2)
 48-50 rot         rotation of the true planet-fixed frame from the filter's
                   (rotation model, time tags), ``s_m_true = s_m + rot x s_m`` (rad)
+51    odo         odometer scale-factor error (the speed reads ``1 + odo`` of the
+                  true speed, besides its slip; a random constant, eq. 23)
 ====  ==========  ===================================================
 
 They are consider states (:data:`CONSIDER`): carried in the covariance,
@@ -73,18 +75,19 @@ from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 __all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_prediction",
            "mat_lm_partials", "inject", "difference", "reset_rows", "SENSOR_NAMES", "MIN_STAR_SIGMA_RAD",
            "TURN_RATE_RADPS",
-           "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS"]
+           "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS", "FORWARD_AXIS_C", "odometer_slip_model",
+           "body_velocity_prediction"]
 
-N_ERR = 51
+N_ERR = 52
 IDX = {
     "pos": slice(0, 3), "vel": slice(3, 6), "att": slice(6, 9),
     "ba": slice(9, 12), "bg": slice(12, 15), "bs": slice(15, 18),
     "xa": slice(18, 21), "xg": slice(21, 24), "xs": slice(24, 27),
     "na": slice(27, 33), "ng": slice(33, 39), "ns": slice(39, 45),
-    "dfl": slice(45, 47), "dgu": slice(47, 48), "rot": slice(48, 51),
+    "dfl": slice(45, 47), "dgu": slice(47, 48), "rot": slice(48, 51), "odo": slice(51, 52),
 }
-#: the 42 model parameters, in error-state order (indices 9..50)
-SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns", "dfl", "dgu", "rot")
+#: the 43 model parameters, in error-state order (indices 9..51)
+SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns", "dfl", "dgu", "rot", "odo")
 N_SENS = N_ERR - 9
 #: the model states (deflection, vertical disturbance, frame rotation) are *consider* states
 #: (Schmidt-Kalman): their covariance and correlations are propagated and updated, so every
@@ -146,9 +149,13 @@ class FilterConfig:
     # a turning case: coning/sculling in the mechanization, star smear over the exposure
     motion_corrections: bool
     star_exposure_s: float
-    # the odometer's scale-factor error and slip, as fractions of the speed (white, in R)
+    # the odometer's scale-factor error (a state) and slip (its mean removed, the rest white in R),
+    # as fractions of the speed
     odometer_scale_sigma: float
     odometer_slip_sigma: float
+    # the odometer update: the body-frame velocity (forward speed and the non-holonomic constraints)
+    odometer_body_update: bool
+    nonholonomic_sigma_mps: float
 
     @classmethod
     def from_values(cls, get) -> "FilterConfig":
@@ -164,6 +171,37 @@ class FilterConfig:
 MIN_STAR_SIGMA_RAD = 1e-6 * ARCSEC
 MIN_ALTIMETER_SIGMA_M = 1e-3
 MIN_SPEED_SIGMA_MPS = 1e-4
+
+
+#: the rover's forward axis in the case frame (sains.traverse: the case y axis follows the path)
+FORWARD_AXIS_C = 1
+
+
+def odometer_slip_model(slip_sigma: float) -> tuple[float, float]:
+    """The filter's model of the odometer's slip: ``(mean over-read, variance per speed^2)``.  The
+    slip over-reads by ``|N(0, slip_sigma)|`` of the speed at each sample
+    (:mod:`sains.blocks.odometer`): mean ``slip sqrt(2/pi)`` (removed from the prediction), variance
+    ``slip^2 (1 - 2/pi)`` (white, in R).  The scale-factor error is the state ``odo``."""
+    return slip_sigma * math.sqrt(2.0 / math.pi), slip_sigma ** 2 * (1.0 - 2.0 / math.pi)
+
+
+def body_velocity_prediction(nav: NavState, sens: np.ndarray, slip_mean: float = 0.0
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """The odometer's body-frame velocity predicted from ``nav`` and ``sens`` (the case-frame
+    velocity ``v_c = mat_lc^T v_l``, its forward component read as ``1 + odo + slip_mean`` of it) and
+    its Jacobian (3 x N_ERR): ``d v_c = mat_lc^T dv + mat_lc^T [v_l x] dtheta`` (``mat_lc_true = (I +
+    [dtheta x]) mat_lc``; the position enters only through the level frame, ~|v|/R, omitted), and
+    ``v_c,forward`` for the scale-factor error."""
+    c_cl = quat_to_mat(nav.q_lc).T
+    v = np.asarray(nav.v_l_mps, dtype=float)
+    v_c = c_cl @ v
+    scale = np.ones(3)
+    scale[FORWARD_AXIS_C] = 1.0 + float(sens[_S["odo"]][0]) + slip_mean
+    H = np.zeros((3, N_ERR))
+    H[:, 3:6] = c_cl * scale[:, None]
+    H[:, 6:9] = (c_cl @ skew(v)) * scale[:, None]
+    H[FORWARD_AXIS_C, IDX["odo"].start] = v_c[FORWARD_AXIS_C]
+    return scale * v_c, H
 
 
 def mat_lm_partials(lat_rad: float, lon_rad: float) -> tuple[np.ndarray, np.ndarray]:
@@ -542,13 +580,13 @@ class SainsEkf:
         return sig
 
     def instrument_sigmas(self) -> np.ndarray:
-        """Prior 1-sigma of the 42 model parameters, in error-state order (indices 9..50)."""
+        """Prior 1-sigma of the 43 model parameters, in error-state order (indices 9..51)."""
         c = self.cfg
         per_group = {"ba": c.accel_bias_sigma_mps2, "bg": c.gyro_bias_sigma_radps, "bs": c.star_bias_sigma,
                      "xa": c.accel_scale_sigma, "xg": c.gyro_scale_sigma, "xs": c.star_scale_sigma,
                      "na": c.accel_nonorth_sigma_rad, "ng": c.gyro_nonorth_sigma_rad, "ns": c.star_nonorth_sigma_rad,
                      "dfl": c.deflection_sigma_rad, "dgu": c.gravity_disturbance_sigma_mps2,
-                     "rot": c.pf_rotation_sigma_rad}
+                     "rot": c.pf_rotation_sigma_rad, "odo": c.odometer_scale_sigma}
         sig = np.zeros(N_SENS)
         for key, value in per_group.items():
             sig[_S[key]] = value
@@ -765,12 +803,39 @@ class SainsEkf:
             return False
         if sp < self.cfg.speed_update_min_mps:
             return False  # |v| is not differentiable at rest; the ZUPT covers that case
-        H = np.zeros((1, N_ERR))
-        H[0, 3:6] = v / sp
         c = self.cfg
-        r_speed = (max(c.odometer_sigma_mps, MIN_SPEED_SIGMA_MPS) ** 2
-                   + (c.odometer_scale_sigma ** 2 + c.odometer_slip_sigma ** 2) * sp * sp)
-        ok, nis = self._apply(np.array([speed_mps - sp]), H, np.array([[r_speed]]), self.gate[1], "speed")
+        slip_mean, r_frac = odometer_slip_model(c.odometer_slip_sigma)
+        gain = 1.0 + float(self.sens[_S["odo"]][0]) + slip_mean  # the odometer reads gain |v|
+        H = np.zeros((1, N_ERR))
+        H[0, 3:6] = gain * v / sp
+        H[0, IDX["odo"].start] = sp
+        r_speed = max(c.odometer_sigma_mps, MIN_SPEED_SIGMA_MPS) ** 2 + r_frac * sp * sp
+        ok, nis = self._apply(np.array([speed_mps - gain * sp]), H, np.array([[r_speed]]), self.gate[1], "speed")
+        self.counts["speed_accepted" if ok else "speed_rejected"] += 1
+        self.last_nis["speed"] = nis
+        return ok
+
+    def update_body_velocity(self, speed_mps: float) -> bool:
+        """The odometer as a body-frame velocity measurement: a wheeled rover moves along its
+        forward axis (case y, :data:`FORWARD_AXIS_C`; the IMU at the rover's reference point, the
+        turntable at its home angle while driving), so the case-frame velocity is ``(0, speed, 0)``:
+        the forward component is the odometer's speed, the lateral and vertical ones are the
+        non-holonomic constraints (1-sigma ``nonholonomic_sigma_mps``).  With ``v_c = mat_lc^T v_l``
+        and ``mat_lc_true = (I + [dtheta x]) mat_lc``: ``d v_c = mat_lc^T dv + mat_lc^T [v_l x] dtheta``.
+        Counted with the speed updates (one 3-row update per odometer sample)."""
+        self.propagate_covariance()
+        if not math.isfinite(speed_mps):
+            self.counts["speed_rejected"] += 1
+            self.counts["invalid_input"] += 1
+            return False
+        c = self.cfg
+        slip_mean, r_frac = odometer_slip_model(c.odometer_slip_sigma)
+        y_pred, H = body_velocity_prediction(self.nav, self.sens, slip_mean)
+        y = np.zeros(3)
+        y[FORWARD_AXIS_C] = speed_mps
+        r = np.full(3, max(c.nonholonomic_sigma_mps, MIN_SPEED_SIGMA_MPS) ** 2)
+        r[FORWARD_AXIS_C] = max(c.odometer_sigma_mps, MIN_SPEED_SIGMA_MPS) ** 2 + r_frac * y_pred[FORWARD_AXIS_C] ** 2
+        ok, nis = self._apply(y - y_pred, H, np.diag(r), self.gate[3], "speed")
         self.counts["speed_accepted" if ok else "speed_rejected"] += 1
         self.last_nis["speed"] = nis
         return ok

@@ -52,6 +52,7 @@ SENSOR_PORTS = (
     ("dfl", "deflection_rad", "rad", 2, "deflection of the vertical the filter's field omits [xi north, eta east]"),
     ("dgu", "gravity_disturbance_mps2", "m/s2", 1, "vertical gravity disturbance the filter's field omits"),
     ("rot", "pf_rotation_rad", "rad", 3, "rotation of the true planet-fixed frame from the filter's (m axes)"),
+    ("odo", "odometer_scale", "1", 1, "odometer scale-factor error"),
 )
 
 _COUNTERS = ("star_accepted", "star_rejected", "star_invalid", "alt_accepted", "alt_rejected",
@@ -91,6 +92,13 @@ class SainsEkfBlock(Block):
         *mirror_ports(Odometer, ("sigma_mps", "scale_sigma", "slip_sigma"), "odometer_", "filter's odometer model"),
         real("zupt_sigma_mps", "parameter", 0.001, "m/s", "zero-velocity update 1-sigma per axis",
              min=1e-6, max=100.0),
+        boolean("odometer_body_update", "parameter", False,
+                "odometer update as the body-frame velocity: the forward speed and the non-holonomic "
+                "constraints (zero lateral and vertical velocity of a wheeled rover; SainsEkf."
+                "update_body_velocity); off: the scalar speed |v| (eq. 11)"),
+        real("nonholonomic_sigma_mps", "parameter", 0.005, "m/s",
+             "1-sigma of the rover's lateral and vertical body velocity (skid, suspension) in the "
+             "non-holonomic constraints", min=1e-6, max=100.0),
         real("speed_update_min_mps", "parameter", 0.05, "m/s",
              "smallest estimated speed for a speed update (|v| has no derivative at rest)", min=1e-6, max=100.0),
         real("gate_probability", "parameter", 0.9999, "1", "chi-square gate: innovations beyond this quantile "
@@ -276,7 +284,10 @@ class SainsEkfBlock(Block):
                     f.update_zupt()
                 else:
                     innov = abs(self.value("speed_mps") - float(np.linalg.norm(f.nav.v_l_mps)))
-                    f.update_speed(self.value("speed_mps"))
+                    if self.param("odometer_body_update"):
+                        f.update_body_velocity(self.value("speed_mps"))
+                    else:
+                        f.update_speed(self.value("speed_mps"))
                 acc = f.counts["zupt_accepted"] + f.counts["speed_accepted"] - a0
                 rej = f.counts["zupt_rejected"] + f.counts["speed_rejected"] - f.counts["invalid_input"] - n0
                 self._observe("odometer", acc, rej, innov)
