@@ -10,7 +10,7 @@ baseline with the odometer as the scalar speed of eq. 11 (``odometer_body_update
 non-holonomic constraints).  Prints, every ``--every-m`` metres driven, the horizontal error and
 1-sigma of each and the baselines' errors as a percentage of the distance; then each run's
 update counts.  Each run's directory (timeseries.csv, summary.json, error_vs_distance.png) is kept
-under ``--out`` (default results/traverse-<scenario>).
+under ``--out`` (default results/traverse-<scenario>), with error_vs_distance.png of all the runs.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 
 from orchestrator.run import run_scenario
 from orchestrator.scenario import load_scenario, parse_scenario
-from orchestrator.traverse import distance_table
+from orchestrator.traverse import distance_table, plot_study
 
 
 def dead_reckoning(scn, speed_only: bool = False):
@@ -77,7 +77,9 @@ def main() -> None:
               f"accepted, {f.get('n_speed_rejected')} rejected; zupt {f.get('n_zupt_accepted')} accepted, "
               f"{f.get('n_zupt_rejected')} rejected; stars "
               f"{f.get('n_star_accepted')} accepted; frames blurred {f.get('n_frames_blurred')}")
-    print(f"  runs: {out}")
+    plot_study(out / "error_vs_distance.png", {k: r.table for k, r in runs.items()},
+               f"{scn.name}, seed {scn.seed}: stars against dead reckoning")
+    print(f"  runs: {out} (error_vs_distance.png: all runs)")
 
 
 if __name__ == "__main__":

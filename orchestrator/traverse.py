@@ -13,7 +13,8 @@ import math
 
 from sains.errors import SainsInputError
 
-__all__ = ["check_legs", "vehicle_values", "distance_table", "plot_vs_distance", "DRIVE_KEYS", "STOP_KEYS"]
+__all__ = ["check_legs", "vehicle_values", "distance_table", "plot_vs_distance", "plot_study", "DRIVE_KEYS",
+           "STOP_KEYS"]
 
 DRIVE_KEYS = ("heading_deg", "speed_mps", "duration_s", "distance_m")
 STOP_KEYS = ("stop_s", "index")
@@ -152,6 +153,36 @@ def plot_vs_distance(path, table: dict, title: str) -> None:
     ax2.set_ylabel("error (% of distance)")
     ax2.set_xlabel("distance driven (m)")
     ax2.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_study(path, tables: dict, title: str) -> None:
+    """Horizontal error (solid) and 1-sigma (dashed) against the distance driven for several runs of
+    one traverse (``{label: table}``, e.g. with stars and dead reckoning), and 3-sigma of the first."""
+    import numpy as np
+
+    from .results import new_figure, save_figure
+
+    fig = new_figure((8, 6))
+    ax, ax2 = fig.subplots(2, 1, sharex=True)
+    for k, (label, t) in enumerate(tables.items()):
+        d = np.asarray(t["distance_true_m"], dtype=float)
+        e, s = np.asarray(t["error_horizontal_m"], dtype=float), np.asarray(t["sigma_horizontal_m"], dtype=float)
+        ax.plot(d, e, f"C{k}", lw=1.0, label=f"{label}: horizontal error")
+        ax.plot(d, s, f"C{k}--", lw=1.0, label=f"{label}: 1-sigma")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ax2.plot(d, np.where(d > 1.0, 100.0 * e / d, np.nan), f"C{k}", lw=1.0, label=label)
+    ax.set_yscale("log")
+    ax.set_ylabel("m")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    ax2.set_yscale("log")
+    ax2.set_ylabel("error (% of distance)")
+    ax2.set_xlabel("distance driven (m)")
+    ax2.grid(True, which="both", alpha=0.3)
+    ax2.legend(loc="upper right", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     save_figure(fig, path)
