@@ -167,14 +167,20 @@ def plot_study(path, tables: dict, title: str) -> None:
 
     fig = new_figure((8, 6))
     ax, ax2 = fig.subplots(2, 1, sharex=True)
+    lo, hi = math.inf, 0.0  # the range while driving (the start's 10 km prior would squash the rest)
     for k, (label, t) in enumerate(tables.items()):
         d = np.asarray(t["distance_true_m"], dtype=float)
         e, s = np.asarray(t["error_horizontal_m"], dtype=float), np.asarray(t["sigma_horizontal_m"], dtype=float)
+        drive = (d > 1.0) & (e > 0.0)
+        if drive.any():
+            lo, hi = min(lo, float(e[drive].min())), max(hi, float(e[drive].max()), float(s[drive].max()))
         ax.plot(d, e, f"C{k}", lw=1.0, label=f"{label}: horizontal error")
         ax.plot(d, s, f"C{k}--", lw=1.0, label=f"{label}: 1-sigma")
         with np.errstate(divide="ignore", invalid="ignore"):
             ax2.plot(d, np.where(d > 1.0, 100.0 * e / d, np.nan), f"C{k}", lw=1.0, label=label)
     ax.set_yscale("log")
+    if hi > 0.0:
+        ax.set_ylim(0.5 * lo, 2.0 * hi)
     ax.set_ylabel("m")
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
