@@ -2,7 +2,8 @@
 
 A checkpoint ``DIR/checkpoints/step<k>.state`` is one :mod:`sains.state_codec` document (JSON tree and
 npz arrays, format version and SHA-256; never pickle) holding the master's state (each component's
-serialized FMU or block state, as bytes), the rows recorded so far and the wall time.  It is written to
+serialized FMU or block state, as bytes), the rows recorded and not yet written to the streamed CSV files
+(with, per file, the rows and bytes written so far and their SHA-256) and the wall time.  It is written to
 ``.tmp`` and renamed, and synced to disk before the rename, so a killed process leaves either the
 previous checkpoints or the new one, never a partial file under a checkpoint's name.
 
@@ -28,8 +29,11 @@ SUFFIX = ".state"
 
 
 def save_checkpoint(ck_dir: Path, step_index: int, master_state: dict, record_rows, sensor_rows,
-                    wall_s: float, time_s: float) -> Path:
-    """Write ``ck_dir/step<step_index>.state`` atomically and durably; returns its path."""
+                    wall_s: float, time_s: float, streams: dict | None = None) -> Path:
+    """Write ``ck_dir/step<step_index>.state`` atomically and durably; returns its path.
+
+    ``streams``: per streamed file (:mod:`orchestrator.stream`), the rows and bytes already written and
+    their SHA-256; ``record_rows``/``sensor_rows`` are then only the rows not yet written."""
     from .outdir import atomic_open
 
     if ck_dir.is_symlink():  # never follow a link planted in the output directory
@@ -37,6 +41,8 @@ def save_checkpoint(ck_dir: Path, step_index: int, master_state: dict, record_ro
     ck_dir.mkdir(exist_ok=True)
     blob = {"master": master_state, "record_rows": _stack(record_rows), "sensor_rows": _stack(sensor_rows),
             "wall_s": float(wall_s), "time_s": float(time_s)}
+    if streams:
+        blob["streams"] = streams
     path = ck_dir / f"step{step_index:09d}{SUFFIX}"
     with atomic_open(path) as fh:  # a fresh temporary file, synced, then renamed over path
         fh.write(state_codec.dumps(blob))

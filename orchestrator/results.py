@@ -16,6 +16,7 @@ import numpy as np
 from sains.bodies import get_body
 
 from .outdir import atomic_open, make_writable_dir, write_bytes_atomic
+from .stream import Chunked
 from sains.geodesy import radii_of_curvature
 
 __all__ = ["RECORD", "Recorder", "derive", "write_timeseries", "write_json", "versions", "plot_position_errors",
@@ -55,10 +56,16 @@ def _col(comp: str, scalar: str) -> str:
     return f"{comp}.{scalar}"
 
 
-class Recorder:
-    """Collects selected outputs into a growing array, one row per record time."""
+class Recorder(Chunked):
+    """Collects selected outputs, one row per record time.
 
-    def __init__(self, adapters: dict, record=RECORD):
+    Without a ``sink`` every row stays in :attr:`rows` (runs kept in memory); with one (a
+    :class:`orchestrator.stream.SeriesStream`) the rows are handed over every ``chunk_rows`` records,
+    so at most one chunk is held.
+    """
+
+    def __init__(self, adapters: dict, record=RECORD, sink=None, chunk_rows: int | None = None):
+        super().__init__(sink, chunk_rows)
         from sains.blocks import BLOCKS
 
         self.items = []  # (adapter, kind, refs, scalar names)
@@ -90,13 +97,12 @@ class Recorder:
             col += len(refs)
         self._gets = [(ad, kind, np.array(refs)) for ad, kind, refs, _ in groups.values()]
         self._order = np.argsort(np.concatenate([[0]] + [np.array(c) for *_, c in groups.values()]), kind="stable")
-        self.rows: list[np.ndarray] = []
 
     def record(self, t_s: float) -> None:
         row = [np.array([t_s])]
         for ad, kind, refs in self._gets:
             row.append(np.asarray(ad.get(kind, refs), dtype=float))
-        self.rows.append(np.concatenate(row)[self._order])
+        self._add(np.concatenate(row)[self._order], t_s)
 
     def table(self) -> dict[str, np.ndarray]:
         data = np.array(self.rows) if self.rows else np.zeros((0, len(self.columns)))
@@ -157,13 +163,13 @@ FIRST = ["time_s", "error_north_m", "error_east_m", "error_up_m", "sigma_north_m
 
 def write_timeseries(path: Path, table: dict[str, np.ndarray], order: bool = True) -> None:
     """CSV with full float precision (repr), written atomically."""
-    cols = ([c for c in FIRST if c in table] + [c for c in table if c not in FIRST]) if order else list(table)
-    with atomic_open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(cols)
-        data = np.stack([np.asarray(table[c], dtype=float) for c in cols], axis=1) if cols else np.zeros((0, 0))
-        for row in data:
-            w.writerow([repr(float(x)) for x in row])
+    from .stream import csv_bytes, ordered_columns
+
+    cols = ordered_columns(table, order)
+    n = len(table[cols[0]]) if cols else 0
+    with atomic_open(path) as fh:
+        for k in range(0, max(n, 1), 10_000):  # formatted 10 000 rows at a time
+            fh.write(csv_bytes({c: table[c][k:k + 10_000] for c in cols}, cols, header=k == 0))
 
 
 def read_timeseries(path: Path) -> dict[str, np.ndarray]:

@@ -19,7 +19,8 @@ from .checkpoint import load_latest, rows_of, save_checkpoint
 from .master import ComponentError, Master, RunStatus, terminating
 from .outdir import prepare_out_dir, write_bytes_atomic
 from .signals import Interrupted, StopOnSignal
-from .results import Recorder, derive, plot_position_errors, versions, write_json, write_timeseries
+from .results import Recorder, derive, plot_position_errors, versions, write_json
+from .stream import PLOT_MAX_ROWS, CsvTable, SensorLog, SeriesStream, read_columns
 from .scenario import Scenario, imu_label, resolve
 from .ssp import read_ssd, write_ssd
 # the system assembly, also importable from here (tests, export and benchmarks import it from orchestrator.run)
@@ -90,37 +91,6 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
     if extra:
         out.update(extra)
     return out
-
-
-class SensorLog:
-    """Every communication step, the sensors' connected outputs: what the filter received.
-
-    Read from the master's fetched values (no extra FMI calls).  Written as
-    ``sensor_log.csv`` with columns ``time_s`` and ``<component>.<variable>``; a
-    replay FMU (``fmus/replay_*``) feeds it back to the filter.
-    """
-
-    COMPONENTS = ("imu", "star_sensor", "altimeter", "odometer")
-
-    def __init__(self, master: Master):
-        self.master = master
-        self.items = []
-        self.columns = ["time_s"]
-        for comp in self.COMPONENTS:
-            if comp not in master.out_names:
-                continue
-            for kind, names in master.out_names[comp].items():
-                self.items.append((comp, kind))
-                self.columns += [f"{comp}.{n}" for n in names]
-        self.rows: list[np.ndarray] = []
-
-    def record(self, t_s: float) -> None:
-        vals = self.master.out_vals
-        self.rows.append(np.concatenate([[t_s]] + [np.asarray(vals[c][k], dtype=float) for c, k in self.items]))
-
-    def write(self, path: Path) -> None:
-        write_timeseries(path, {c: (np.array(self.rows)[:, j] if self.rows else np.zeros(0))
-                                for j, c in enumerate(self.columns)}, order=False)
 
 
 def _make_master(system, backend: str, coupling: str, dt: float, adapters_factory=None):
@@ -195,8 +165,14 @@ class ScenarioRun:
         self.system = system
         self.master, adapters = _make_master(system, self.backend, s["coupling"], self.dt, self.adapters_factory)
         self.adapters.update(adapters)
-        self.rec = Recorder(self.adapters)
-        self.sensor_log = SensorLog(self.master) if self.record_sensors else None
+        self.stream = self.sensor_stream = None  # written runs stream their rows to the output directory
+        if self.write:
+            body, pck = s["body"], resolve(self.scn)["vehicle"]["pck"]
+            self.stream = SeriesStream(self.out_dir, "timeseries.csv", lambda t: derive(t, body, pck))
+            if self.record_sensors:
+                self.sensor_stream = SeriesStream(self.out_dir, "sensor_log.csv", order=False)
+        self.rec = Recorder(self.adapters, sink=self.stream)
+        self.sensor_log = SensorLog(self.master, self.sensor_stream) if self.record_sensors else None
 
     def start(self) -> "ScenarioRun":
         self._build()
@@ -216,9 +192,10 @@ class ScenarioRun:
         self._build(resume_ssd=self.out_dir / "SystemStructure.ssd")
         self.master.initialize(0.0)
         self.master.set_state(ckpt["master"])
-        self.rec.rows = rows_of(ckpt["record_rows"])
+        streams = ckpt.get("streams") or {}  # the rows written before it (none: an older checkpoint holds all)
+        self.rec.restore(rows_of(ckpt["record_rows"]), streams.get("timeseries"))
         if self.sensor_log is not None:
-            self.sensor_log.rows = rows_of(ckpt.get("sensor_rows", []))
+            self.sensor_log.restore(rows_of(ckpt.get("sensor_rows", [])), streams.get("sensor_log"))
         self.status.steps_done = int(ckpt["master"]["step_index"])
         self.status.t_s = self.master.time_s
         self.status.wall_s = float(ckpt.get("wall_s", 0.0))
@@ -227,9 +204,12 @@ class ScenarioRun:
     # -- stepping -----------------------------------------------------------------------------
     def checkpoint(self) -> Path:
         """Save every component's serialized state and the records so far (atomically; no pickle)."""
+        streams = {"timeseries": self.rec.sink_state()}
+        if self.sensor_stream is not None:
+            streams["sensor_log"] = self.sensor_log.sink_state()
         path = save_checkpoint(self.out_dir / "checkpoints", self.master.step_index, self.master.get_state(),
                                self.rec.rows, self.sensor_log.rows if self.sensor_log else [],
-                               self.status.wall_s, self.master.time_s)
+                               self.status.wall_s, self.master.time_s, streams)
         self.status.checkpoints.append(str(path))
         return path
 
@@ -273,7 +253,7 @@ class ScenarioRun:
         self.status.wall_s += wall0
         if bar is not None:
             bar.close()
-        if not self.rec.rows or self.rec.rows[-1][0] != self.master.time_s:  # "final" is the last step
+        if self.rec.last_t != self.master.time_s:  # "final" is the last step
             self.rec.record(self.master.time_s)
         return self
 
@@ -281,8 +261,15 @@ class ScenarioRun:
     def finish(self) -> RunResult:
         self.master.terminate()
         s = self.scn["scenario"]
-        table = derive(self.rec.table(), s["body"], resolve(self.scn)["vehicle"]["pck"]) if self.rec.rows else {}
-        summary = _summary(self.scn, table, self.status, self.backend, self.ssd_path)
+        if self.stream is not None:  # written: the last rows out, the file renamed; the table read back lazily
+            self.rec.flush()
+            csv_path = self.stream.close()
+            table = CsvTable(csv_path, self.stream.columns) if csv_path is not None else {}
+            final = {c: np.array([v]) for c, v in self.stream.last.items()} if table else {}
+        else:
+            table = derive(self.rec.table(), s["body"], resolve(self.scn)["vehicle"]["pck"]) if self.rec.rows else {}
+            final = table
+        summary = _summary(self.scn, final, self.status, self.backend, self.ssd_path)
         if self.realtime_factor:
             summary["realtime"] = {"factor": self.realtime_factor, "overruns": self.status.overruns,
                                    "worst_lag_s": self.status.worst_lag_s}
@@ -295,23 +282,34 @@ class ScenarioRun:
             summary["interrupted"] = {"signal": signal.Signals(self.interrupted).name, "t_s": self.master.time_s}
         if self.scn.values.get("faults"):
             from .faults_report import fault_responses
+            if isinstance(table, CsvTable):  # the columns the responses read, in one pass
+                table.load(c for c in table.columns if c == "time_s" or c.startswith(("error_", "sigma_", "n_")))
             summary["faults"] = fault_responses(self.scn.values["faults"], table)
         summary["wall_total_s"] = time.perf_counter() - self._t_created
         if summary["error"] is not None:
             summary["error"]["phase"] = "initialisation" if self.failed_initialising else "step"
         if self.write:
-            if table:
-                write_timeseries(self.out_dir / "timeseries.csv", table)
-                if self.plot:
-                    plot_position_errors(self.out_dir / "position_errors.png", table,
-                                         f"{self.scn.name}: {summary['description']}")
-                    if table.get("distance_true_m", [0.0])[-1] > 0.0:  # a traverse: against distance too
-                        from .traverse import plot_vs_distance
-                        plot_vs_distance(self.out_dir / "error_vs_distance.png", table, self.scn.name)
+            if table and self.plot:
+                ptab = _plot_table(table)
+                plot_position_errors(self.out_dir / "position_errors.png", ptab,
+                                     f"{self.scn.name}: {summary['description']}")
+                if ptab.get("distance_true_m", [0.0])[-1] > 0.0:  # a traverse: against distance too
+                    from .traverse import plot_vs_distance
+                    plot_vs_distance(self.out_dir / "error_vs_distance.png", ptab, self.scn.name)
             if self.sensor_log is not None:
                 self.sensor_log.write(self.out_dir / "sensor_log.csv")
             write_json(self.out_dir / "summary.json", summary)
         return RunResult(self.out_dir, summary, table, self.status)
+
+
+_PLOT_COLUMNS = ("time_s", "distance_true_m", "error_horizontal_m", "sigma_horizontal_m",
+                 *(f"{k}_{a}_m" for k in ("error", "sigma") for a in ("north", "east", "up")))
+
+
+def _plot_table(table) -> dict:
+    """The plotted columns of a written run, read back in one pass (a run longer than
+    :data:`~orchestrator.stream.PLOT_MAX_ROWS` records is drawn every k-th row)."""
+    return read_columns(table.path, [c for c in _PLOT_COLUMNS if c in table], PLOT_MAX_ROWS)
 
 
 def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
