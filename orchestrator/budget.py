@@ -3,11 +3,12 @@
     orchestrate budget SCENARIO [--out DIR] [--duration-s T] [--seed N]   (orchestrator.cli)
 
 As in the paper, the filter is run once (in-process) and its operation
-sequence is stored: every covariance propagation's ``Phi``, continuous
+sequence is recorded: every covariance propagation's ``Phi``, continuous
 process-noise diagonal ``Qc`` and ``dt``, and every accepted update's ``H``,
 ``R`` and the gain ``K`` actually used, in order (rejected measurements are
-not applied, so they are not stored).  Each error source is then propagated
-alone through that stored-gain filter,
+not applied, so they are not recorded).  Each error source is propagated
+alone through that stored-gain filter (:class:`Analysis`, which applies each
+operation as the filter makes it, so nothing grows with the run's length),
 
     P- = Phi P+ Phi^T + Qd,   Qd = (Phi Qc Phi^T + Qc) dt / 2
     P+ = (I - K H) P- (I - K H)^T + K R K^T,
@@ -44,7 +45,7 @@ import numpy as np
 from sains.ekf import IDX, N_ERR
 from sains.errors import SainsInputError
 
-__all__ = ["run_budget", "compute_budget", "record_run", "analyse", "PAPER_TABLE3", "PAPER_TABLE4", "SOURCES",
+__all__ = ["run_budget", "compute_budget", "record_run", "analyse", "Analysis", "PAPER_TABLE3", "PAPER_TABLE4", "SOURCES",
            "VKEYS"]
 
 #: the paper's Table 3 (Mars, LN-100S, 1000 s): variances lat rad^2, lon rad^2, h m^2
@@ -113,7 +114,7 @@ def record_run(scn) -> dict:
         name = next(iter(scn["components"]))
         raise SainsInputError(f"scenario components.{name}", scn["components"][name],
                               "the error budget runs the in-process filter; remove the component swap")
-    run = ScenarioRun(scn, None, backend="inprocess", write=False, plot=False)
+    run = ScenarioRun(scn, None, backend="inprocess", write=False, plot=False, keep_table=False)
     try:
         with terminating(run.adapters):
             run.start()
@@ -128,7 +129,7 @@ def record_run(scn) -> dict:
             if not np.allclose(P0, f.P, rtol=1e-12, atol=0.0):  # the block's P0 must be T D T^T
                 raise RuntimeError("the filter's initial covariance is not initial_transform diag(sigma^2) T^T")
             P0 = f.P.copy()
-            ops: list = []
+            ops = Analysis(T, D, f, run.adapters["vehicle"].block.gravity, f.gravity)  # applied as recorded
             f.recorder = ops
             run.advance()
     finally:
@@ -145,69 +146,75 @@ def record_run(scn) -> dict:
 
 
 # -- the linear covariance analysis ---------------------------------------------------------------
-def analyse(rec: dict) -> dict:
-    """Propagate each source alone through the stored-gain filter.
+class Analysis:
+    """Each source propagated alone through the stored-gain filter, one filter operation at a time.
 
-    Returns ``{"P": (n_sources, N_ERR, N_ERR) final covariances in SOURCES order, "P_details": {...},
-    "e_gravity": (N_ERR,) deterministic error, "n_prop", "n_update"}``.
+    The filter's recorder (``SainsEkf.recorder``): it ``append``-s each operation as the filter makes
+    it, and the operation is applied to every source at once and dropped, so what is held is the
+    ``(sources, N_ERR, N_ERR)`` covariances, whatever the run's length (a recorded list of every
+    ``Phi`` grew by 20 kB per propagation).
     """
-    n = N_ERR
-    ops = rec["ops"]
-    T, D = rec["T"], rec["D"]
-    f = rec["filter"]
-    star_noise_var = f.cfg.star_noise_sigma_rad ** 2
-    # sources: the 18 rows, then two details (the R_s split into camera noise and almanac)
-    keys = [s[0] for s in SOURCES] + ["r_star_camera", "r_star_almanac"]
-    S = len(keys)
-    P = np.zeros((S, n, n))
-    q_masks: list[tuple[int, np.ndarray]] = []
-    r_of_kind: dict[str, int] = {}
-    for j, (key, _, _, kind, what) in enumerate(SOURCES):
-        if kind == "p0":
-            Ds = np.zeros(n)
-            Ds[what] = D[what]
-            P[j] = (T * Ds) @ T.T
-        elif kind == "q":
-            q_masks.append((j, np.zeros(n, dtype=bool)))
-            q_masks[-1][1][what] = True
-        else:
-            for k in what:
-                r_of_kind[k] = j
-    j_cam, j_alm = S - 2, S - 1
-    gt, gf = rec["gravity_truth"], rec["gravity_filter"]
-    same_gravity = gt.describe() == gf.describe()
-    e = np.zeros(n)
-    eye = np.eye(n)
-    n_prop = n_upd = 0
-    for op in ops:
+
+    def __init__(self, T: np.ndarray, D: np.ndarray, f, gravity_truth, gravity_filter):
+        n = N_ERR
+        self.star_noise_var = f.cfg.star_noise_sigma_rad ** 2
+        # sources: the 18 rows, then two details (the R_s split into camera noise and almanac)
+        keys = [s[0] for s in SOURCES] + ["r_star_camera", "r_star_almanac"]
+        S = len(keys)
+        self.P = np.zeros((S, n, n))
+        self.q_masks: list[tuple[int, np.ndarray]] = []
+        self.r_of_kind: dict[str, int] = {}
+        for j, (key, _, _, kind, what) in enumerate(SOURCES):
+            if kind == "p0":
+                Ds = np.zeros(n)
+                Ds[what] = D[what]
+                self.P[j] = (T * Ds) @ T.T
+            elif kind == "q":
+                self.q_masks.append((j, np.zeros(n, dtype=bool)))
+                self.q_masks[-1][1][what] = True
+            else:
+                for k in what:
+                    self.r_of_kind[k] = j
+        self.j_cam, self.j_alm = S - 2, S - 1
+        self.gt, self.gf = gravity_truth, gravity_filter
+        self.same_gravity = gravity_truth.describe() == gravity_filter.describe()
+        self.e = np.zeros(n)
+        self.eye = np.eye(n)
+        self.n_prop = self.n_upd = 0
+        self.accepted = {k: 0 for k in _KINDS}
+
+    def append(self, op: tuple) -> None:
+        """Apply one recorded operation (``propagate``, ``update`` or ``reset``) to every source."""
+        P, e = self.P, self.e
         if op[0] == "propagate":
             _, phi, qc, dt, _t, (lat, lon, h) = op
             P = phi @ P @ phi.T
-            for j, mask in q_masks:
+            for j, mask in self.q_masks:
                 qs = np.where(mask, qc, 0.0)
                 P[j] += 0.5 * ((phi * qs) @ phi.T + np.diag(qs)) * dt
             e = phi @ e
-            if not same_gravity:
-                dg = np.asarray(gt.gravitation_l(lat, lon, h), dtype=float) - np.asarray(
-                    gf.gravitation_l(lat, lon, h), dtype=float)
-                e += 0.5 * ((phi[:, 3:6] @ dg) + eye[:, 3:6] @ dg) * dt
-            n_prop += 1
+            if not self.same_gravity:
+                dg = np.asarray(self.gt.gravitation_l(lat, lon, h), dtype=float) - np.asarray(
+                    self.gf.gravitation_l(lat, lon, h), dtype=float)
+                e += 0.5 * ((phi[:, 3:6] @ dg) + self.eye[:, 3:6] @ dg) * dt
+            self.n_prop += 1
         elif op[0] == "update":
             _, kind, H, R, K = op
-            if kind not in r_of_kind:
+            if kind not in self.r_of_kind:
                 raise RuntimeError(f"update of unknown kind {kind!r} in the filter's recording")
             HP = H @ P                         # (S, m, n)
             KHP = K @ HP                       # (S, n, n)
             P = P - KHP - KHP.transpose(0, 2, 1) + K @ (HP @ H.T) @ K.T  # (I-KH) P (I-KH)^T
             KRK = K @ R @ K.T
-            P[r_of_kind[kind]] += KRK
+            P[self.r_of_kind[kind]] += KRK
             if kind == "star":
-                Kc = star_noise_var * (K @ K.T)
-                P[j_cam] += Kc
-                P[j_alm] += KRK - Kc
+                Kc = self.star_noise_var * (K @ K.T)
+                P[self.j_cam] += Kc
+                P[self.j_alm] += KRK - Kc
             P = 0.5 * (P + P.transpose(0, 2, 1))
             e = e - K @ (H @ e)
-            n_upd += 1
+            self.n_upd += 1
+            self.accepted[kind] = self.accepted.get(kind, 0) + 1
         elif op[0] == "reset":  # the error state re-expressed about the moved estimate: J P J^T
             a = op[1]
             P[:, 6:9, :] = a @ P[:, 0:9, :]
@@ -215,8 +222,30 @@ def analyse(rec: dict) -> dict:
             e[6:9] = a @ e[0:9]
         else:
             raise RuntimeError(f"unknown operation {op[0]!r} in the filter's recording")
-    return {"P": P[:len(SOURCES)], "P_details": {"r_star_camera": P[j_cam], "r_star_almanac": P[j_alm]},
-            "e_gravity": e, "same_gravity": same_gravity, "n_prop": n_prop, "n_update": n_upd}
+        self.P, self.e = P, e
+
+    def result(self) -> dict:
+        P = self.P
+        return {"P": P[:len(SOURCES)], "P_details": {"r_star_camera": P[self.j_cam], "r_star_almanac": P[self.j_alm]},
+                "e_gravity": self.e, "same_gravity": self.same_gravity, "n_prop": self.n_prop,
+                "n_update": self.n_upd, "accepted": dict(self.accepted)}
+
+
+def analyse(rec: dict) -> dict:
+    """Propagate each source alone through the stored-gain filter.
+
+    ``rec["ops"]`` is the :class:`Analysis` that recorded the run (:func:`record_run`), or a list of
+    the filter's operations in order.  Returns ``{"P": (n_sources, N_ERR, N_ERR) final covariances in
+    SOURCES order, "P_details": {...}, "e_gravity": (N_ERR,) deterministic error, "n_prop", "n_update",
+    "accepted"}``.
+    """
+    ops = rec["ops"]
+    if not isinstance(ops, Analysis):
+        an = Analysis(rec["T"], rec["D"], rec["filter"], rec["gravity_truth"], rec["gravity_filter"])
+        for op in ops:
+            an.append(op)
+        ops = an
+    return ops.result()
 
 
 # -- outputs ---------------------------------------------------------------------------------------
@@ -309,7 +338,7 @@ def compute_budget(scn) -> dict:
         "final_sigma_m": {"north": math.sqrt(total["var_lat_rad2"]) * radii[0],
                           "east": math.sqrt(total["var_lon_rad2"]) * radii[1], "up": math.sqrt(total["var_h_m2"])},
         "operations": {"propagations": an["n_prop"], "updates": an["n_update"],
-                       "accepted": {k: sum(1 for o in rec["ops"] if o[0] == "update" and o[1] == k) for k in _KINDS},
+                       "accepted": {k: an["accepted"].get(k, 0) for k in _KINDS},
                        "rejected": {k: int(f.counts.get(f"{k}_rejected", 0)) for k in _KINDS}},
         "notes": {
             "Q": "process noise is split into the velocity white noise (accelerometer), the attitude white "

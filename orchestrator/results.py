@@ -16,7 +16,7 @@ import numpy as np
 from sains.bodies import get_body
 
 from .outdir import atomic_open, make_writable_dir, write_bytes_atomic
-from .stream import Chunked
+from .stream import FIRST, Chunked, write_timeseries  # noqa: F401 - FIRST, write_timeseries: used from here
 from sains.geodesy import radii_of_curvature
 
 __all__ = ["RECORD", "Recorder", "derive", "write_timeseries", "write_json", "versions", "plot_position_errors",
@@ -155,21 +155,6 @@ def derive(table: dict[str, np.ndarray], body_name: str, pck: str = "pck00008.tp
         if f"imu.accel_bias_true_mps2[{i}]" in t:
             t[f"error_accel_bias_mps2[{i}]"] = t[f"accel_bias_mps2[{i}]"] - t[f"imu.accel_bias_true_mps2[{i}]"]
     return t
-
-
-FIRST = ["time_s", "error_north_m", "error_east_m", "error_up_m", "sigma_north_m", "sigma_east_m", "sigma_up_m",
-         "error_horizontal_m", "sigma_horizontal_m", "nees_pos"]
-
-
-def write_timeseries(path: Path, table: dict[str, np.ndarray], order: bool = True) -> None:
-    """CSV with full float precision (repr), written atomically."""
-    from .stream import csv_bytes, ordered_columns
-
-    cols = ordered_columns(table, order)
-    n = len(table[cols[0]]) if cols else 0
-    with atomic_open(path) as fh:
-        for k in range(0, max(n, 1), 10_000):  # formatted 10 000 rows at a time
-            fh.write(csv_bytes({c: table[c][k:k + 10_000] for c in cols}, cols, header=k == 0))
 
 
 def read_timeseries(path: Path) -> dict[str, np.ndarray]:

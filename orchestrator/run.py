@@ -20,7 +20,7 @@ from .master import ComponentError, Master, RunStatus, terminating
 from .outdir import prepare_out_dir, write_bytes_atomic
 from .signals import Interrupted, StopOnSignal
 from .results import Recorder, derive, plot_position_errors, versions, write_json
-from .stream import PLOT_MAX_ROWS, CsvTable, SensorLog, SeriesStream, read_columns
+from .stream import PLOT_MAX_ROWS, CsvTable, LastRow, SensorLog, SeriesStream, read_columns
 from .scenario import Scenario, imu_label, resolve
 from .ssp import read_ssd, write_ssd
 # the system assembly, also importable from here (tests, export and benchmarks import it from orchestrator.run)
@@ -104,8 +104,9 @@ class ScenarioRun:
     def __init__(self, scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
                  adapters_factory=None, realtime_factor: float | None = None, plot: bool = True,
                  write: bool = True, checkpoint_every_s: float | None = None, record_sensors: bool = False,
-                 fmu_paths: dict[str, str] | None = None):
+                 fmu_paths: dict[str, str] | None = None, keep_table: bool = True):
         self.scn = scn
+        self.keep_table = keep_table  # False (and not written): only the last row is kept (the budget's run)
         self.fmu_paths = fmu_paths  # prebuilt FMUs (e.g. for Monte Carlo workers, which never build)
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.backend = backend
@@ -166,11 +167,13 @@ class ScenarioRun:
         self.master, adapters = _make_master(system, self.backend, s["coupling"], self.dt, self.adapters_factory)
         self.adapters.update(adapters)
         self.stream = self.sensor_stream = None  # written runs stream their rows to the output directory
+        body, pck = s["body"], resolve(self.scn)["vehicle"]["pck"]
         if self.write:
-            body, pck = s["body"], resolve(self.scn)["vehicle"]["pck"]
             self.stream = SeriesStream(self.out_dir, "timeseries.csv", lambda t: derive(t, body, pck))
             if self.record_sensors:
                 self.sensor_stream = SeriesStream(self.out_dir, "sensor_log.csv", order=False)
+        elif not self.keep_table:
+            self.stream = LastRow(lambda t: derive(t, body, pck))
         self.rec = Recorder(self.adapters, sink=self.stream)
         self.sensor_log = SensorLog(self.master, self.sensor_stream) if self.record_sensors else None
 
@@ -264,8 +267,8 @@ class ScenarioRun:
         if self.stream is not None:  # written: the last rows out, the file renamed; the table read back lazily
             self.rec.flush()
             csv_path = self.stream.close()
-            table = CsvTable(csv_path, self.stream.columns) if csv_path is not None else {}
-            final = {c: np.array([v]) for c, v in self.stream.last.items()} if table else {}
+            final = {c: np.array([v]) for c, v in (self.stream.last or {}).items()}
+            table = CsvTable(csv_path, self.stream.columns) if csv_path is not None else final
         else:
             table = derive(self.rec.table(), s["body"], resolve(self.scn)["vehicle"]["pck"]) if self.rec.rows else {}
             final = table
@@ -280,7 +283,7 @@ class ScenarioRun:
         if self.interrupted is not None:
             import signal
             summary["interrupted"] = {"signal": signal.Signals(self.interrupted).name, "t_s": self.master.time_s}
-        if self.scn.values.get("faults"):
+        if self.scn.values.get("faults") and (self.write or self.keep_table):  # needs the whole table
             from .faults_report import fault_responses
             if isinstance(table, CsvTable):  # the columns the responses read, in one pass
                 table.load(c for c in table.columns if c == "time_s" or c.startswith(("error_", "sigma_", "n_")))

@@ -35,7 +35,9 @@ import numpy as np
 
 from sains.errors import SainsInputError
 
-__all__ = ["SeriesStream", "Chunked", "SensorLog", "CsvTable", "read_columns", "CHUNK_ROWS", "PLOT_MAX_ROWS"]
+from .outdir import atomic_open
+
+__all__ = ["SeriesStream", "LastRow", "Chunked", "SensorLog", "CsvTable", "read_columns", "CHUNK_ROWS", "PLOT_MAX_ROWS"]
 
 #: rows a recorder holds before they are written (~1.4 MB for the ~250 recorded columns)
 CHUNK_ROWS = 600
@@ -45,10 +47,21 @@ PLOT_MAX_ROWS = 200_000
 _COPY_BLOCK = 1 << 20
 
 
-def ordered_columns(table: dict, order: bool = True) -> list[str]:
-    """The CSV's column order: the error/sigma columns first (:data:`results.FIRST`), then the table's order."""
-    from .results import FIRST
+FIRST = ["time_s", "error_north_m", "error_east_m", "error_up_m", "sigma_north_m", "sigma_east_m", "sigma_up_m",
+         "error_horizontal_m", "sigma_horizontal_m", "nees_pos"]
 
+
+def write_timeseries(path: Path, table: dict[str, np.ndarray], order: bool = True) -> None:
+    """CSV with full float precision (repr), written atomically."""
+    cols = ordered_columns(table, order)
+    n = len(table[cols[0]]) if cols else 0
+    with atomic_open(path) as fh:
+        for k in range(0, max(n, 1), 10_000):  # formatted 10 000 rows at a time
+            fh.write(csv_bytes({c: table[c][k:k + 10_000] for c in cols}, cols, header=k == 0))
+
+
+def ordered_columns(table: dict, order: bool = True) -> list[str]:
+    """The CSV's column order: the error/sigma columns first (:data:`FIRST`), then the table's order."""
     return ([c for c in FIRST if c in table] + [c for c in table if c not in FIRST]) if order else list(table)
 
 
@@ -191,6 +204,28 @@ class SeriesStream:
                               f"({'; '.join(tried)}); it was not used")
 
 
+class LastRow:
+    """A sink that keeps only the derived last row (a run whose table nobody reads: the budget's)."""
+
+    path = None
+
+    def __init__(self, derive: Callable[[dict], dict] | None = None):
+        self.derive = derive
+        self.columns: list[str] | None = None
+        self.last: dict[str, float] | None = None
+        self.bytes_written = 0
+
+    def write(self, rows: list[np.ndarray], columns: list[str]) -> None:
+        if rows:
+            table = {c: np.array([v]) for c, v in zip(columns, rows[-1])}  # derive is row-wise
+            table = self.derive(table) if self.derive is not None else table
+            self.columns = ordered_columns(table)
+            self.last = {c: float(table[c][-1]) for c in self.columns}
+
+    def close(self) -> None:
+        return None
+
+
 class Chunked:
     """Rows recorded one at a time: all kept (no ``sink``) or handed to a :class:`SeriesStream` every
     ``chunk_rows`` (then at most one chunk is held)."""
@@ -262,8 +297,6 @@ class SensorLog(Chunked):
             self.flush()
             self.sink.close()
             return
-        from .results import write_timeseries
-
         write_timeseries(path, {c: (np.array(self.rows)[:, j] if self.rows else np.zeros(0))
                                 for j, c in enumerate(self.columns)}, order=False)
 
