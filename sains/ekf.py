@@ -822,6 +822,8 @@ class SainsEkf:
             "turn": None if self._turn is None else {k: v.copy() for k, v in self._turn.items()},
             "omega_c": self._omega_c.copy(),
             "mech_prev": None if self.mech.prev is None else (self.mech.prev[0].copy(), self.mech.prev[1].copy()),
+            # the field's deflection as first computed in its ~0.3 km cell (astronomic()): a resume reuses it
+            "defl_cache": None if self._defl_cache is None else (list(self._defl_cache[0]), *self._defl_cache[1:]),
         }
 
     def set_state(self, st: dict) -> None:
@@ -846,3 +848,5 @@ class SainsEkf:
         self._omega_c = np.array(st.get("omega_c", np.zeros(3)), dtype=float)
         prev = st.get("mech_prev")
         self.mech.prev = None if prev is None else (np.array(prev[0], dtype=float), np.array(prev[1], dtype=float))
+        dc = st.get("defl_cache")
+        self._defl_cache = None if dc is None else (tuple(float(x) for x in dc[0]), float(dc[1]), float(dc[2]))
