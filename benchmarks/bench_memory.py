@@ -9,8 +9,8 @@ time.  The simulated time at each sample is read from the progress of the run (t
 step count is not visible from outside, so it is taken as proportional to wall time after
 initialisation: the run loop has a steady rate).  Printed: the peak (``ru_maxrss`` of the
 child), RSS at 10 %, 50 % and 100 % of the run loop, and the growth per simulated hour
-between 10 % and 100 %.  The recorded time series is kept in memory until the end of the
-run (``results.Recorder``): one row per ``record_interval_s``, which is what grows.
+between 10 % and 100 %.  The recorded time series is streamed to ``timeseries.csv`` in chunks
+(``orchestrator.stream``); ``benchmarks/soak.py`` samples a 24 h run from inside, per simulated hour.
 """
 
 from __future__ import annotations

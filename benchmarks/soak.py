@@ -59,20 +59,22 @@ def main() -> int:
 
     duration = a.hours * 3600.0
     scn = load_scenario(a.scenario).with_overrides(duration_s=duration)
-    samples: list[tuple[float, float, float, int, int]] = []  # (t_s, wall_s, rss_mb, rows held, csv bytes)
+    samples: list[tuple] = []  # (t_s, wall_s, rss_mb, peak_mb so far, most rows held since the last, csv bytes)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="sains-soak-") as tmp:
         out = Path(tmp) / "run"
         out.mkdir()
-        next_t = [0.0]
+        next_t, held = [0.0], [0]
         record = Recorder.record
 
         def record_and_sample(rec, t: float) -> None:  # the run's recorder, at each record time
+            held[0] = max(held[0], len(rec.rows))  # before this record (which may hand a chunk over)
             record(rec, t)
             if t >= next_t[0] - 1e-9:
                 size = rec.sink.bytes_written if rec.sink is not None else 0
-                samples.append((t, time.perf_counter() - t0, rss_mb(), len(rec.rows), size))
+                samples.append((t, time.perf_counter() - t0, rss_mb(), peak_mb(), held[0], size))
                 next_t[0] += 3600.0
+                held[0] = 0
 
         Recorder.record = record_and_sample
         if a.budget:
@@ -88,7 +90,7 @@ def main() -> int:
             size = (out / "timeseries.csv").stat().st_size
             note = (f"run: {res.summary['duration_s']:g} s simulated, completed {res.summary['completed']}, "
                     f"timeseries.csv {size / 1e6:.0f} MB, {res.status.wall_s:.0f} s run loop")
-        samples.append((float("nan"), time.perf_counter() - t0, rss_mb(), 0, 0))
+        samples.append((float("nan"), time.perf_counter() - t0, rss_mb(), peak_mb(), 0, 0))
     wall = time.perf_counter() - t0
     peak = peak_mb()
 
@@ -96,11 +98,12 @@ def main() -> int:
           f"wall {wall:.0f} s; {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f}; python {platform.python_version()}")
     print(note)
-    print("| simulated h | wall s | RSS MB | rows held | CSV MB |")
-    print("|---:|---:|---:|---:|---:|")
-    for t, w, r, held, size in samples:
-        label = "after the run" if t != t else f"{t / 3600:.0f}"
-        print(f"| {label} | {w:.0f} | {r:.1f} | {held} | {size / 1e6:.1f} |")
+    print("| simulated h | wall s | RSS MB | peak so far MB | most rows held in the hour | CSV written MB |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    for t, w, r, pk, n_held, size in samples:
+        label = "after the run (and its figure)" if t != t else f"{t / 3600:.0f}"
+        print(f"| {label} | {w:.0f} | {r:.1f} | {pk:.1f} | {n_held if t == t else ''} | "
+              f"{size / 1e6:.1f} |" if t == t else f"| {label} | {w:.0f} | {r:.1f} | {pk:.1f} | | |")
     hourly = [s for s in samples if s[0] == s[0]]
     after1 = [s[2] for s in hourly if s[0] >= 3600.0 - 1e-6]
     if len(after1) >= 2:

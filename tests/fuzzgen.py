@@ -362,7 +362,8 @@ def resume_cases(root: Path) -> list[Case]:
               Case("resume", "missing_dir", lambda w: ["resume", "nowhere"]),
               Case("resume", "file_not_dir", lambda w: ["resume", "f"], setup=lambda w: (w / "f").write_text("x"))]
     # planted links in a run that is extended: they are replaced, never written through
-    for planted in ("summary.json.tmp", "timeseries.csv.tmp", "position_errors.png.tmp.png", "run.json.tmp"):
+    for planted in ("summary.json.tmp", "timeseries.csv.tmp", "position_errors.png.tmp.png", "run.json.tmp",
+                    ".timeseries.csv.partial"):
         def plant(r, p=planted):
             (r / p).symlink_to(r.parent.parent / "outside" / "victim.txt")
         cases.append(Case("symlinks", planted, lambda w: ["resume", "r", "--duration-s", "12"], (0,),
