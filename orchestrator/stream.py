@@ -39,7 +39,7 @@ from .outdir import atomic_open
 
 __all__ = ["SeriesStream", "LastRow", "Chunked", "SensorLog", "CsvTable", "read_columns", "CHUNK_ROWS", "PLOT_MAX_ROWS"]
 
-#: rows a recorder holds before they are written (~1.4 MB for the ~250 recorded columns)
+#: rows a recorder holds before they are written (~0.6 MB: the ~120 columns of timeseries.csv)
 CHUNK_ROWS = 600
 #: rows drawn in a figure; a longer series is drawn every k-th row (and its last): 200 000 keeps
 #: every row of a 24 h run recorded at 1 s
@@ -94,8 +94,9 @@ class SeriesStream:
         self._id: tuple[int, int] | None = None
 
     # -- writing ------------------------------------------------------------------------------------
-    def _open(self, source=None, n_bytes: int = 0) -> None:
-        """A fresh partial file (holding the first ``n_bytes`` of ``source``, checked by hash)."""
+    def _open(self, source=None, n_bytes: int = 0, sha256: str | None = None) -> None:
+        """A fresh partial file, holding the first ``n_bytes`` of ``source`` when their hash is ``sha256``
+        (else ValueError, and nothing is renamed)."""
         if self.out_dir.is_symlink():
             raise SainsInputError("out", str(self.out_dir), "is a symbolic link; results go into a real directory")
         fd, tmp = tempfile.mkstemp(dir=self.out_dir, prefix=f".{self.path.name}.", suffix=".tmp")
@@ -111,7 +112,9 @@ class SeriesStream:
                 sha.update(block)
                 left -= len(block)
             if left:
-                raise ValueError("short")
+                raise ValueError(f"shorter than the checkpoint's {n_bytes} bytes")
+            if sha256 is not None and sha.hexdigest() != sha256:
+                raise ValueError(f"its first {n_bytes} bytes differ from the checkpoint's")
             os.chmod(tmp, 0o644)
             self._sha = sha
         except BaseException:
@@ -191,15 +194,10 @@ class SeriesStream:
                     tried.append(f"{src.name}: not a regular file")
                     continue
                 try:
-                    self._open(fh, n_bytes)
-                except ValueError:
-                    tried.append(f"{src.name}: shorter than the checkpoint's {n_bytes} bytes")
-                    continue
-            if self._sha.hexdigest() == st["sha256"]:
-                return
-            self._fh.close()
-            self._fh = None
-            tried.append(f"{src.name}: its first {n_bytes} bytes differ from the checkpoint's")
+                    self._open(fh, n_bytes, str(st["sha256"]))
+                    return
+                except ValueError as exc:
+                    tried.append(f"{src.name}: {exc}")
         raise SainsInputError("resume", str(self.out_dir), f"holds no {self.path.name} the checkpoint continues "
                               f"({'; '.join(tried)}); it was not used")
 

@@ -8,6 +8,7 @@
   to the one before; a resume of a finished run to a longer time leaves the finished files as they
   were until the longer run replaces them.  A partial file whose bytes differ from the checkpoint's
   hash is refused in one line and left as it was.
+* A series longer than the plotted rows is read back every k-th row and its last.
 * The error budget's recorder holds the same arrays after 20 s and after 60 s (no per-step list).
 """
 
@@ -93,15 +94,26 @@ def test_resume_after_a_kill_a_corrupt_checkpoint_and_an_extension(tmp_path, sma
     before = (ext / "timeseries.csv").read_bytes()
     bad = tmp_path / "bad"
     shutil.copytree(done, bad)
+    (bad / "summary.json").unlink()  # killed, and its partial file damaged inside both checkpoints' prefix
     data = bytearray((bad / "timeseries.csv").read_bytes())
-    data[len(data) // 3] ^= 1  # inside the prefix both checkpoints cover
-    (bad / "timeseries.csv").write_bytes(bytes(data))
+    data[len(data) // 3] ^= 1
+    (bad / ".timeseries.csv.partial").write_bytes(bytes(data))
+    (bad / "timeseries.csv").unlink()
     with pytest.raises(SainsInputError, match="differ from the checkpoint") as exc:
         resume_run(bad, 150.0)
-    assert "\n" not in str(exc.value) and (bad / "timeseries.csv").read_bytes() == bytes(data)
+    assert "\n" not in str(exc.value) and (bad / ".timeseries.csv.partial").read_bytes() == bytes(data)
+    assert not (bad / "timeseries.csv").exists() and not list(bad.glob(".*.tmp"))
     assert (ext / "timeseries.csv").read_bytes() == before
     resume_run(ext, 150.0)
     assert (ext / "timeseries.csv").read_bytes() == want
+
+
+def test_long_series_is_read_back_every_kth_row(tmp_path):
+    t = np.arange(1000.0)
+    write_timeseries(tmp_path / "t.csv", {"time_s": t, "x": t ** 2}, order=False)
+    got = stream.read_columns(tmp_path / "t.csv", ["x", "time_s"], max_rows=100)
+    assert list(got["time_s"]) == list(range(0, 1000, 10)) + [999.0] and np.array_equal(got["x"], got["time_s"] ** 2)
+    assert np.array_equal(stream.read_columns(tmp_path / "t.csv", ["time_s"])["time_s"], t)
 
 
 def test_budget_recorder_does_not_grow():
