@@ -25,7 +25,7 @@ walks (their own row, ``Q_e``: the small process noise the filter gives its
 constant parameters), the star noise R_s (camera noise and almanac term), the
 altimeter R_h, the zero-velocity and speed updates R_v, the six IMU
 instrument errors and three star-sensor errors (their parts of ``P0``), the
-initial position, velocity and attitude errors, and the truth-minus-filter
+model states, the odometer's scale-factor error, the initial position, velocity and attitude errors, and the truth-minus-filter
 gravity model.  The last is not in the filter's covariance: when the world's
 gravity (``[truth]``) and the filter's (``[ekf]``) differ, ``delta g = g_truth - g_filter`` along the
 trajectory forces the same stored-gain error dynamics as a deterministic
@@ -89,6 +89,7 @@ SOURCES = (
     ("model_dfl", "Model: deflection of the vertical the filter's field omits", "models", "p0", _I["dfl"]),
     ("model_dgu", "Model: vertical gravity disturbance the filter's field omits", "models", "p0", _I["dgu"]),
     ("model_rot", "Model: planet-fixed frame rotation (rotation model, time tags)", "models", "p0", _I["rot"]),
+    ("odo_scale", "Odometer: scale-factor error", "odometer", "p0", _I["odo"]),
     ("ic_pos", "Initial position error", "initial conditions", "p0", _POS),
     ("ic_vel", "Initial velocity error", "initial conditions", "p0", _VEL),
     ("ic_att", "Initial attitude error", "initial conditions", "p0", _ATT),
@@ -301,7 +302,7 @@ def compute_budget(scn) -> dict:
     check["max_abs_matrix_diff_over_max_abs"] = float(np.max(np.abs(P_sum - pf)) / np.max(np.abs(pf)))
     # the paper's grouping (Tables 3, 4): Q = all process noise, IMU = all six IMU instrument errors
     groups = {}
-    for g in ("Q", "R_s", "R_h", "IMU", "R_v", "star sensor", "models", "initial conditions"):
+    for g in ("Q", "R_s", "R_h", "IMU", "R_v", "star sensor", "models", "odometer", "initial conditions"):
         v = {k: sum(r[k] for r in rows if r["group"] == g and r["modelled"]) for k in VKEYS}
         groups[g] = _row(g, g, g, v, total, True, radii)
     details = [_row(k, lab, "R_s", _pos_vars(an["P_details"][k]), total, True, radii)

@@ -209,3 +209,38 @@ def test_indexing_removes_the_bias_row_and_the_deflection_knowledge_dominates():
     md = budget_markdown(b)
     assert "The accelerometer bias is no longer the floor" in md
     assert "instead: Model: deflection of the vertical" in md
+
+
+SHORT_TRAVERSE = """
+[scenario]
+name = "short_traverse_budget"
+body = "mars"
+imu_grade = "ln100s"
+duration_s = 200.0
+[odometer]
+scale_sigma_ppm = 2000.0
+slip_sigma = 0.005
+[[traverse.legs]]
+stop_s = 40.0
+[[traverse.legs]]
+heading_deg = 30.0
+speed_mps = 0.2
+distance_m = 20.0
+[[traverse.legs]]
+stop_s = 40.0
+"""
+
+
+def test_a_traverse_budget_closes_with_its_odometer_row(tmp_path):
+    """Driving, the odometer's scale-factor state enters the position: the budget has its row, and the
+    rows still sum to the filter's whole covariance (the closure measured ~1e-13; without the odometer
+    row it was 2e-4 of the largest element for this 20 m drive)."""
+    p = tmp_path / "drive.toml"
+    p.write_text(SHORT_TRAVERSE)
+    b = run_budget(str(p), None)
+    r = _rows(b)
+    assert b["operations"]["accepted"]["speed"] > 50
+    assert r["odo_scale"]["var_lat_rad2"] > 0.0 and r["odo_scale"]["var_lon_rad2"] > 0.0
+    assert b["sum_minus_total_relative"]["max_abs_matrix_diff_over_max_abs"] < 1e-9
+    for k in VKEYS:
+        assert b["sum"][k] == pytest.approx(b["total"][k], rel=1e-9), k
