@@ -3,6 +3,7 @@
 * A written run holds at most one chunk of rows (chunks of 40 rows here, so a 300 s run at 1 s
   writes 7 of them); its timeseries.csv is byte for byte ``write_timeseries(derive(table))`` of the
   same scenario run in memory (the whole-table writer), and its summary's ``final`` is the same.
+* Stopped by SIGINT (a subprocess) and resumed: the bytes of the uninterrupted run.
 * Killed after a checkpoint (the partial file then holds more rows than the checkpoint says), a
   resume gives the bytes of the uninterrupted run; with the newest checkpoint corrupt it falls back
   to the one before; a resume of a finished run to a longer time leaves the finished files as they
@@ -16,6 +17,10 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -106,6 +111,42 @@ def test_resume_after_a_kill_a_corrupt_checkpoint_and_an_extension(tmp_path, sma
     assert (ext / "timeseries.csv").read_bytes() == before
     resume_run(ext, 150.0)
     assert (ext / "timeseries.csv").read_bytes() == want
+
+
+DENSE = """
+[scenario]
+name = "mars_mimu_dense"
+body = "mars"
+imu_grade = "mimu"
+duration_s = 200
+record_interval_s = 0.1
+"""
+
+
+def test_sigint_mid_run_then_resume_is_byte_identical(tmp_path):
+    """A subprocess (default chunks of 600 rows; 2001 rows recorded) stopped by SIGINT after its
+    checkpoint at 100 s, so at least one chunk is on disk, then resumed."""
+    scn_path = tmp_path / "dense.toml"
+    scn_path.write_text(DENSE)
+    part = tmp_path / "part"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", str(scn_path), "--backend", "inprocess",
+                             "--no-plot", "--realtime", "40", "--checkpoint-every-s", "50", "--out", str(part)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ck = part / "checkpoints"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list(ck.glob("*.state")) if ck.is_dir() else []) < 2:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=120) == 130
+    s = json.loads((part / "summary.json").read_text())
+    assert s["interrupted"]["signal"] == "SIGINT" and 100.0 <= s["duration_s"] < 200.0
+    assert s["duration_s"] * 10 + 1 > stream.CHUNK_ROWS  # rows were written before the stop
+    r = subprocess.run([sys.executable, "-m", "orchestrator.cli", "resume", str(part)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    whole = tmp_path / "whole"
+    run_scenario(load_scenario(str(scn_path)), whole, backend="inprocess", plot=False)
+    assert (whole / "timeseries.csv").read_bytes() == (part / "timeseries.csv").read_bytes()
 
 
 def test_long_series_is_read_back_every_kth_row(tmp_path):

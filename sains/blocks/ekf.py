@@ -355,14 +355,17 @@ class SainsEkfBlock(Block):
 
     # -- state ------------------------------------------------------------------------------
     def _internal_state(self) -> dict:
-        return {"filter": self.filter.get_state(), "last": dict(self.last), "health": self.health.get_state()}
+        # whether the covariance outputs in r are those of the current P: they are written when P changes,
+        # with the position of that moment (cov_enu), so a restore keeps them rather than recomputing
+        return {"filter": self.filter.get_state(), "last": dict(self.last), "health": self.health.get_state(),
+                "p_written_current": self._p_written == self.filter.p_version}
 
     def _restore_internal_state(self, st: dict) -> None:
         self.filter.set_state(st["filter"])
         self.last = dict(st["last"])
         if "health" in st:
             self.health.set_state(st["health"])
-        self._p_written = -1
+        self._p_written = self.filter.p_version if st.get("p_written_current") else -1
         self._health_dirty = True
 
 
