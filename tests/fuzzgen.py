@@ -340,7 +340,7 @@ def resume_cases(root: Path) -> list[Case]:
 
     def moon_ckpt(r):
         moon = _finished_run(root, "moon_ln100s")
-        shutil.copy(sorted((moon / "checkpoints").glob("*.pkl"))[-1], r / "checkpoints" / "step999999999.pkl")
+        shutil.copy(sorted((moon / "checkpoints").glob("*.state"))[-1], r / "checkpoints" / "step999999999.state")
 
     edits = {"run_json_garbage": lambda r: (r / "run.json").write_text("{garbage"),
              "run_json_empty": lambda r: (r / "run.json").write_text(""),
