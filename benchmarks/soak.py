@@ -18,6 +18,7 @@ the peak is compared with the 300 MB goal of issue 13.  ``--budget`` runs the er
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import resource
@@ -101,10 +102,11 @@ def main() -> int:
     print("| simulated h | wall s | RSS MB | peak so far MB | most rows held in the hour | CSV written MB |")
     print("|---:|---:|---:|---:|---:|---:|")
     for t, w, r, pk, n_held, size in samples:
-        label = "after the run (and its figure)" if t != t else f"{t / 3600:.0f}"
-        print(f"| {label} | {w:.0f} | {r:.1f} | {pk:.1f} | {n_held if t == t else ''} | "
-              f"{size / 1e6:.1f} |" if t == t else f"| {label} | {w:.0f} | {r:.1f} | {pk:.1f} | | |")
-    hourly = [s for s in samples if s[0] == s[0]]
+        if math.isnan(t):
+            print(f"| after the run (and its figure) | {w:.0f} | {r:.1f} | {pk:.1f} | | |")
+        else:
+            print(f"| {t / 3600:.0f} | {w:.0f} | {r:.1f} | {pk:.1f} | {n_held} | {size / 1e6:.1f} |")
+    hourly = [s for s in samples if not math.isnan(s[0])]
     after1 = [s[2] for s in hourly if s[0] >= 3600.0 - 1e-6]
     if len(after1) >= 2:
         ref = after1[0]

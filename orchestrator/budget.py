@@ -45,8 +45,8 @@ import numpy as np
 from sains.ekf import IDX, N_ERR
 from sains.errors import SainsInputError
 
-__all__ = ["run_budget", "compute_budget", "record_run", "analyse", "Analysis", "PAPER_TABLE3", "PAPER_TABLE4", "SOURCES",
-           "VKEYS"]
+__all__ = ["run_budget", "compute_budget", "record_run", "analyse", "Analysis", "PAPER_TABLE3", "PAPER_TABLE4",
+           "SOURCES", "VKEYS"]
 
 #: the paper's Table 3 (Mars, LN-100S, 1000 s): variances lat rad^2, lon rad^2, h m^2
 PAPER_TABLE3 = {

@@ -27,9 +27,8 @@ import io
 import math
 import os
 import tempfile
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from collections.abc import Mapping
-from typing import Callable, Iterable
 
 import numpy as np
 
@@ -340,7 +339,7 @@ class CsvTable(Mapping):
         self.path, self.columns = Path(path), list(columns)
         self._loaded: dict[str, np.ndarray] = {}
 
-    def load(self, cols: Iterable[str]) -> "CsvTable":
+    def load(self, cols: Iterable[str]) -> CsvTable:
         """Read the columns ``cols`` (those not read yet) in one pass."""
         want = [c for c in cols if c in self.columns and c not in self._loaded]
         if want:
