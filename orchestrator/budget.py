@@ -343,7 +343,7 @@ def compute_budget(scn) -> dict:
                        "rejected": {k: int(f.counts.get(f"{k}_rejected", 0)) for k in _KINDS}},
         "notes": {
             "Q": "process noise is split into the velocity white noise (accelerometer), the attitude white "
-                 "noise (gyro), and Q_e, the small random walks the filter gives its 42 model "
+                 "noise (gyro), and Q_e, the small random walks the filter gives its 43 model "
                  "parameters (instrument_q_fraction_per_s of their prior variance per second); the paper-form "
                  "group Q is all three",
             "IMU": "the six IMU rows are the parts of P0 of the accelerometer and gyro biases, scale factors "

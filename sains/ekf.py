@@ -1,9 +1,10 @@
 """The SAINS extended Kalman filter, error-state (multiplicative quaternion) form.
 
 State (the paper's eq. 12, extended).  The nominal state is the navigation
-state (lat, lon, h, ENU velocity, ``q_lc``) and 42 model parameters: the
-paper's 36 instrument errors and 6 errors of the filter's own models of the
-world.  The filter's error state has 51 components, in this order:
+state (lat, lon, h, ENU velocity, ``q_lc``) and 43 model parameters: the
+paper's 36 instrument errors, 6 errors of the filter's own models of the
+world and the odometer's scale-factor error.  The filter's error state has 52
+components, in this order:
 
 ====  ==========  ===================================================
 idx   name        meaning (true minus estimate)
