@@ -25,7 +25,7 @@ walks (their own row, ``Q_e``: the small process noise the filter gives its
 constant parameters), the star noise R_s (camera noise and almanac term), the
 altimeter R_h, the zero-velocity and speed updates R_v, the six IMU
 instrument errors and three star-sensor errors (their parts of ``P0``), the
-model states, the odometer's scale-factor error, the initial position, velocity and attitude errors, and the truth-minus-filter
+model states, the odometer's scale-factor and the turntable's home-angle errors, the initial position, velocity and attitude errors, and the truth-minus-filter
 gravity model.  The last is not in the filter's covariance: when the world's
 gravity (``[truth]``) and the filter's (``[ekf]``) differ, ``delta g = g_truth - g_filter`` along the
 trajectory forces the same stored-gain error dynamics as a deterministic
@@ -89,7 +89,8 @@ SOURCES = (
     ("model_dfl", "Model: deflection of the vertical the filter's field omits", "models", "p0", _I["dfl"]),
     ("model_dgu", "Model: vertical gravity disturbance the filter's field omits", "models", "p0", _I["dgu"]),
     ("model_rot", "Model: planet-fixed frame rotation (rotation model, time tags)", "models", "p0", _I["rot"]),
-    ("odo_scale", "Odometer: scale-factor error", "odometer", "p0", _I["odo"]),
+    ("odo_scale", "Odometer: scale-factor error", "rover", "p0", _I["odo"]),
+    ("tt_home", "Turntable: home-angle error (the IMU's heading to the rover body)", "rover", "p0", _I["tt"]),
     ("ic_pos", "Initial position error", "initial conditions", "p0", _POS),
     ("ic_vel", "Initial velocity error", "initial conditions", "p0", _VEL),
     ("ic_att", "Initial attitude error", "initial conditions", "p0", _ATT),
@@ -302,7 +303,7 @@ def compute_budget(scn) -> dict:
     check["max_abs_matrix_diff_over_max_abs"] = float(np.max(np.abs(P_sum - pf)) / np.max(np.abs(pf)))
     # the paper's grouping (Tables 3, 4): Q = all process noise, IMU = all six IMU instrument errors
     groups = {}
-    for g in ("Q", "R_s", "R_h", "IMU", "R_v", "star sensor", "models", "odometer", "initial conditions"):
+    for g in ("Q", "R_s", "R_h", "IMU", "R_v", "star sensor", "models", "rover", "initial conditions"):
         v = {k: sum(r[k] for r in rows if r["group"] == g and r["modelled"]) for k in VKEYS}
         groups[g] = _row(g, g, g, v, total, True, radii)
     details = [_row(k, lab, "R_s", _pos_vars(an["P_details"][k]), total, True, radii)
@@ -343,7 +344,7 @@ def compute_budget(scn) -> dict:
                        "rejected": {k: int(f.counts.get(f"{k}_rejected", 0)) for k in _KINDS}},
         "notes": {
             "Q": "process noise is split into the velocity white noise (accelerometer), the attitude white "
-                 "noise (gyro), and Q_e, the small random walks the filter gives its 43 model "
+                 "noise (gyro), and Q_e, the small random walks the filter gives its 44 model "
                  "parameters (instrument_q_fraction_per_s of their prior variance per second); the paper-form "
                  "group Q is all three",
             "IMU": "the six IMU rows are the parts of P0 of the accelerometer and gyro biases, scale factors "

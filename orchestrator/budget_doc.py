@@ -78,7 +78,7 @@ def budget_blocks(b: dict, level: int = 1, command: str | None = None) -> list:
               + ("" if paper_case else " (the paper's values are for mars_ln100s at 1000 s)")))
     rows = [[k] + _vars(g[k]) + _vars(t3[k]) for k in ("Q", "R_s", "R_h", "IMU")]
     rows += [[f"{k} (not in the paper's budget)"] + _vars(g[k]) + ["—"] * 3
-             for k in ("R_v", "star sensor", "models", "odometer", "initial conditions")]
+             for k in ("R_v", "star sensor", "models", "rover", "initial conditions")]
     rows.append(["**Sum**"] + _vars(b["sum"]) + _vars(t3["Sum"]))
     rows.append(["**Total** (the filter's P)"] + _vars(b["total"]) + _vars(t3["Total"]))
     gr = b["rows"][-1]
@@ -96,7 +96,7 @@ def budget_blocks(b: dict, level: int = 1, command: str | None = None) -> list:
     B.append(("h", level + 1, "Table 4 form: percentages of the total"))
     rows = [[k] + _pcts(g[k]) + [f"{t4[k][pk]:.1f} %" for pk in ("pct_lat", "pct_lon", "pct_h")]
             for k in ("Q", "R_s", "R_h", "IMU")]
-    rows += [[k] + _pcts(g[k]) + ["—"] * 3 for k in ("R_v", "star sensor", "models", "odometer",
+    rows += [[k] + _pcts(g[k]) + ["—"] * 3 for k in ("R_v", "star sensor", "models", "rover",
                                                      "initial conditions")]
     rows.append(["gravity model (unmodelled)"] + _pcts(gr) + ["—"] * 3)
     B.append(("table", ["Source", "φ", "λ", "h", "paper φ", "paper λ", "paper h"], rows))

@@ -230,10 +230,31 @@ def _section_values(scn: Scenario, section: str, resolved: dict[str, dict[str, A
                 out[f.port] = list(out[f.port]) + [0.0] * (f.size - len(v))
         elif f.mirrors:
             blk, port = f.mirrors.split(".")
-            out[f.port] = resolved[blk][port]
+            if port in resolved[blk]:
+                out[f.port] = resolved[blk][port]
+            else:  # the mirrored block is not completed yet (the vehicle): its port default
+                out[f.port] = next(p.start for p in BLOCKS[blk].ports("parameter") if p.name == port)
         elif defaults and f.port in defaults:
             out[f.port] = defaults[f.port]
     return out
+
+
+def _turntable_home(scn: Scenario, vehicle: dict[str, Any], seed: int, q_lc):
+    """The turntable's home-angle error of a traverse: drawn once from ``turntable_home_error_sigma``
+    (a child of the vehicle's seed that its block does not use) unless the scenario sets it; the filter
+    then starts from the case's attitude, the body's turned by it about the case z axis."""
+    import numpy as np
+
+    from sains.attitude import quat_mult, rotvec_to_quat
+
+    sig = vehicle.get("turntable_home_error_sigma_rad", 0.0)
+    if sig > 0.0 and "turntable_home_error_rad" not in vehicle:
+        vehicle["turntable_home_error_rad"] = float(
+            sig * np.random.Generator(np.random.PCG64([seed, 2])).standard_normal())
+    d = vehicle.get("turntable_home_error_rad", 0.0)
+    if not d:
+        return q_lc
+    return [float(x) for x in quat_mult(np.asarray(q_lc, dtype=float), rotvec_to_quat(np.array([0.0, 0.0, d])))]
 
 
 def _complete(out: dict[str, Any], block: str) -> dict[str, Any]:
@@ -289,6 +310,7 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
 
         out["vehicle"].update(vehicle_values(legs, out["vehicle"], s["body"]))
         q_lc = out["vehicle"]["q_lc"]
+        q_lc = _turntable_home(scn, out["vehicle"], seeds["vehicle"], q_lc)
     out["imu"] = {**_section_values(scn, "imu", out, IMU_GRADES[s["imu_grade"]].values()), "seed": seeds["imu"]}
     out["star_sensor"] = {**common, **_section_values(scn, "star_sensor", out), "seed": seeds["star_sensor"]}
     out["altimeter"] = {**_section_values(scn, "altimeter", out), "seed": seeds["altimeter"]}

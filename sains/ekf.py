@@ -1,10 +1,10 @@
 """The SAINS extended Kalman filter, error-state (multiplicative quaternion) form.
 
 State (the paper's eq. 12, extended).  The nominal state is the navigation
-state (lat, lon, h, ENU velocity, ``q_lc``) and 43 model parameters: the
+state (lat, lon, h, ENU velocity, ``q_lc``) and 44 model parameters: the
 paper's 36 instrument errors, 6 errors of the filter's own models of the
-world and the odometer's scale-factor error.  The filter's error state has 52
-components, in this order:
+world, the odometer's scale-factor error and the turntable's home-angle error.
+The filter's error state has 53 components, in this order:
 
 ====  ==========  ===================================================
 idx   name        meaning (true minus estimate)
@@ -29,6 +29,8 @@ idx   name        meaning (true minus estimate)
                   (rotation model, time tags), ``s_m_true = s_m + rot x s_m`` (rad)
 51    odo         odometer scale-factor error (the speed reads ``1 + odo`` of the
                   true speed, besides its slip; a random constant, eq. 23)
+52    tt          turntable home-angle error: at home the case is turned by ``tt``
+                  about its z axis from the rover body (rad; a random constant)
 ====  ==========  ===================================================
 
 They are consider states (:data:`CONSIDER`): carried in the covariance,
@@ -79,16 +81,17 @@ __all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_p
            "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS", "FORWARD_AXIS_C", "odometer_slip_model",
            "body_velocity_prediction"]
 
-N_ERR = 52
+N_ERR = 53
 IDX = {
     "pos": slice(0, 3), "vel": slice(3, 6), "att": slice(6, 9),
     "ba": slice(9, 12), "bg": slice(12, 15), "bs": slice(15, 18),
     "xa": slice(18, 21), "xg": slice(21, 24), "xs": slice(24, 27),
     "na": slice(27, 33), "ng": slice(33, 39), "ns": slice(39, 45),
     "dfl": slice(45, 47), "dgu": slice(47, 48), "rot": slice(48, 51), "odo": slice(51, 52),
+    "tt": slice(52, 53),
 }
-#: the 43 model parameters, in error-state order (indices 9..51)
-SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns", "dfl", "dgu", "rot", "odo")
+#: the 44 model parameters, in error-state order (indices 9..52)
+SENSOR_NAMES = ("ba", "bg", "bs", "xa", "xg", "xs", "na", "ng", "ns", "dfl", "dgu", "rot", "odo", "tt")
 N_SENS = N_ERR - 9
 #: the model states (deflection, vertical disturbance, frame rotation) are *consider* states
 #: (Schmidt-Kalman): their covariance and correlations are propagated and updated, so every
@@ -157,6 +160,8 @@ class FilterConfig:
     # the odometer update: the body-frame velocity (forward speed and the non-holonomic constraints)
     odometer_body_update: bool
     nonholonomic_sigma_mps: float
+    # the turntable's home-angle error (a state): the case turned about z from the rover body
+    turntable_home_error_sigma_rad: float
 
     @classmethod
     def from_values(cls, get) -> "FilterConfig":
@@ -188,21 +193,28 @@ def odometer_slip_model(slip_sigma: float) -> tuple[float, float]:
 
 def body_velocity_prediction(nav: NavState, sens: np.ndarray, slip_mean: float = 0.0
                              ) -> tuple[np.ndarray, np.ndarray]:
-    """The odometer's body-frame velocity predicted from ``nav`` and ``sens`` (the case-frame
-    velocity ``v_c = mat_lc^T v_l``, its forward component read as ``1 + odo + slip_mean`` of it) and
-    its Jacobian (3 x N_ERR): ``d v_c = mat_lc^T dv + mat_lc^T [v_l x] dtheta`` (``mat_lc_true = (I +
-    [dtheta x]) mat_lc``; the position enters only through the level frame, ~|v|/R, omitted), and
-    ``v_c,forward`` for the scale-factor error."""
+    """The odometer's body-frame velocity predicted from ``nav`` and ``sens`` and its Jacobian
+    (3 x N_ERR).  The case-frame velocity ``v_c = mat_lc^T v_l`` is turned into the rover body by
+    the turntable's home-angle error ``tt`` about the case z axis, ``v_b = Rz(tt) v_c``, and its
+    forward component is read as ``1 + odo + slip_mean`` of it.  ``d v_b = Rz mat_lc^T dv +
+    Rz mat_lc^T [v_l x] dtheta + [z x] v_b d tt`` (``mat_lc_true = (I + [dtheta x]) mat_lc``; the
+    position enters only through the level frame, ~|v|/R, omitted), and ``v_b,forward`` for the
+    scale-factor error."""
     c_cl = quat_to_mat(nav.q_lc).T
+    alpha = float(sens[_S["tt"]][0])
+    if alpha:
+        ca, sa = math.cos(alpha), math.sin(alpha)
+        c_cl = np.array([[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]]) @ c_cl  # body from level
     v = np.asarray(nav.v_l_mps, dtype=float)
-    v_c = c_cl @ v
+    v_b = c_cl @ v
     scale = np.ones(3)
     scale[FORWARD_AXIS_C] = 1.0 + float(sens[_S["odo"]][0]) + slip_mean
     H = np.zeros((3, N_ERR))
     H[:, 3:6] = c_cl * scale[:, None]
     H[:, 6:9] = (c_cl @ skew(v)) * scale[:, None]
-    H[FORWARD_AXIS_C, IDX["odo"].start] = v_c[FORWARD_AXIS_C]
-    return scale * v_c, H
+    H[FORWARD_AXIS_C, IDX["odo"].start] = v_b[FORWARD_AXIS_C]
+    H[:, IDX["tt"].start] = scale * np.array([-v_b[1], v_b[0], 0.0])  # [z x] v_b
+    return scale * v_b, H
 
 
 def mat_lm_partials(lat_rad: float, lon_rad: float) -> tuple[np.ndarray, np.ndarray]:
@@ -581,13 +593,14 @@ class SainsEkf:
         return sig
 
     def instrument_sigmas(self) -> np.ndarray:
-        """Prior 1-sigma of the 43 model parameters, in error-state order (indices 9..51)."""
+        """Prior 1-sigma of the 44 model parameters, in error-state order (indices 9..52)."""
         c = self.cfg
         per_group = {"ba": c.accel_bias_sigma_mps2, "bg": c.gyro_bias_sigma_radps, "bs": c.star_bias_sigma,
                      "xa": c.accel_scale_sigma, "xg": c.gyro_scale_sigma, "xs": c.star_scale_sigma,
                      "na": c.accel_nonorth_sigma_rad, "ng": c.gyro_nonorth_sigma_rad, "ns": c.star_nonorth_sigma_rad,
                      "dfl": c.deflection_sigma_rad, "dgu": c.gravity_disturbance_sigma_mps2,
-                     "rot": c.pf_rotation_sigma_rad, "odo": c.odometer_scale_sigma}
+                     "rot": c.pf_rotation_sigma_rad, "odo": c.odometer_scale_sigma,
+                     "tt": c.turntable_home_error_sigma_rad}
         sig = np.zeros(N_SENS)
         for key, value in per_group.items():
             sig[_S[key]] = value

@@ -105,6 +105,10 @@ def _ramp(tau: float, ramp_s: float, v: float) -> tuple[float, float, float]:
 class Traverse:
     """The rover's motion in time: phases, terrain, and the integrated latitude and longitude."""
 
+    #: the turntable's home-angle error (rad, about the case z axis): at its home angle the case is
+    #: turned by this from the rover body (set by the vehicle block; zero: exactly home)
+    home_offset_rad = 0.0
+
     def __init__(self, body, lat0_rad: float, lon0_rad: float, heading0_rad: float, legs, turn_rate_radps: float,
                  ramp_s: float, terrain: Terrain, schedule=None):
         self.body, self.terrain, self.schedule = body, terrain, schedule
@@ -251,6 +255,7 @@ class Traverse:
         w_x0, w_x1, w_x2 = 0.0, 0.0, -psid  # about the local vertical, in the heading frame
         w_p0, w_p1, w_p2 = w_x0 + thetad, w_x1 * ct + w_x2 * st, -w_x1 * st + w_x2 * ct
         w = np.array([cf * w_p0 - sf * w_p2, w_p1 + phid, sf * w_p0 + cf * w_p2])
+        ang += self.home_offset_rad  # the turntable's home-angle error (zero: exactly home)
         if axis_c is not None and (ang or rate):
             qi = rotvec_to_quat(axis_c * ang)
             q = quat_mult(q, qi)

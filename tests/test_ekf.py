@@ -136,7 +136,8 @@ def test_star_model_without_errors_is_the_paper_rotation(mars):
 def _config(**kw):
     """The EKF block's defaults with the LN-100S, model-error states switched on, and ``kw``."""
     models = dict(deflection_sigma_rad=20 * ARCSEC, gravity_disturbance_sigma_mps2=1e-3,
-                  pf_rotation_sigma_rad=10 * ARCSEC, odometer_scale_sigma=2e-3)
+                  pf_rotation_sigma_rad=10 * ARCSEC, odometer_scale_sigma=2e-3,
+                  turntable_home_error_sigma_rad=math.radians(0.5))
     return default_config(**{**IMU_GRADES["ln100s"].values(), **models, **kw})
 
 

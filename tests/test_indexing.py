@@ -135,7 +135,7 @@ def _filter_sigmas(cov_dt_s: float, duration_s: float = 120.0, dt: float = 0.1) 
 def test_covariance_while_turning_matches_fine_propagation():
     coarse, fine = _filter_sigmas(1.0), _filter_sigmas(0.1)
     assert np.all(np.abs(coarse / fine - 1.0) < 0.01), coarse / fine
-    assert N_ERR == 52
+    assert N_ERR == 53
 
 
 def orchestrate(*args, cwd=None):

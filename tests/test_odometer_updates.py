@@ -34,16 +34,18 @@ def test_body_velocity_jacobian_matches_finite_differences():
     nav = NavState(math.radians(-14.6), math.radians(175.5), -1500.0, np.array([0.08, -0.06, 0.002]),
                    rotvec_to_quat(np.array([0.02, -0.01, 2.3])))
     sens = np.zeros(N_SENS)
-    sens[-1] = 0.0011
+    sens[IDX["odo"].start - 9] = 0.0011
+    sens[IDX["tt"].start - 9] = 0.02  # the turntable's home-angle error: the case turned 1.1 deg from the body
     y0, H = body_velocity_prediction(nav, sens, 0.004)
     eps = 1e-7
-    for k in [*range(3, 9), IDX["odo"].start]:
+    for k in [*range(3, 9), IDX["odo"].start, IDX["tt"].start]:
         d = np.zeros(N_ERR)
         d[k] = eps
         yp, _ = body_velocity_prediction(*inject(nav, sens, d), 0.004)
         yn, _ = body_velocity_prediction(*inject(nav, sens, -d), 0.004)
         np.testing.assert_allclose((yp - yn) / (2 * eps), H[:, k], rtol=0, atol=1e-9, err_msg=f"column {k}")
     assert np.all(H[:, :3] == 0.0) and np.all(H[:, 9:IDX["odo"].start] == 0.0)
+    assert np.abs(H[:, IDX["tt"].start]).max() > 0.05  # ~|v| (0.1 m/s): a real column, not a zero
 
 
 DR = """
@@ -90,3 +92,24 @@ def test_dead_reckoning_is_consistent_at_the_stop(tmp_path, seed):
     assert f["distance_m"] == pytest.approx(100.0, abs=1e-6)
     assert f["nees_pos"] < 16.27, f  # chi-square, 3 dof, 99.9 %
     assert f["n_speed_accepted"] > 450 and f["n_speed_rejected"] == 0 and f["n_zupt_rejected"] == 0, f
+
+
+def test_turntable_home_error_is_carried(tmp_path):
+    """A 1 deg turntable home-angle error (the IMU case turned from the rover body while driving) over
+    the same 100 m of dead reckoning, the filter starting from the case's attitude: the lateral
+    constraint then reads 1.7 % of the speed, and a filter that takes the turntable to be exactly
+    home puts the track 1.7 m to the side (NEES above the chi-square 99.9 % point); with its state
+    for the error (a 1 deg prior) the stop's NEES stays below it."""
+    nees = {}
+    for name, ekf_sigma in (("carried", "1.0"), ("ignored", "0.0")):
+        text = DR.replace("[vehicle]\n", "[vehicle]\nturntable_home_error_deg = 1.0\n").replace(
+            "[ekf]\n", f"[ekf]\nturntable_home_error_sigma_deg = {ekf_sigma}\n")
+        p = tmp_path / f"{name}.toml"
+        p.write_text(text)
+        r = orchestrate(str(p), "--backend", "inprocess", "--out", str(tmp_path / name), "--no-plot", "--seed", "7")
+        assert r.returncode == 0, r.stderr
+        f = json.loads((tmp_path / name / "summary.json").read_text())["final"]
+        assert f["distance_m"] == pytest.approx(100.0, abs=1e-6)
+        assert f["n_speed_rejected"] == 0 and f["n_zupt_rejected"] == 0, (name, f)
+        nees[name] = f["nees_pos"]
+    assert nees["carried"] < 16.27 < nees["ignored"], nees

@@ -31,6 +31,7 @@ from .imu import ERROR_PORTS as IMU_ERROR_PORTS
 from .imu import Imu
 from .odometer import Odometer
 from .star_sensor import N_SLOTS, StarSensor
+from .vehicle import Vehicle
 
 __all__ = ["SainsEkfBlock", "SENSOR_PORTS", "default_config"]
 
@@ -53,6 +54,7 @@ SENSOR_PORTS = (
     ("dgu", "gravity_disturbance_mps2", "m/s2", 1, "vertical gravity disturbance the filter's field omits"),
     ("rot", "pf_rotation_rad", "rad", 3, "rotation of the true planet-fixed frame from the filter's (m axes)"),
     ("odo", "odometer_scale", "1", 1, "odometer scale-factor error"),
+    ("tt", "turntable_home_error_rad", "rad", 1, "turntable home-angle error (case turned about z from the rover body)"),
 )
 
 _COUNTERS = ("star_accepted", "star_rejected", "star_invalid", "alt_accepted", "alt_rejected",
@@ -91,6 +93,7 @@ class SainsEkfBlock(Block):
         *mirror_ports(StarSensor, STAR_MODEL, "star_", "filter's star-camera model"),
         *mirror_ports(Altimeter, ("sigma_m",), "altimeter_", "filter's altimeter model (R_h)"),
         *mirror_ports(Odometer, ("sigma_mps", "scale_sigma", "slip_sigma"), "odometer_", "filter's odometer model"),
+        *mirror_ports(Vehicle, ("turntable_home_error_sigma_rad",), "", "filter's model of the turntable"),
         real("zupt_sigma_mps", "parameter", 0.001, "m/s", "zero-velocity update 1-sigma per axis",
              min=1e-6, max=100.0),
         boolean("odometer_body_update", "parameter", False,

@@ -77,6 +77,15 @@ class Vehicle(Block):
                choices=("turntable", "rover")),
         real("profile_axis_c", "parameter", [0.0, 0.0, 1.0], "1",
              "turntable axis of the rotate and index profiles (case frame)", shape=(3,)),
+        real("turntable_home_error_sigma_rad", "parameter", 0.0, "rad",
+             "1-sigma of a traverse's turntable home-angle error, from which the scenario draws "
+             "turntable_home_error once per run (orchestrator.scenario.resolve)", min=0.0, max=0.1,
+             user_unit="deg"),
+        real("turntable_home_error_rad", "parameter", 0.0, "rad",
+             "a traverse's turntable home-angle error: at its home angle the turntable, and so the IMU case, is "
+             "turned by this about the case z axis from the rover body (q_lc is the body's start attitude; the "
+             "filter starts from the case's); needs a traverse and indexing = turntable about the case z axis",
+             min=-0.1, max=0.1, user_unit="deg"),
         real("profile_rate_radps", "parameter", 0.0, "rad/s", "rate of the rotate profile", min=-10.0, max=10.0,
              user_unit="deg/s"),
         real("index_angles_rad", "parameter", [0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi, 0.0, 0.0, 0.0, 0.0], "rad",
@@ -135,10 +144,15 @@ class Vehicle(Block):
         sig = self.param("deflection_error_sigma_rad")
         #: the deflection error added to the field, (xi north, eta east) rad
         self.deflection_error_rad = tuple(float(x) for x in sig * rng.standard_normal(2)) if sig > 0 else (0.0, 0.0)
+        self.turntable_home_error_rad = float(self.param("turntable_home_error_rad"))
         self.q0 = unit_quaternion(self, "q_lc")
         self.axis, self.schedule = self._profile()
         self.lat, self.lon, self.h = self.param("lat_rad"), self.param("lon_rad"), self.param("h_m")
         self.traverse = self._traverse()
+        if self.turntable_home_error_rad and self.traverse is None:
+            raise SainsInputError(f"{self.instance_name}.turntable_home_error_rad", self.turntable_home_error_rad,
+                                  "needs a traverse ([[traverse.legs]]): a turntable's home angle matters only "
+                                  "to the odometer's body-frame update")
         self._g_cache: tuple | None = None
         self._astro_cache: tuple | None = None
         self._w_nodes = None
@@ -216,13 +230,22 @@ class Vehicle(Block):
                                   f"must be the traverse's start attitude {q_start.tolist()} (the heading, and the "
                                   "terrain's pitch and roll at the start: sains.traverse.start_attitude)")
         sched = self.schedule if self.param("attitude_profile") == "index" else None
-        return Traverse(self.body, self.lat, self.lon, heading0, legs, self.param("turn_rate_radps"), ramp,
-                        terrain, sched)
+        tr = Traverse(self.body, self.lat, self.lon, heading0, legs, self.param("turn_rate_radps"), ramp,
+                      terrain, sched)
+        if self.turntable_home_error_rad:
+            if self.param("indexing") != "turntable" or not np.allclose(self.axis, [0.0, 0.0, 1.0], rtol=0.0,
+                                                                          atol=1e-12):
+                raise SainsInputError(f"{self.instance_name}.turntable_home_error_rad",
+                                      self.param("turntable_home_error_rad"),
+                                      "needs indexing = turntable about the case z axis (profile_axis_c = [0, 0, 1])")
+            tr.home_offset_rad = self.turntable_home_error_rad
+        return tr
 
     def attitude_profile(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """``(q_lc, omega_lc_c)`` at time ``t_s``: attitude and its rate relative to l."""
         if self.traverse is not None:
-            return self.traverse.attitude(t_s, self.axis if self.schedule is not None else None)
+            turntable = self.schedule is not None or self.traverse.home_offset_rad
+            return self.traverse.attitude(t_s, self.axis if turntable else None)
         if self.schedule is not None:
             psi, rate = self.schedule.angle_rate(t_s)
             return quat_mult(self.q0, rotvec_to_quat(self.axis * psi)), self.axis * rate
