@@ -113,3 +113,12 @@ def test_turntable_home_error_is_carried(tmp_path):
         assert f["n_speed_rejected"] == 0 and f["n_zupt_rejected"] == 0, (name, f)
         nees[name] = f["nees_pos"]
     assert nees["carried"] < 16.27 < nees["ignored"], nees
+
+
+def test_turntable_home_error_needs_a_traverse(tmp_path):
+    """A home-angle error on a vehicle that does not drive is one line and exit 2, naming the field."""
+    p = tmp_path / "still.toml"
+    p.write_text('[scenario]\nname = "still"\nduration_s = 10\n[vehicle]\nturntable_home_error_deg = 1.0\n')
+    r = orchestrate(str(p), "--backend", "inprocess", "--out", str(tmp_path / "o"), "--no-plot")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "vehicle.turntable_home_error_rad" in r.stderr and "needs a traverse" in r.stderr
