@@ -10,10 +10,18 @@ from __future__ import annotations
 
 import base64
 import html
+import math
 import re
 from pathlib import Path
 
-__all__ = ["render_markdown", "render_html"]
+__all__ = ["render_markdown", "render_html", "fmt_m"]
+
+
+def fmt_m(x) -> str:
+    """A distance for a table: km from 1 km, whole metres from 10 m, else a decimal; "—" if missing."""
+    if x is None or not isinstance(x, (int, float)) or not math.isfinite(x):
+        return "—"
+    return f"{x / 1000:.2f} km" if abs(x) >= 1000 else f"{x:.0f} m" if abs(x) >= 10 else f"{x:.1f} m"
 
 
 def render_markdown(blocks: list, base: Path | None = None) -> str:

@@ -30,7 +30,7 @@ from sains.errors import SainsInputError
 
 from .budget_doc import budget_blocks
 from .cases import paper_cases
-from .document import render_html, render_markdown
+from .document import fmt_m, render_html, render_markdown
 from .report_beyond import BEYOND_BUDGET_SCENARIO, beyond_blocks
 
 __all__ = ["run_report", "make_report", "report_blocks", "BUDGET_SCENARIO", "MONTE_CARLO_SCENARIO"]
@@ -51,12 +51,6 @@ def _run_budget(scn, out_dir: str, command: str) -> dict:
     from .budget import run_budget
 
     return run_budget(scn, Path(out_dir), command=command)
-
-
-def _fmt_m(x) -> str:
-    if x is None or not isinstance(x, (int, float)) or not math.isfinite(x):
-        return "—"
-    return f"{x / 1000:.2f} km" if abs(x) >= 1000 else f"{x:.0f} m" if abs(x) >= 10 else f"{x:.1f} m"
 
 
 def _rel(a, b) -> str:
@@ -98,8 +92,8 @@ def report_blocks(out: Path, summaries: dict, budget: dict | None, mc: dict | No
             continue
         f, fl = s["final"], s["analytic_floor"]
         sh = f.get("sigma_horizontal_m")
-        rows.append([fig, f"`{name}`", paper_txt, _fmt_m(fl["sigma_horizontal_m"]),
-                     _fmt_m(fl["generalised_sigma_horizontal_m"]), _fmt_m(sh),
+        rows.append([fig, f"`{name}`", paper_txt, fmt_m(fl["sigma_horizontal_m"]),
+                     fmt_m(fl["generalised_sigma_horizontal_m"]), fmt_m(sh),
                      _rel(sh, fl["sigma_horizontal_m"]), _rel(sh, paper_m),
                      f"{f.get('sigma_up_m', float('nan')):.3f} m",
                      f"{f.get('error_north_m', float('nan')):.0f} / {f.get('error_east_m', float('nan')):.0f} m",
@@ -125,11 +119,11 @@ def report_blocks(out: Path, summaries: dict, budget: dict | None, mc: dict | No
             B.append(("img", str(png), f"{fig}: {name} position errors"))
         f, fl = s["final"], s["analytic_floor"]
         B.append(("p", f"Paper ({fig}): **{paper_txt}**. sains at {s['duration_s']:g} s: σ_H "
-                       f"**{_fmt_m(f.get('sigma_horizontal_m'))}** (north {f.get('sigma_north_m', 0):.1f} m, east "
+                       f"**{fmt_m(f.get('sigma_horizontal_m'))}** (north {f.get('sigma_north_m', 0):.1f} m, east "
                        f"{f.get('sigma_east_m', 0):.1f} m, up {f.get('sigma_up_m', 0):.3f} m); floor R·σ_b/g "
-                       f"{_fmt_m(fl['sigma_horizontal_m'])} ({fl['north_m']:.0f} m north, {fl['east_m']:.0f} m "
+                       f"{fmt_m(fl['sigma_horizontal_m'])} ({fl['north_m']:.0f} m north, {fl['east_m']:.0f} m "
                        f"east, g = {fl['specific_force_mps2']:.4f} m/s²), generalised floor "
-                       f"{_fmt_m(fl['generalised_sigma_horizontal_m'])}. IMU {s.get('imu')}, seed {s['seed']}, "
+                       f"{fmt_m(fl['generalised_sigma_horizontal_m'])}. IMU {s.get('imu')}, seed {s['seed']}, "
                        f"backend {s['backend']}, {s['wall_s']:.1f} s wall."))
         if s.get("error"):
             B.append(("p", f"**The run stopped** at {s['duration_s']:g} s: component {s['error']['component']}: "
@@ -207,10 +201,10 @@ def _realistic_blocks(summaries: dict) -> list:
         fp, fr = p["final"], r["final"]
         astro_s = math.hypot(fr.get("sigma_astro_north_m", math.nan), fr.get("sigma_astro_east_m", math.nan))
         astro_e = math.hypot(fr.get("astro_error_north_m", math.nan), fr.get("astro_error_east_m", math.nan))
-        rows.append([case.figure, f"`{case.name}`", case.sigma_text, _fmt_m(fp.get("sigma_horizontal_m")),
-                     _fmt_m(fp.get("error_horizontal_m")), _fmt_m(fr.get("sigma_horizontal_m")),
-                     _fmt_m(fr.get("error_horizontal_m")), f"{fr.get('nees_pos', math.nan):.2f}",
-                     _fmt_m(astro_s), _fmt_m(astro_e)])
+        rows.append([case.figure, f"`{case.name}`", case.sigma_text, fmt_m(fp.get("sigma_horizontal_m")),
+                     fmt_m(fp.get("error_horizontal_m")), fmt_m(fr.get("sigma_horizontal_m")),
+                     fmt_m(fr.get("error_horizontal_m")), f"{fr.get('nees_pos', math.nan):.2f}",
+                     fmt_m(astro_s), fmt_m(astro_e)])
     if not rows:
         return []
     return [("h", 2, "The paper's assumption against an independent world"),

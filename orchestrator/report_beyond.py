@@ -13,6 +13,7 @@ from pathlib import Path
 
 from .budget_doc import budget_blocks
 from .cases import beyond_cases
+from .document import fmt_m
 
 __all__ = ["beyond_blocks", "budget_comparison_rows", "BEYOND_BUDGET_SCENARIO", "DISTANCE_MARKS_M"]
 
@@ -20,12 +21,6 @@ __all__ = ["beyond_blocks", "budget_comparison_rows", "BEYOND_BUDGET_SCENARIO", 
 BEYOND_BUDGET_SCENARIO = "mars_ln100s_indexed"
 #: a traverse's error and 1-sigma are tabulated at each multiple of this distance driven
 DISTANCE_MARKS_M = 250.0
-
-
-def _m(x) -> str:
-    if x is None or not isinstance(x, (int, float)) or not math.isfinite(x):
-        return "—"
-    return f"{x / 1000:.2f} km" if abs(x) >= 1000 else f"{x:.0f} m" if abs(x) >= 10 else f"{x:.1f} m"
 
 
 def _horizontal_m(row: dict) -> float:
@@ -42,11 +37,11 @@ def budget_comparison_rows(paper: dict, beyond: dict, n: int = 6) -> list[list[s
     for k in keys[:n]:
         a, b = pr.get(k), br.get(k)
         label = (b or a)["source"]
-        rows.append([label, _m(_horizontal_m(a)) if a else "—", _m(_horizontal_m(b)) if b else "—"])
+        rows.append([label, fmt_m(_horizontal_m(a)) if a else "—", fmt_m(_horizontal_m(b)) if b else "—"])
     tot = []
     for bud in (paper, beyond):
         fs = bud["final_sigma_m"]
-        tot.append(_m(math.hypot(fs["north"], fs["east"])))
+        tot.append(fmt_m(math.hypot(fs["north"], fs["east"])))
     rows.append(["**Total** (the filter's σ_H)"] + tot)
     return rows
 
@@ -61,7 +56,8 @@ def _traverse_rows(table: dict) -> list[list[str]]:
     out = []
     for r in distance_table(table, marks):
         e, s = r["error_horizontal_m"], r["sigma_horizontal_m"]
-        out.append([f"{r['distance_m']:.0f}", f"{r['time_s']:.0f}", _m(e), _m(s), f"{e / s:.2f}" if s > 0 else "—"])
+        out.append([f"{r['distance_m']:.0f}", f"{r['time_s']:.0f}", fmt_m(e), fmt_m(s),
+                    f"{e / s:.2f}" if s > 0 else "—"])
     return out
 
 
@@ -89,10 +85,10 @@ def beyond_blocks(out: Path, summaries: dict, paper_budget: dict | None, beyond_
         f = s["final"]
         fp = p["final"] if p else {}
         dist = f.get("distance_m")
-        rows.append([f"`{c.name}`", f"`{c.paper_case}`", c.world, _m(fp.get("sigma_horizontal_m")),
-                     _m(f.get("sigma_horizontal_m")), _m(f.get("error_horizontal_m")),
+        rows.append([f"`{c.name}`", f"`{c.paper_case}`", c.world, fmt_m(fp.get("sigma_horizontal_m")),
+                     fmt_m(f.get("sigma_horizontal_m")), fmt_m(f.get("error_horizontal_m")),
                      f"{f.get('nees_pos', math.nan):.2f}", f"{s['duration_s']:g} s",
-                     _m(dist) if dist else "stationary",
+                     fmt_m(dist) if dist else "stationary",
                      f"{f.get('n_speed_accepted', 0):.0f} / {f.get('n_speed_rejected', 0):.0f}" if dist else "—"])
     B.append(("table", ["scenario", "beyond", "world", "paper case σ_H (this report)", "σ_H", "error_H",
                         "NEES (3 dof)", "simulated", "driven", "speed updates accepted / rejected"], rows))
