@@ -239,14 +239,10 @@ def _section_values(scn: Scenario, section: str, resolved: dict[str, dict[str, A
     return out
 
 
-def _turntable_home(scn: Scenario, vehicle: dict[str, Any], seed: int, q_lc):
+def _turntable_home(vehicle: dict[str, Any], seed: int, q_lc):
     """The turntable's home-angle error of a traverse: drawn once from ``turntable_home_error_sigma``
     (a child of the vehicle's seed that its block does not use) unless the scenario sets it; the filter
     then starts from the case's attitude, the body's turned by it about the case z axis."""
-    import numpy as np
-
-    from sains.attitude import quat_mult, rotvec_to_quat
-
     sig = vehicle.get("turntable_home_error_sigma_rad", 0.0)
     if sig > 0.0 and "turntable_home_error_rad" not in vehicle:
         vehicle["turntable_home_error_rad"] = float(
@@ -309,8 +305,7 @@ def _resolve(scn: Scenario) -> dict[str, dict[str, Any]]:
         from .traverse import vehicle_values
 
         out["vehicle"].update(vehicle_values(legs, out["vehicle"], s["body"]))
-        q_lc = out["vehicle"]["q_lc"]
-        q_lc = _turntable_home(scn, out["vehicle"], seeds["vehicle"], q_lc)
+        q_lc = _turntable_home(out["vehicle"], seeds["vehicle"], out["vehicle"]["q_lc"])
     out["imu"] = {**_section_values(scn, "imu", out, IMU_GRADES[s["imu_grade"]].values()), "seed": seeds["imu"]}
     out["star_sensor"] = {**common, **_section_values(scn, "star_sensor", out), "seed": seeds["star_sensor"]}
     out["altimeter"] = {**_section_values(scn, "altimeter", out), "seed": seeds["altimeter"]}
