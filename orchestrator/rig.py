@@ -42,7 +42,7 @@ def sensor_stream(scn, log: Path | None = None) -> tuple[np.ndarray, dict[str, n
         return t, out
     from .run import ScenarioRun
 
-    run = ScenarioRun(scn, None, backend="inprocess", write=False, plot=False, record_sensors=True)
+    run = ScenarioRun(scn, None, backend="inprocess", write=False, plot=False, record_sensors=True, substeps=1)
     try:
         run.start().advance()
     finally:

@@ -21,7 +21,7 @@ from .outdir import prepare_out_dir, write_bytes_atomic
 from .signals import Interrupted, StopOnSignal
 from .results import Recorder, derive, plot_position_errors, versions, write_json
 from .stream import PLOT_MAX_ROWS, CsvTable, LastRow, SensorLog, SeriesStream, read_columns
-from .scenario import Scenario, imu_label, resolve
+from .scenario import Scenario, imu_label, resolve, run_substeps
 from .ssp import read_ssd, write_ssd
 # the system assembly, also importable from here (tests, export and benchmarks import it from orchestrator.run)
 from .truth import models
@@ -40,7 +40,7 @@ class RunResult:
 
 
 def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, backend: str, ssd_path: Path | None,
-             extra: dict | None = None) -> dict:
+             extra: dict | None = None, substeps: int = 1) -> dict:
     s = scn["scenario"]
     params = resolve(scn)
     final = {}
@@ -69,6 +69,8 @@ def _summary(scn: Scenario, table: dict[str, np.ndarray], status: RunStatus, bac
         "duration_s": float(status.t_s),
         "requested_duration_s": s["duration_s"],
         "step_size_s": s["step_size_s"],
+        "substeps": substeps,
+        "communication_step_s": s["step_size_s"] * substeps,
         "coupling": s["coupling"],
         "backend": backend,
         "body": s["body"],
@@ -104,7 +106,7 @@ class ScenarioRun:
     def __init__(self, scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
                  adapters_factory=None, realtime_factor: float | None = None, plot: bool = True,
                  write: bool = True, checkpoint_every_s: float | None = None, record_sensors: bool = False,
-                 fmu_paths: dict[str, str] | None = None, keep_table: bool = True):
+                 fmu_paths: dict[str, str] | None = None, keep_table: bool = True, substeps: int | None = None):
         self.scn = scn
         self.keep_table = keep_table  # False (and not written): only the last row is kept (the budget's run)
         self.fmu_paths = fmu_paths  # prebuilt FMUs (e.g. for Monte Carlo workers, which never build)
@@ -118,7 +120,10 @@ class ScenarioRun:
         self.checkpoint_every_s = checkpoint_every_s
         self.record_sensors = record_sensors
         s = scn["scenario"]
-        self.dt = s["step_size_s"]
+        #: steps of step_size_s per communication step (given: a resumed run's, or 1 for a live rig)
+        self.substeps = (run_substeps(scn, checkpoint_every_s, paced=bool(realtime_factor) or adapters_factory is not None)
+                         if substeps is None else int(substeps))
+        self.dt = s["step_size_s"] * self.substeps
         self.n_total = int(round(s["duration_s"] / self.dt))
         if abs(self.n_total * self.dt - s["duration_s"]) > 1e-9 * max(1.0, s["duration_s"]):
             raise SainsInputError("scenario scenario.duration_s", s["duration_s"],
@@ -153,7 +158,7 @@ class ScenarioRun:
                 name = next(iter(self.scn["components"]))
                 raise SainsInputError(f"scenario components.{name}", self.scn["components"][name],
                                       "swapping a component for another FMU needs --backend fmu")
-            system = build_system(self.scn, sources=sources)
+            system = build_system(self.scn, sources=sources, substeps=self.substeps)
             if self.write:
                 self.ssd_path = write_ssd(system, self.out_dir / "SystemStructure.ssd", 0.0, s["duration_s"], self.dt)
                 system = read_ssd(self.ssd_path)  # the run goes through the written description
@@ -162,7 +167,7 @@ class ScenarioRun:
                     "scenario": self.scn.name, "scenario_source": self.scn.source,
                     "scenario_values": self.scn.as_dict(), "backend": self.backend,
                     "record_sensors": self.record_sensors, "checkpoint_every_s": self.checkpoint_every_s,
-                    "realtime_factor": self.realtime_factor})
+                    "realtime_factor": self.realtime_factor, "substeps": self.substeps})
         self.system = system
         self.master, adapters = _make_master(system, self.backend, s["coupling"], self.dt, self.adapters_factory)
         self.adapters.update(adapters)
@@ -272,7 +277,7 @@ class ScenarioRun:
         else:
             table = derive(self.rec.table(), s["body"], resolve(self.scn)["vehicle"]["pck"]) if self.rec.rows else {}
             final = table
-        summary = _summary(self.scn, final, self.status, self.backend, self.ssd_path)
+        summary = _summary(self.scn, final, self.status, self.backend, self.ssd_path, substeps=self.substeps)
         if self.realtime_factor:
             summary["realtime"] = {"factor": self.realtime_factor, "overruns": self.status.overruns,
                                    "worst_lag_s": self.status.worst_lag_s}
@@ -343,7 +348,8 @@ def resume_run(out_dir: Path, duration_s: float | None = None, progress: bool = 
     check_not_shortening(out_dir, scn["scenario"]["duration_s"])
     ckpt, _ = load_latest(out_dir)  # the newest readable one; refuses pickles
     run = ScenarioRun(scn, out_dir, meta["backend"], progress, realtime_factor=meta.get("realtime_factor"),
-                      checkpoint_every_s=meta.get("checkpoint_every_s"), record_sensors=meta.get("record_sensors"))
+                      checkpoint_every_s=meta.get("checkpoint_every_s"), record_sensors=meta.get("record_sensors"),
+                      substeps=meta.get("substeps", 1))
     if run.n_total < ckpt["master"]["step_index"]:
         raise SainsInputError("duration-s", scn["scenario"]["duration_s"],
                               f"must be at least the checkpoint's time ({ckpt['time_s']:g} s)")

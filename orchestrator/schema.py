@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from sains.blocks import BLOCKS
+from sains.blocks.common import SUB_MAX
 from sains.errors import SainsInputError
 from sains.units import USER_UNITS, user_key
 
@@ -145,7 +146,13 @@ SYSTEM_SECTIONS: dict[str, dict[str, Field]] = {
            description="IMU data sheet: the defaults of the [imu] error sigmas"),
         _f("seed", int, 1, 0, 2**63 - 1, description="scenario seed (every block's seed derives from it)"),
         _f("duration_s", NUM, 1000.0, 1e-6, 1e8, unit="s", description="simulated time"),
-        _f("step_size_s", NUM, 0.1, 1e-4, 100.0, unit="s", description="communication step"),
+        _f("step_size_s", NUM, 0.1, 1e-4, 100.0, unit="s",
+           description="time step: of the truth's step means, the IMU's increments and the filter's mechanization"),
+        _f("substeps", AUTO, "auto", 1, SUB_MAX,
+           description="steps of step_size_s inside one communication step (the vehicle, IMU and filter exchange "
+                       "one array of them; the results are those of single steps); auto: the most that keep every "
+                       "sensor sample, recorded row, checkpoint and the end on a communication point "
+                       "(orchestrator.scenario.run_substeps)"),
         _f("record_interval_s", NUM, 1.0, 1e-4, 1e6, unit="s", description="time between recorded rows"),
         _f("coupling", str, "gauss-seidel", choices=("gauss-seidel", "jacobi"), description="master algorithm"),
     )},

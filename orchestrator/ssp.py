@@ -22,7 +22,7 @@ from typing import Any
 from sains.errors import SainsInputError
 
 __all__ = ["Connector", "ComponentSpec", "SystemDescription", "standard_system", "write_ssd", "write_ssv", "read_ssd",
-           "STANDARD_CONNECTIONS", "NS"]
+           "STANDARD_CONNECTIONS", "SUB_CONNECTIONS", "NS"]
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -58,6 +58,20 @@ STANDARD_CONNECTIONS = (
     ("odometer", "speed_valid", "ekf", "speed_valid"),
     ("odometer", "wheels_still", "ekf", "wheels_still"),
     ("odometer", "speed_count", "ekf", "speed_count"),
+)
+
+#: The sub-interval arrays (``substeps``): one step of n sub-intervals carries the truth's means and the
+#: IMU's increments of each, so that the filter mechanizes at the sub-interval.  Connected where both
+#: ends offer them; a swapped IMU with only the step's increments (a hardware bridge) is still a valid
+#: slot, and the filter then mechanizes the step's sums.
+SUB_CONNECTIONS = (
+    ("vehicle", "f_sub_ic_c_mps2", "imu", "f_sub_ic_c_mps2"),
+    ("vehicle", "omega_sub_ic_c_radps", "imu", "omega_sub_ic_c_radps"),
+    ("vehicle", "sub_count", "imu", "sub_count"),
+    ("imu", "dv_sub_c_mps", "ekf", "dv_sub_c_mps"),
+    ("imu", "dtheta_sub_c_rad", "ekf", "dtheta_sub_c_rad"),
+    ("imu", "dt_sub_s", "ekf", "dt_sub_s"),
+    ("imu", "imu_sub_count", "ekf", "imu_sub_count"),
 )
 
 
@@ -142,7 +156,13 @@ def standard_system(name: str, parameters: dict[str, dict[str, Any]], step_multi
         conns = (interfaces or {}).get(cname) or block_connectors(cls)
         comps.append(ComponentSpec(cname, src, conns, _scalarize_params(cls, parameters.get(cname, {})),
                                    int((step_multiple or {}).get(cname, 1))))
-    return SystemDescription(name, comps, expand_connections(BLOCKS, STANDARD_CONNECTIONS), parameter_set=name)
+    connections = expand_connections(BLOCKS, STANDARD_CONNECTIONS)
+    offered = {c.name: {x.name for x in c.connectors} for c in comps}
+    for a, pa, b, pb in SUB_CONNECTIONS:  # where both ends offer them
+        pairs = expand_connections(BLOCKS, [(a, pa, b, pb)])
+        if all(x in offered[a] and y in offered[b] for _, x, _, y in pairs):
+            connections += pairs
+    return SystemDescription(name, comps, connections, parameter_set=name)
 
 
 def _fmt(v: Any) -> str:

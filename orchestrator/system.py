@@ -120,10 +120,12 @@ def swap_component(spec, scn: Scenario, md, fmu_path: str) -> None:
     spec.parameters = kept
 
 
-def build_system(scn: Scenario, sources: dict[str, str] | None = None, interfaces=None):
-    """The scenario's system; with ``sources`` (from :func:`fmu_sources`), swapped slots fit their FMUs."""
+def build_system(scn: Scenario, sources: dict[str, str] | None = None, interfaces=None, substeps: int = 1):
+    """The scenario's system; with ``sources`` (from :func:`fmu_sources`), swapped slots fit their FMUs.
+    ``substeps``: steps of ``step_size_s`` per communication step (:func:`~orchestrator.scenario.run_substeps`)."""
     params = resolve(scn)
-    mult = step_multiples(scn)
+    params["vehicle"]["substeps"] = substeps
+    mult = step_multiples(scn, substeps)
     system = standard_system(scn.name, params, mult, sources=sources, interfaces=interfaces)
     if sources:
         from .fmu_backend import open_fmu

@@ -12,6 +12,9 @@ from ..timescales import utc_to_tdb_s
 DEFAULT_EPOCH_UTC = "2030-01-01T00:00:00"
 GRAVITY_FIELDS = ("default", "normal", "gmm3", "grgm1200l", "lp165p")
 SEED_MAX = 2**31 - 1
+#: most sub-intervals of a communication step (the vehicle's, the IMU's and the filter's
+#: ``*_sub_*`` arrays): a 1 s step holds ten 0.1 s intervals
+SUB_MAX = 10
 
 
 def body_ports(model_origin: str) -> tuple[Port, ...]:

@@ -25,7 +25,7 @@ from ..ekf import N_ERR, N_SENS, FilterConfig, SainsEkf, inject
 from ..health import HealthMonitor, known_hips
 from ..ins import NavState
 from .altimeter import Altimeter
-from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, mirror_ports, real, resolve_body,
+from .common import (SUB_MAX, body_ports, boolean, gravity_ports, integer, make_gravity, mirror_ports, real, resolve_body,
                      seed_port, unit_quaternion)
 from .imu import ERROR_PORTS as IMU_ERROR_PORTS
 from .imu import Imu
@@ -151,6 +151,13 @@ class SainsEkfBlock(Block):
         real("dv_c_mps", "input", 0.0, "m/s", "IMU velocity increment, case frame", shape=(3,)),
         real("dtheta_c_rad", "input", 0.0, "rad", "IMU angle increment, case frame", shape=(3,)),
         real("dt_imu_s", "input", 0.0, "s", "interval of the IMU increments"),
+        real("dv_sub_c_mps", "input", 0.0, "m/s", "IMU velocity increment over each sub-interval of the step, "
+             "case frame", shape=(SUB_MAX, 3)),
+        real("dtheta_sub_c_rad", "input", 0.0, "rad", "IMU angle increment over each sub-interval of the step, "
+             "case frame", shape=(SUB_MAX, 3)),
+        real("dt_sub_s", "input", 0.0, "s", "interval of each sub-interval's IMU increments", shape=(SUB_MAX,)),
+        integer("imu_sub_count", "input", 0, "sub-intervals in the *_sub_* inputs, mechanized one after the "
+                "other (0: not connected; dv_c_mps, dtheta_c_rad and dt_imu_s cover the step)"),
         integer("star_hip", "input", 0, "HIP number per star slot", shape=(N_SLOTS,)),
         real("s_c", "input", 0.0, "1", "measured star unit vector per slot, case frame", shape=(N_SLOTS, 3)),
         boolean("star_valid", "input", False, "star slot holds a measurement", shape=(N_SLOTS,)),
@@ -240,14 +247,13 @@ class SainsEkfBlock(Block):
     def step(self, t_s: float, dt_s: float) -> None:
         f = self.filter
         v = self.v
-        dt_imu = float(v["dt_imu_s"][0])
-        if dt_imu > 0.0 or not math.isfinite(dt_imu):
-            dv = v["dv_c_mps"].copy()
-            dth = v["dtheta_c_rad"].copy()
-            if math.isfinite(dt_imu + float(dv.sum()) + float(dth.sum())):
-                f.propagate(dv, dth, dt_imu)
-            else:
-                f.counts["invalid_input"] += 1
+        n_sub = int(v["imu_sub_count"][0])
+        if n_sub > 0:
+            dv_sub, dth_sub, dt_sub = v["dv_sub_c_mps"], v["dtheta_sub_c_rad"], v["dt_sub_s"]
+            for j in range(min(n_sub, SUB_MAX)):
+                self._propagate(dv_sub[j], dth_sub[j], float(dt_sub[j]))
+        else:
+            self._propagate(v["dv_c_mps"], v["dtheta_c_rad"], float(v["dt_imu_s"][0]))
         frame = int(v["frame_count"][0])
         if frame != self.last["frame"]:
             self.last["frame"] = frame
@@ -302,6 +308,17 @@ class SainsEkfBlock(Block):
                 rej = f.counts["zupt_rejected"] + f.counts["speed_rejected"] - f.counts["invalid_input"] - n0
                 self._observe("odometer", acc, rej, innov)
         self._write()
+
+    def _propagate(self, dv_c: np.ndarray, dth_c: np.ndarray, dt_imu: float) -> None:
+        """Mechanize one interval of IMU increments (a non-finite one is counted and skipped)."""
+        f = self.filter
+        if dt_imu > 0.0 or not math.isfinite(dt_imu):
+            dv = dv_c.copy()
+            dth = dth_c.copy()
+            if math.isfinite(dt_imu + float(dv.sum()) + float(dth.sum())):
+                f.propagate(dv, dth, dt_imu)
+            else:
+                f.counts["invalid_input"] += 1
 
     def _observe(self, sensor: str, accepted: int, rejected: int, innovation: float) -> None:
         """Feed one sensor's update outcome to the health monitor (recovery, lost state)."""

@@ -23,7 +23,7 @@ from ..block import Block, rng_from_state, rng_state
 from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
 from ..instruments import IMU_GRADES, TriadErrors
-from .common import boolean, integer, real, seed_port, triad_truth_ports
+from .common import SUB_MAX, boolean, integer, real, seed_port, triad_truth_ports
 from .periodic import samples_until
 
 __all__ = ["Imu"]
@@ -66,12 +66,27 @@ class Imu(Block):
         faults_port(),
         real("f_ic_c_mps2", "input", 0.0, "m/s2", "true specific force, case frame", shape=(3,)),
         real("omega_ic_c_radps", "input", 0.0, "rad/s", "true inertial angular rate, case frame", shape=(3,)),
+        real("f_sub_ic_c_mps2", "input", 0.0, "m/s2", "true specific force over each sub-interval of the step, "
+             "case frame", shape=(SUB_MAX, 3)),
+        real("omega_sub_ic_c_radps", "input", 0.0, "rad/s", "true inertial angular rate over each sub-interval "
+             "of the step, case frame", shape=(SUB_MAX, 3)),
+        integer("sub_count", "input", 0, "sub-intervals of the step in the *_sub_* inputs (0: not connected; "
+                "f_ic_c_mps2 and omega_ic_c_radps hold over the whole step)"),
         real("dv_c_mps", "output", 0.0, "m/s", "measured velocity increment over the last step, case frame",
-             shape=(3,), depends_on=("f_ic_c_mps2",)),
+             shape=(3,), depends_on=("f_ic_c_mps2", "f_sub_ic_c_mps2", "sub_count")),
         real("dtheta_c_rad", "output", 0.0, "rad", "measured angle increment over the last step, case frame",
-             shape=(3,), depends_on=("omega_ic_c_radps",)),
+             shape=(3,), depends_on=("omega_ic_c_radps", "omega_sub_ic_c_radps", "sub_count")),
         real("dt_imu_s", "output", 0.0, "s", "interval covered by the increments (samples / rate)", depends_on=()),
         integer("imu_sample_count", "output", 0, "number of samples in the last increments", depends_on=()),
+        real("dv_sub_c_mps", "output", 0.0, "m/s", "measured velocity increment over each sub-interval of the "
+             "last step, case frame (their sum is dv_c_mps)", shape=(SUB_MAX, 3),
+             depends_on=("f_ic_c_mps2", "f_sub_ic_c_mps2", "sub_count")),
+        real("dtheta_sub_c_rad", "output", 0.0, "rad", "measured angle increment over each sub-interval of the "
+             "last step, case frame", shape=(SUB_MAX, 3),
+             depends_on=("omega_ic_c_radps", "omega_sub_ic_c_radps", "sub_count")),
+        real("dt_sub_s", "output", 0.0, "s", "interval covered by each sub-interval's increments",
+             shape=(SUB_MAX,), depends_on=()),
+        integer("imu_sub_count", "output", 0, "sub-intervals in the *_sub_* outputs", depends_on=("sub_count",)),
         *triad_truth_ports("accel", "accelerometer", "m/s2", "_mps2"),
         *triad_truth_ports("gyro", "gyro", "rad/s", "_radps"),
     )
@@ -97,47 +112,68 @@ class Imu(Block):
         self._m_gyr = self.gyr_err.matrix()
         self.samples_done = samples_until(self.time_s, self.rate)
         self.fault_set = FaultSet.for_block(self)
+        self._dv_sub, self._dth_sub = self.out("dv_sub_c_mps"), self.out("dtheta_sub_c_rad")
+        self._dt_sub = self.out("dt_sub_s")
         for pre, err, suf in (("accel", self.acc_err, "_mps2"), ("gyro", self.gyr_err, "_radps")):
             self.out(f"{pre}_bias_true{suf}")[:] = err.bias
             self.out(f"{pre}_scale_true")[:] = err.scale
             self.out(f"{pre}_nonorth_true_rad")[:] = err.nonorth
 
     def step(self, t_s: float, dt_s: float) -> None:
-        f = self.v["f_ic_c_mps2"]
-        w = self.v["omega_ic_c_radps"]
-        if not math.isfinite(float(f.sum()) + float(w.sum())):
-            raise SainsInputError(f"{self.instance_name} input", "NaN", "true specific force and rate must be finite")
-        end = samples_until(t_s + dt_s, self.rate)
-        n = end - self.samples_done
-        self.samples_done = end
-        ts = 1.0 / self.rate
-        if n <= 0:
-            self.out("dv_c_mps")[:] = 0.0
-            self.out("dtheta_c_rad")[:] = 0.0
+        n_sub = int(self.v["sub_count"][0])
+        if n_sub <= 0:  # the sub-interval arrays are not connected: the step is one interval
+            n_sub, f_sub, w_sub = 1, self.v["f_ic_c_mps2"][None], self.v["omega_ic_c_radps"][None]
         else:
+            n_sub = min(n_sub, SUB_MAX)
+            f_sub, w_sub = self.v["f_sub_ic_c_mps2"][:n_sub], self.v["omega_sub_ic_c_radps"][:n_sub]
+        if not math.isfinite(float(f_sub.sum()) + float(w_sub.sum())):
+            raise SainsInputError(f"{self.instance_name} input", "NaN", "true specific force and rate must be finite")
+        dv, dth, dt = self._dv_sub, self._dth_sub, self._dt_sub
+        h = dt_s / n_sub
+        ts = 1.0 / self.rate
+        noise_a = self.acc_noise * math.sqrt(self.rate) * ts
+        noise_g = self.gyr_noise * math.sqrt(self.rate) * ts
+        total = 0
+        for j in range(n_sub):
+            t_end = t_s + dt_s if j == n_sub - 1 else t_s + (j + 1) * h
+            end = samples_until(t_end, self.rate)
+            n = end - self.samples_done
+            self.samples_done = end
+            if n <= 0:
+                dv[j] = 0.0
+                dth[j] = 0.0
+                dt[j] = 0.0
+                continue
             # sum over the n samples of (a + b + eps) * ts, then the misalignment/scale matrix
-            eps_a = self.rng.standard_normal((n, 3)).sum(axis=0) * (self.acc_noise * math.sqrt(self.rate) * ts)
-            eps_g = self.rng.standard_normal((n, 3)).sum(axis=0) * (self.gyr_noise * math.sqrt(self.rate) * ts)
-            self.out("dv_c_mps")[:] = self._m_acc @ ((f + self.acc_err.bias) * (n * ts) + eps_a)
-            self.out("dtheta_c_rad")[:] = self._m_gyr @ ((w + self.gyr_err.bias) * (n * ts) + eps_g)
-        self.out("dt_imu_s")[0] = max(n, 0) * ts
-        self.out("imu_sample_count")[0] = max(n, 0)
-        if self.fault_set and n > 0:
-            self._apply_faults(t_s + dt_s, n * ts)
+            eps_a = self.rng.standard_normal((n, 3)).sum(axis=0) * noise_a
+            eps_g = self.rng.standard_normal((n, 3)).sum(axis=0) * noise_g
+            dv[j] = self._m_acc @ ((f_sub[j] + self.acc_err.bias) * (n * ts) + eps_a)
+            dth[j] = self._m_gyr @ ((w_sub[j] + self.gyr_err.bias) * (n * ts) + eps_g)
+            dt[j] = n * ts
+            if self.fault_set and not self._apply_faults(t_end, n * ts, dv[j], dth[j]):
+                dv[j] = 0.0  # the triads share one interval: either one lost loses the IMU's output
+                dth[j] = 0.0
+                dt[j] = 0.0
+                continue
+            total += n
+        dv[n_sub:] = 0.0
+        dth[n_sub:] = 0.0
+        dt[n_sub:] = 0.0
+        self.out("imu_sub_count")[0] = n_sub
+        self.out("dv_c_mps")[:] = dv[0] if n_sub == 1 else dv[:n_sub].sum(axis=0)
+        self.out("dtheta_c_rad")[:] = dth[0] if n_sub == 1 else dth[:n_sub].sum(axis=0)
+        self.out("dt_imu_s")[0] = total * ts
+        self.out("imu_sample_count")[0] = total
 
-    def _apply_faults(self, t1: float, interval_s: float) -> None:
-        """The scheduled faults (:mod:`sains.faults`), on the rates of the step's increments."""
+    def _apply_faults(self, t1: float, interval_s: float, dv: np.ndarray, dth: np.ndarray) -> bool:
+        """The scheduled faults (:mod:`sains.faults`), on the rates of one interval's increments, in place;
+        False when the IMU's output is lost over the interval."""
         outage = False
-        for channel, port in (("accelerometer", "dv_c_mps"), ("gyro", "dtheta_c_rad")):
-            inc = self.out(port)
+        for channel, inc in (("accelerometer", dv), ("gyro", dth)):
             rate, lost = self.fault_set.apply_values(t1, channel, inc / interval_s)
             inc[:] = rate * interval_s
             outage = outage or lost
-        if outage:  # the triads share one interval: either one lost loses the IMU's output
-            self.out("dv_c_mps")[:] = 0.0
-            self.out("dtheta_c_rad")[:] = 0.0
-            self.out("dt_imu_s")[0] = 0.0
-            self.out("imu_sample_count")[0] = 0
+        return not outage
 
     def _internal_state(self) -> dict:
         return {"rng": rng_state(self.rng), "samples_done": self.samples_done,

@@ -45,7 +45,7 @@ __all__ = ["make_replay_block", "replayed_outputs", "read_sensor_log", "REPLAY_B
 TIME_TOL = 1e-9
 #: network mode: the outputs zeroed when a packet misses its deadline (IMU increments: nothing was
 #: measured); every other output keeps its value, and an unchanged sample count means no new sample
-MISSED_ZERO = ("dv_c_mps", "dtheta_c_rad", "dt_imu_s")
+MISSED_ZERO = ("dv_c_mps", "dtheta_c_rad", "dt_imu_s", "dv_sub_c_mps", "dtheta_sub_c_rad", "dt_sub_s")
 #: a sensor log of 24 h at 10 Hz is ~2 GB; a larger file is refused before it is read
 MAX_LOG_BYTES = 8 << 30
 

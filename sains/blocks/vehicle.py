@@ -29,8 +29,8 @@ from ..block import Block
 from ..constants import ARCSEC
 from ..errors import SainsInputError
 from ..indexing import IndexSchedule
-from .common import (body_ports, boolean, gravity_ports, integer, make_gravity, real, resolve_body, seed_port, string,
-                     unit_quaternion)
+from .common import (SUB_MAX, body_ports, boolean, gravity_ports, integer, make_gravity, real, resolve_body,
+                     seed_port, string, unit_quaternion)
 
 __all__ = ["Vehicle", "INDEX_MAX", "LEGS_MAX"]
 
@@ -118,11 +118,23 @@ class Vehicle(Block):
              min=0.0, max=0.3, user_unit="deg"),
         real("terrain_wavelength_m", "parameter", 20.0, "m", "longest wavelength of the roughness",
              min=0.1, max=1e5),
+        integer("substeps", "parameter", 1, "equal sub-intervals of each communication step: the truth's "
+                "step means are taken over each (f_sub_ic_c_mps2, omega_sub_ic_c_radps), the IMU forms one "
+                "increment per sub-interval and the filter mechanizes each, so a step of n sub-intervals gives "
+                "the numerics of n steps (README: Measured speed)", min=1, max=SUB_MAX, origin="scenario"),
         # outputs
-        real("f_ic_c_mps2", "output", 0.0, "m/s2", "true specific force of the case, case frame (step mean)",
-             shape=(3,)),
+        real("f_ic_c_mps2", "output", 0.0, "m/s2",
+             "true specific force of the case, case frame (mean over the step's last sub-interval)", shape=(3,)),
         real("omega_ic_c_radps", "output", 0.0, "rad/s",
-             "true angular rate of the case relative to inertial space, case frame (step mean)", shape=(3,)),
+             "true angular rate of the case relative to inertial space, case frame (mean over the step's last "
+             "sub-interval)", shape=(3,)),
+        real("f_sub_ic_c_mps2", "output", 0.0, "m/s2",
+             "true specific force of the case, case frame: the mean over each sub-interval of the step "
+             "(rows beyond sub_count are zero)", shape=(SUB_MAX, 3)),
+        real("omega_sub_ic_c_radps", "output", 0.0, "rad/s",
+             "true inertial angular rate of the case, case frame: the mean over each sub-interval of the step",
+             shape=(SUB_MAX, 3)),
+        integer("sub_count", "output", 1, "sub-intervals in the last step (the substeps parameter)"),
         real("lat_true_rad", "output", 0.0, "rad", "true planetodetic latitude"),
         real("lon_true_rad", "output", 0.0, "rad", "true east longitude"),
         real("h_true_m", "output", 0.0, "m", "true height above the ellipsoid"),
@@ -166,6 +178,12 @@ class Vehicle(Block):
             from ..gravity_cache import CachedGravity
 
             self.gravity = CachedGravity(self.gravity)
+        self._substeps = int(self.param("substeps"))
+        if not 1 <= self._substeps <= SUB_MAX:
+            raise SainsInputError(f"{self.instance_name}.substeps", self._substeps, f"allowed range is [1, {SUB_MAX}]")
+        self._f_sub = self.out("f_sub_ic_c_mps2")
+        self._w_sub = self.out("omega_sub_ic_c_radps")
+        self.out("sub_count")[0] = self._substeps
         f, w = self._sense(0.0)
         self._write(0.0, f, w)
 
@@ -372,6 +390,19 @@ class Vehicle(Block):
             self.out(name)[0] = val
 
     def step(self, t_s: float, dt_s: float) -> None:
+        n = self._substeps
+        if n == 1:
+            f, w = self._step_mean(t_s, dt_s)
+            self._f_sub[0], self._w_sub[0] = f, w
+        else:
+            h = dt_s / n
+            for j in range(n):
+                f, w = self._step_mean(t_s + j * h, h)
+                self._f_sub[j], self._w_sub[j] = f, w
+        self._write(t_s + dt_s, f, w)
+
+    def _step_mean(self, t_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The means of the case's specific force and inertial rate over ``[t_s, t_s + dt_s]``."""
         t1 = t_s + dt_s
         if self._static:
             # only the planet's rotation varies (over days): the mid-step value is the mean
@@ -385,7 +416,7 @@ class Vehicle(Block):
             fm, wm = self._sense(t_s + 0.5 * dt_s)
             f1, w1 = self._sense(t1)
             f, w = (f0 + 4 * fm + f1) / 6.0, (w0 + 4 * wm + w1) / 6.0
-        self._write(t1, f, w)
+        return f, w
 
     def _internal_state(self) -> dict:
         return {}
