@@ -72,8 +72,36 @@ def open_fmu(path: Path):
     if so not in names:
         raise SainsInputError("fmu", str(path), f"has no binary for this platform ({so} is missing)")
     if "resources/sains_build.json" in names:
-        _check_sains_guid(path, md.guid)
+        _check_sains_guid_once(path, md.guid)
     return md
+
+
+_DIGESTS: dict[tuple, str] = {}
+
+
+def _digest(path: Path) -> str:
+    """sha256 (16 hex digits) of a file's bytes, kept per (path, size, mtime) within the process."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    d = _DIGESTS.get(key)
+    if d is None:
+        d = _DIGESTS[key] = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    return d
+
+
+def _check_sains_guid_once(path: Path, guid: str) -> None:
+    """:func:`_check_sains_guid` once per content on this machine: a check that passed leaves a marker
+    named by the file's sha256 and its GUID beside the unzipped FMUs (any change of the file is another
+    sha256, and is checked again)."""
+    mark = _unzip_root() / ".guid-checked" / f"{_digest(path)}-{hashlib.sha256(guid.encode()).hexdigest()[:16]}"
+    if mark.exists():
+        return
+    _check_sains_guid(path, guid)
+    try:
+        mark.parent.mkdir(parents=True, exist_ok=True)
+        mark.touch()
+    except OSError:  # a read-only unzip root: the check runs again next time
+        pass
 
 
 #: bounds of an FMU archive (a sains FMU is 2.6 MB, 60 entries): the file, the entries, their sizes
@@ -118,7 +146,7 @@ def _check_sains_guid(path: Path, guid: str) -> None:
 def extract_fmu(path: Path, root: Path | None = None) -> Path:
     """Unzip an FMU once per content (keyed by its sha256); returns the directory."""
     path = Path(path)
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    digest = _digest(path)
     target = Path(root or _unzip_root()).resolve() / f"{path.stem}-{digest}"
     done = target / ".sains-extracted"  # written last: a directory without it is incomplete
     if not done.exists():

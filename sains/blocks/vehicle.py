@@ -38,6 +38,8 @@ __all__ = ["Vehicle", "INDEX_MAX", "LEGS_MAX"]
 INDEX_MAX = 8
 #: most legs a traverse may have
 LEGS_MAX = 64
+#: a step's start within this fraction of its time of a multiple of its sub-interval is on their grid
+_GRID_TOL = 1e-9
 #: Gauss-Legendre nodes and weights on [0, 1] of the moving vehicle's step means (exact to degree 7)
 _GL_X, _GL_W = (0.5 * (np.polynomial.legendre.leggauss(4)[0] + 1.0), 0.5 * np.polynomial.legendre.leggauss(4)[1])
 
@@ -178,6 +180,12 @@ class Vehicle(Block):
             from ..gravity_cache import CachedGravity
 
             self.gravity = CachedGravity(self.gravity)
+        self._iau = self.param("rotation") == "iau"
+        self._static_frames = None
+        if self._static and type(self).attitude_profile is Vehicle.attitude_profile:
+            q, w_lc_c = self.attitude_profile(0.0)
+            self._static_frames = (quat_to_mat(q), mat_lm(self.lat, self.lon), r_l(self.body, self.lat, self.h),
+                                   self._gravitation_l(self.lat, self.lon, self.h), w_lc_c)
         self._substeps = int(self.param("substeps"))
         if not 1 <= self._substeps <= SUB_MAX:
             raise SainsInputError(f"{self.instance_name}.substeps", self._substeps, f"allowed range is [1, {SUB_MAX}]")
@@ -328,6 +336,11 @@ class Vehicle(Block):
 
     def _sense(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Instantaneous true specific force and inertial rate of the case, case frame."""
+        if self._static_frames is not None:  # the same arithmetic, its constant factors computed once
+            c_lc, m_lm, r, g, w_lc_c = self._static_frames
+            w_il = m_lm @ self._omega_m(t_s) if self._iau else self._omega_mj_l(t_s, self.lat, self.lon)
+            cen = -cross3(w_il, cross3(w_il, r))
+            return c_lc.T @ (-g - cen), c_lc.T @ w_il + w_lc_c
         q, w_lc_c = self.attitude_profile(t_s)
         c_lc = quat_to_mat(q)
         f_l, w_il = self._sense_l(t_s)
@@ -391,15 +404,19 @@ class Vehicle(Block):
 
     def step(self, t_s: float, dt_s: float) -> None:
         n = self._substeps
-        if n == 1:
-            f, w = self._step_mean(t_s, dt_s)
-            self._f_sub[0], self._w_sub[0] = f, w
-        else:
-            h = dt_s / n
-            for j in range(n):
-                f, w = self._step_mean(t_s + j * h, h)
-                self._f_sub[j], self._w_sub[j] = f, w
-        self._write(t_s + dt_s, f, w)
+        h = dt_s / n
+        # the sub-intervals' times on the grid k * h when the step is on it (a fixed-step master: times
+        # then do not depend on how the steps are grouped, nor on how the master adds them up)
+        k = round(t_s / h)
+        on_grid = abs(k * h - t_s) <= _GRID_TOL * max(1.0, abs(t_s))
+        for j in range(n):
+            f, w = self._step_mean((k + j) * h if on_grid else t_s + j * h, h)
+            self._f_sub[j], self._w_sub[j] = f, w
+            if j < n - 1 and self.traverse is not None:
+                # the path is integrated on from the last time asked: ask at each sub-interval's end, as
+                # single steps do (their outputs), so that its rounding does not depend on the grouping
+                self.traverse.lat_lon((k + j + 1) * h if on_grid else t_s + (j + 1) * h)
+        self._write((k + n) * h if on_grid else t_s + dt_s, f, w)
 
     def _step_mean(self, t_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """The means of the case's specific force and inertial rate over ``[t_s, t_s + dt_s]``."""
