@@ -22,13 +22,13 @@ import numpy as np
 
 from sains.attitude import quat_mult, rotvec_to_quat
 from sains.blocks import BLOCKS
-from sains.blocks.common import SUB_MAX
 from sains.constants import DEG
 from sains.errors import SainsInputError
 from sains.faults import CHANNELS, check_fault_table, encode_faults
 from sains.instruments import IMU_GRADES
 
 from .schema import COMPONENTS, RETIRED_SECTIONS, SCHEMA, check_value
+from .stepping import run_substeps, step_multiples  # noqa: F401  (part of this module's interface)
 
 __all__ = ["Scenario", "load_scenario", "list_scenarios", "resolve", "SCENARIO_DIR", "COMPONENTS",
            "component_seeds", "step_multiples", "run_substeps", "imu_label", "parse_scenario"]
@@ -172,77 +172,6 @@ def component_seeds(seed: int) -> dict[str, int]:
     """One independent seed per component, from ``SeedSequence(seed).spawn``."""
     children = np.random.SeedSequence(seed).spawn(len(COMPONENTS))
     return {c: int(ch.generate_state(1, dtype=np.uint32)[0] & 0x7FFFFFFF) for c, ch in zip(COMPONENTS, children)}
-
-
-def _sample_intervals(scn: Scenario) -> dict[str, float]:
-    """The sample interval of each periodic sensor (s)."""
-    return {"star_sensor": scn["star_sensor"]["frame_interval_s"], "altimeter": 1.0 / scn["altimeter"]["rate_hz"],
-            "odometer": 1.0 / scn["odometer"]["rate_hz"]}
-
-
-def _whole(interval_s: float, dt: float) -> int:
-    """``interval_s / dt`` when that is a whole number >= 1, else 0."""
-    m = round(interval_s / dt)
-    return m if m >= 1 and abs(m * dt - interval_s) < 1e-9 * max(interval_s, 1.0) else 0
-
-
-def run_substeps(scn: Scenario, checkpoint_every_s: float | None = None, paced: bool = False) -> int:
-    """Steps of ``step_size_s`` in one communication step (``[scenario] substeps``).
-
-    The vehicle, the IMU and the filter step through them inside one communication step and
-    exchange their arrays, so the results are those of single steps as long as every other
-    exchange falls on a communication point: each sensor's samples, the recorded rows, the
-    checkpoints and the end of the run.  ``auto`` takes the most (up to ``SUB_MAX``) that do;
-    1 for a paced run (its outputs are due every step), when a swapped vehicle, IMU or filter
-    may not carry the arrays, or when ``[step_multiple]`` counts communication steps itself.
-    A number is checked against the same rule.
-    """
-    s = scn["scenario"]
-    dt = s["step_size_s"]
-    given = s.get("substeps", "auto")
-    points = {f"{c} sample interval": v for c, v in _sample_intervals(scn).items()}
-    points["scenario.record_interval_s"] = s["record_interval_s"]
-    points["scenario.duration_s"] = s["duration_s"]
-    if checkpoint_every_s is not None:
-        points["checkpoint-every-s"] = checkpoint_every_s
-
-    def fits(n: int) -> str | None:
-        for what, interval in points.items():
-            if not _whole(interval, n * dt):
-                return f"{what} ({interval:g} s)"
-        return None
-
-    if given == "auto":
-        if paced or scn["step_multiple"] or any(c in scn["components"] for c in ("vehicle", "imu", "ekf")):
-            return 1
-        return next(n for n in range(SUB_MAX, 0, -1) if n == 1 or fits(n) is None)
-    n = int(given)
-    if n != given:
-        raise SainsInputError("scenario scenario.substeps", given, f'must be "auto" or a whole number in [1, {SUB_MAX}]')
-    bad = fits(n) if n > 1 else None
-    if bad is not None:
-        raise SainsInputError("scenario scenario.substeps", n, f"the {bad} must be a whole number of communication "
-                              f"steps of {n} x {dt:g} s (or substeps = \"auto\")")
-    if n > 1 and any(c in scn["components"] for c in ("vehicle", "imu", "ekf")):
-        raise SainsInputError("scenario scenario.substeps", n, "must be 1 with a swapped vehicle, IMU or filter")
-    return n
-
-
-def step_multiples(scn: Scenario, substeps: int = 1) -> dict[str, int]:
-    """Communication-step multiple of each component (multi-rate master).
-
-    A periodic sensor only changes its outputs at its own samples, so stepping it
-    once per sample interval (when that is a whole number of steps) gives the same
-    results as stepping it every step, with fewer calls.  ``[step_multiple]``
-    overrides.  ``substeps``: steps of ``step_size_s`` per communication step.
-    """
-    dt = scn["scenario"]["step_size_s"] * substeps
-
-    auto = {c: 1 for c in COMPONENTS}
-    for c, interval in _sample_intervals(scn).items():
-        auto[c] = max(1, _whole(interval, dt))
-    auto.update(scn["step_multiple"])
-    return auto
 
 
 def _case_quaternion(site: dict) -> list[float]:

@@ -61,9 +61,9 @@ STANDARD_CONNECTIONS = (
 )
 
 #: The sub-interval arrays (``substeps``): one step of n sub-intervals carries the truth's means and the
-#: IMU's increments of each, so that the filter mechanizes at the sub-interval.  Connected where both
-#: ends offer them; a swapped IMU with only the step's increments (a hardware bridge) is still a valid
-#: slot, and the filter then mechanizes the step's sums.
+#: IMU's increments of each, so that the filter mechanizes at the sub-interval.  Connected only when the
+#: vehicle has substeps > 1 (never with a swapped component: orchestrator.stepping.run_substeps); unconnected,
+#: the IMU and the filter take the step as one interval.
 SUB_CONNECTIONS = (
     ("vehicle", "f_sub_ic_c_mps2", "imu", "f_sub_ic_c_mps2"),
     ("vehicle", "omega_sub_ic_c_radps", "imu", "omega_sub_ic_c_radps"),
@@ -146,8 +146,9 @@ def expand_connections(blocks: dict[str, type], port_connections) -> list[tuple[
 
 def standard_system(name: str, parameters: dict[str, dict[str, Any]], step_multiple: dict[str, int] | None = None,
                     sources: dict[str, str] | None = None, interfaces: dict[str, list[Connector]] | None = None,
-                    ) -> SystemDescription:
-    """The SAINS system with the given per-component port-level parameter values."""
+                    sub_connections: bool = False) -> SystemDescription:
+    """The SAINS system with the given per-component port-level parameter values; ``sub_connections``:
+    with :data:`SUB_CONNECTIONS` (a vehicle with substeps > 1; with one, the step's values say it all)."""
     from sains.blocks import BLOCKS
 
     comps = []
@@ -156,13 +157,8 @@ def standard_system(name: str, parameters: dict[str, dict[str, Any]], step_multi
         conns = (interfaces or {}).get(cname) or block_connectors(cls)
         comps.append(ComponentSpec(cname, src, conns, _scalarize_params(cls, parameters.get(cname, {})),
                                    int((step_multiple or {}).get(cname, 1))))
-    connections = expand_connections(BLOCKS, STANDARD_CONNECTIONS)
-    offered = {c.name: {x.name for x in c.connectors} for c in comps}
-    for a, pa, b, pb in SUB_CONNECTIONS:  # where both ends offer them
-        pairs = expand_connections(BLOCKS, [(a, pa, b, pb)])
-        if all(x in offered[a] and y in offered[b] for _, x, _, y in pairs):
-            connections += pairs
-    return SystemDescription(name, comps, connections, parameter_set=name)
+    conns = STANDARD_CONNECTIONS + (SUB_CONNECTIONS if sub_connections else ())
+    return SystemDescription(name, comps, expand_connections(BLOCKS, conns), parameter_set=name)
 
 
 def _fmt(v: Any) -> str:

@@ -126,7 +126,8 @@ def build_system(scn: Scenario, sources: dict[str, str] | None = None, interface
     params = resolve(scn)
     params["vehicle"]["substeps"] = substeps
     mult = step_multiples(scn, substeps)
-    system = standard_system(scn.name, params, mult, sources=sources, interfaces=interfaces)
+    system = standard_system(scn.name, params, mult, sources=sources, interfaces=interfaces,
+                             sub_connections=substeps > 1)
     if sources:
         from .fmu_backend import open_fmu
 

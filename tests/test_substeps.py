@@ -82,7 +82,8 @@ def test_auto_takes_the_most_that_keep_every_exchange_on_a_communication_point()
     assert run_substeps(base.with_overrides(record_interval_s=0.5)) == 5
     assert run_substeps(base.with_overrides(record_interval_s=0.3)) == 1  # 0.3 s: the 1 Hz altimeter is no multiple
     assert run_substeps(base, checkpoint_every_s=0.2) == 2
-    assert run_substeps(base, paced=True) == 1  # a paced (real-time) run's outputs are due every step
+    assert run_substeps(base, single=True) == 1  # a paced run, a live rig, a sensor log: every step
+    assert run_substeps(base.with_overrides(coupling="jacobi")) == 1  # an input a communication step late
     assert run_substeps(base.with_overrides(record_interval_s=0.1)) == 1
 
 

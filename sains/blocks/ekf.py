@@ -33,7 +33,11 @@ from .odometer import Odometer
 from .star_sensor import N_SLOTS, StarSensor
 from .vehicle import Vehicle
 
-__all__ = ["SainsEkfBlock", "SENSOR_PORTS", "default_config"]
+__all__ = ["SainsEkfBlock", "SENSOR_PORTS", "SUB_INPUTS", "default_config"]
+
+#: the inputs of the IMU's sub-interval increments (``substeps``): a replayed or live IMU gives the
+#: step's sums, and the filter then mechanizes each step as one interval
+SUB_INPUTS = ("dv_sub_c_mps", "dtheta_sub_c_rad", "dt_sub_s", "imu_sub_count")
 
 #: the star-camera parameters the filter models (mirrored as ``star_<name>``)
 STAR_MODEL = ("bias_sigma", "scale_sigma", "nonorth_sigma_rad", "noise_sigma_rad", "almanac_error_sigma_rad",

@@ -33,7 +33,7 @@ import numpy as np
 from ..block import Block, Port, string
 from ..errors import SainsInputError
 from .altimeter import Altimeter
-from .ekf import SainsEkfBlock
+from .ekf import SUB_INPUTS, SainsEkfBlock
 from .imu import Imu
 from .odometer import Odometer
 from .star_sensor import StarSensor
@@ -45,14 +45,16 @@ __all__ = ["make_replay_block", "replayed_outputs", "read_sensor_log", "REPLAY_B
 TIME_TOL = 1e-9
 #: network mode: the outputs zeroed when a packet misses its deadline (IMU increments: nothing was
 #: measured); every other output keeps its value, and an unchanged sample count means no new sample
-MISSED_ZERO = ("dv_c_mps", "dtheta_c_rad", "dt_imu_s", "dv_sub_c_mps", "dtheta_sub_c_rad", "dt_sub_s")
+MISSED_ZERO = ("dv_c_mps", "dtheta_c_rad", "dt_imu_s")
 #: a sensor log of 24 h at 10 Hz is ~2 GB; a larger file is refused before it is read
 MAX_LOG_BYTES = 8 << 30
 
 
 def replayed_outputs(original: type[Block]) -> list[Port]:
-    """The outputs of ``original`` that the filter takes as inputs (same name and type)."""
-    filter_inputs = {p.name: p.type for p in SainsEkfBlock.ports("input")}
+    """The outputs of ``original`` that the filter takes as inputs (same name and type), but for the
+    sub-step arrays: a log holds one row per step of ``step_size_s`` (a run that records one steps
+    singly), and a replayed IMU gives each step's increments."""
+    filter_inputs = {p.name: p.type for p in SainsEkfBlock.ports("input") if p.name not in SUB_INPUTS}
     return [p for p in original.ports("output") if filter_inputs.get(p.name) == p.type]
 
 

@@ -193,6 +193,8 @@ class Vehicle(Block):
         self._w_sub = self.out("omega_sub_ic_c_radps")
         self.out("sub_count")[0] = self._substeps
         f, w = self._sense(0.0)
+        self._f_sub[: self._substeps] = f  # before the first step: the values at the start, as f_ic_c_mps2
+        self._w_sub[: self._substeps] = w
         self._write(0.0, f, w)
 
     # -- motion hooks ----------------------------------------------------------------------
