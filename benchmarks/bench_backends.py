@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 from orchestrator.run import fmu_sources, make_adapters, run_scenario
-from orchestrator.scenario import load_scenario
+from orchestrator.scenario import load_scenario, run_substeps
 
 from interleave import interleaved  # benchmarks/interleave.py, beside this script
 
@@ -113,8 +113,11 @@ def main() -> None:
             warm=lambda t, b, d: whole_process(t, a.scenario, 1.0, b, d, -1))
     med = statistics.median
     scn = load_scenario(a.scenario).with_overrides(duration_s=a.duration_s)
-    steps = round(a.duration_s / scn["scenario"]["step_size_s"])
-    print(f"{a.scenario}, {a.duration_s:g} s simulated, {steps} steps of {scn['scenario']['step_size_s']:g} s, "
+    sub = run_substeps(scn)
+    comm_s = scn["scenario"]["step_size_s"] * sub
+    steps = round(a.duration_s / comm_s)
+    print(f"{a.scenario}, {a.duration_s:g} s simulated, {steps} communication steps of {comm_s:g} s "
+          f"({sub} x {scn['scenario']['step_size_s']:g} s), "
           f"whole process (--no-plot); median of {a.repeat} interleaved runs; {os.cpu_count()} cores, "
           f"load average {load0:.2f} -> {load1:.2f}")
     for t in trees:

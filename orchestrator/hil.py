@@ -176,7 +176,7 @@ def run_hil(scn, out_dir: Path | None, listen: str = DEFAULT_LISTEN, nav_target:
     dt = float(scn["scenario"]["step_size_s"])
     sources = {c: f"udp://{host}:{port + off}" for c, off in PORT_OFFSETS.items()}
     run = ScenarioRun(scn, out_dir, backend="inprocess", plot=plot, write=out_dir is not None,
-                      adapters_factory=stream_adapters(sources, nav, dt, slack_s))
+                      adapters_factory=stream_adapters(sources, nav, dt, slack_s), substeps=1)  # a packet per step
 
     def extra() -> dict:
         ekf = run.adapters["ekf"]

@@ -121,8 +121,7 @@ class ScenarioRun:
         self.record_sensors = record_sensors
         s = scn["scenario"]
         #: steps of step_size_s per communication step (given: a resumed run's, or 1 for a live rig)
-        self.substeps = (run_substeps(scn, checkpoint_every_s,
-                                      single=bool(realtime_factor) or adapters_factory is not None or record_sensors)
+        self.substeps = (run_substeps(scn, checkpoint_every_s, single=bool(realtime_factor) or record_sensors)
                          if substeps is None else int(substeps))
         self.dt = s["step_size_s"] * self.substeps
         self.n_total = int(round(s["duration_s"] / self.dt))
