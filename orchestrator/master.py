@@ -186,7 +186,10 @@ class Master:
         self.fetch_count[name] += 1
 
     def _transfer_into(self, name: str, partial: bool = False, force: bool = False) -> None:
+        """Set ``name``'s inputs from its sources' fetched outputs: those of the sources that have new
+        values since the last transfer, in one set call per kind."""
         ad = self.adapters[name]
+        pending: dict[str, list] = {}
         for a, k, dst, pos_src in self.in_plan[name]:
             if k not in self.out_vals[a]:
                 if partial:
@@ -195,8 +198,13 @@ class Master:
             key = (name, a, k)
             if not force and self.sent.get(key) == self.fetch_count[a]:
                 continue  # unchanged since the last transfer
-            ad.set(k, dst, self.out_vals[a][k][pos_src])
+            pending.setdefault(k, []).append((dst, self.out_vals[a][k][pos_src]))
             self.sent[key] = self.fetch_count[a]
+        for k, parts in pending.items():
+            if len(parts) == 1:
+                ad.set(k, *parts[0])
+            else:
+                ad.set(k, np.concatenate([d for d, _ in parts]), np.concatenate([v for _, v in parts]))
 
     def step(self) -> None:
         """One communication step of the whole system."""
