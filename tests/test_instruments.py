@@ -219,3 +219,26 @@ def test_odometer_speed_noise_and_wheels_still():
     odo.set("v_true_l_mps", [0.0, 0.0, 0.0])
     odo.do_step(500.0, 0.1)
     assert odo.value("wheels_still")
+
+
+def test_a_per_star_almanac_error_is_the_same_star_after_star_and_run_after_run():
+    """almanac_error_per_star: each star's place is off by its own fixed error (a function of the seed and
+    the HIP number), so a star seen in many frames, or by a restarted camera, is off the same way; the
+    error's size is the 1-sigma per axis (RMS of the angle sqrt(2) sigma over many stars)."""
+    def camera(seed):
+        cam = StarSensor()
+        cam.set("almanac_error_sigma_rad", 10 * ARCSEC)
+        cam.set("almanac_error_per_star", True)
+        cam.set("seed", seed)
+        cam.initialize(0.0)
+        return cam
+
+    s = np.array([0.6, 0.0, 0.8])
+    a, b, c = camera(4), camera(4), camera(5)
+    hips = range(1, 2001)
+    ea = np.array([a._almanac_error(h, s) for h in hips])
+    assert np.array_equal(ea, np.array([a._almanac_error(h, s) for h in hips]))  # the next frame
+    assert np.array_equal(ea, np.array([b._almanac_error(h, s) for h in hips]))  # another run, same seed
+    ang = np.arccos(np.clip(ea @ s, -1.0, 1.0))
+    assert np.sqrt(np.mean(ang ** 2)) / ARCSEC == pytest.approx(10 * np.sqrt(2), rel=0.05)
+    assert not np.array_equal(ea[:10], np.array([c._almanac_error(h, s) for h in range(1, 11)]))

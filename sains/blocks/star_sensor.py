@@ -146,6 +146,7 @@ class StarSensor(Block):
         cat = self.almanac.catalogue
         self._fault_hips = cat.hip[cat.hp_mag <= self.param("mag_max")] if self.fault_set else cat.hip[:0]
         self.next_k = 1  # frame k is taken at t0 + k * frame_interval_s
+        self._per_star: dict[int, np.ndarray] = {}
         self.out("star_bias_true")[:] = self.err.bias
         self.out("star_scale_true")[:] = self.err.scale
         self.out("star_nonorth_true_rad")[:] = self.err.nonorth
@@ -154,8 +155,11 @@ class StarSensor(Block):
         sig = self.param("almanac_error_sigma_rad")
         if sig == 0.0:
             return s
-        if self.param("almanac_error_per_star"):
-            n = np.random.Generator(np.random.PCG64([self.param("seed"), int(hip)])).standard_normal(2)
+        if self.param("almanac_error_per_star"):  # each star's own draw, kept (a function of seed and HIP)
+            n = self._per_star.get(int(hip))
+            if n is None:
+                n = self._per_star[int(hip)] = np.random.Generator(
+                    np.random.PCG64([self.param("seed"), int(hip)])).standard_normal(2)
         else:
             n = self.rng.standard_normal(2)
         e1, e2 = _tangent_basis(s)
