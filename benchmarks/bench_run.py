@@ -31,9 +31,11 @@ def main() -> None:
         res = run_scenario(scn, None, backend=a.backend, write=False, plot=False)
         walls.append(time.perf_counter() - t0)
     w = statistics.median(walls)
-    steps = round(a.duration_s / scn["scenario"]["step_size_s"])
-    print(f"{a.scenario} {a.backend}: {a.duration_s:g} s simulated, {steps} steps of "
-          f"{scn['scenario']['step_size_s']:g} s, IMU {scn['imu']['sample_rate_hz']:g} Hz")
+    sub = res.summary["substeps"]
+    steps = round(a.duration_s / res.summary["communication_step_s"])
+    print(f"{a.scenario} {a.backend}: {a.duration_s:g} s simulated, {steps} communication steps of "
+          f"{res.summary['communication_step_s']:g} s ({sub} x {scn['scenario']['step_size_s']:g} s), "
+          f"IMU {scn['imu']['sample_rate_hz']:g} Hz")
     print(f"  wall time median {w:.2f} s over {a.repeat} runs (all: {', '.join(f'{x:.2f}' for x in walls)})")
     print(f"  real-time factor {a.duration_s / w:.0f}x, {1e6 * w / steps:.0f} us per communication step")
     print(f"  final sigma_horizontal_m {res.summary['final']['sigma_horizontal_m']:.1f}")

@@ -64,7 +64,9 @@ suffix has one meaning:
 * **qualifiers** come before the frames: ``_meas`` measured (``h_meas_m``,
   ``dv_meas_c_mps``), ``_true`` the simulated truth (``lat_true_rad``),
   ``_sigma`` a 1-sigma (``accel_bias_sigma_mps2``; a prior 1-sigma of the
-  initial state is ``init_sigma_...``, the current one ``sigma_...``).
+  initial state is ``init_sigma_...``, the current one ``sigma_...``), ``_sub``
+  one row per sub-interval of the communication step (``dv_sub_c_mps``, with
+  its count ``imu_sub_count``: see the vehicle's ``substeps``).
 
 A parameter has the same name from the scenario file to the FMU variable to
 the filter, but for its unit suffix: ``[imu] accel_bias_sigma_mg`` sets the
