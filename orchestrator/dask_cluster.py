@@ -134,7 +134,9 @@ def connect(scheduler: str | None, workers: int | None, security=None, dashboard
         cluster = LocalCluster(dashboard_address="127.0.0.1:8787", **kw)
         print(f"orchestrate: Dask dashboard at {cluster.dashboard_link}")
     else:
-        with _no_http_server():
+        # without a dashboard nobody reads the workers' statistical profiler, which samples every
+        # thread's stack every 10 ms and holds the GIL to do it (measured: runs 5-15 % slower)
+        with _no_http_server(), dask.config.set({"distributed.worker.profile.enabled": False}):
             cluster = LocalCluster(dashboard_address=None, preload=["orchestrator.dask_nohttp"],
                                    **kw)
     return Client(cluster), cluster

@@ -123,7 +123,8 @@ class Vehicle(Block):
         integer("substeps", "parameter", 1, "equal sub-intervals of each communication step: the truth's "
                 "step means are taken over each (f_sub_ic_c_mps2, omega_sub_ic_c_radps), the IMU forms one "
                 "increment per sub-interval and the filter mechanizes each, so a step of n sub-intervals gives "
-                "the numerics of n steps (README: Measured speed)", min=1, max=SUB_MAX, origin="scenario"),
+                "the numerics of n steps (README: FMUs, the master and other FMI tools)", min=1, max=SUB_MAX,
+                origin="scenario"),
         # outputs
         real("f_ic_c_mps2", "output", 0.0, "m/s2",
              "true specific force of the case, case frame (mean over the step's last sub-interval)", shape=(3,)),
