@@ -15,6 +15,20 @@ SEED_MAX = 2**31 - 1
 #: most sub-intervals of a communication step (the vehicle's, the IMU's and the filter's
 #: ``*_sub_*`` arrays): a 1 s step holds ten 0.1 s intervals
 SUB_MAX = 10
+#: a step's start within this fraction of its time of a multiple of its sub-interval is on their grid
+_GRID_TOL = 1e-9
+
+
+def sub_interval_bounds(t_s: float, dt_s: float, n: int) -> list[float]:
+    """The n + 1 bounds of n equal sub-intervals of the step ``[t_s, t_s + dt_s]``: on the grid
+    ``k * dt_s / n`` when the step starts on it (a fixed-step master), so that the times do not depend
+    on how the steps are grouped into communication steps nor on how the master adds them up; else
+    ``t_s + j * dt_s / n``, the last ``t_s + dt_s``."""
+    h = dt_s / n
+    k = round(t_s / h)
+    if abs(k * h - t_s) <= _GRID_TOL * max(1.0, abs(t_s)):
+        return [(k + j) * h for j in range(n + 1)]
+    return [t_s + j * h for j in range(n)] + [t_s + dt_s]
 
 
 def body_ports(model_origin: str) -> tuple[Port, ...]:

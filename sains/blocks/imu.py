@@ -23,7 +23,7 @@ from ..block import Block, rng_from_state, rng_state
 from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
 from ..instruments import IMU_GRADES, TriadErrors
-from .common import SUB_MAX, boolean, integer, real, seed_port, triad_truth_ports
+from .common import SUB_MAX, boolean, integer, real, seed_port, sub_interval_bounds, triad_truth_ports
 from .periodic import samples_until
 
 __all__ = ["Imu"]
@@ -129,13 +129,13 @@ class Imu(Block):
         if not math.isfinite(float(f_sub.sum()) + float(w_sub.sum())):
             raise SainsInputError(f"{self.instance_name} input", "NaN", "true specific force and rate must be finite")
         dv, dth, dt = self._dv_sub, self._dth_sub, self._dt_sub
-        h = dt_s / n_sub
+        bounds = sub_interval_bounds(t_s, dt_s, n_sub)  # the vehicle's sub-intervals
         ts = 1.0 / self.rate
         noise_a = self.acc_noise * math.sqrt(self.rate) * ts
         noise_g = self.gyr_noise * math.sqrt(self.rate) * ts
         total = 0
         for j in range(n_sub):
-            t_end = t_s + dt_s if j == n_sub - 1 else t_s + (j + 1) * h
+            t_end = bounds[j + 1]
             end = samples_until(t_end, self.rate)
             n = end - self.samples_done
             self.samples_done = end

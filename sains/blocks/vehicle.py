@@ -30,7 +30,7 @@ from ..constants import ARCSEC
 from ..errors import SainsInputError
 from ..indexing import IndexSchedule
 from .common import (SUB_MAX, body_ports, boolean, gravity_ports, integer, make_gravity, real, resolve_body,
-                     seed_port, string, unit_quaternion)
+                     seed_port, string, sub_interval_bounds, unit_quaternion)
 
 __all__ = ["Vehicle", "INDEX_MAX", "LEGS_MAX"]
 
@@ -38,8 +38,6 @@ __all__ = ["Vehicle", "INDEX_MAX", "LEGS_MAX"]
 INDEX_MAX = 8
 #: most legs a traverse may have
 LEGS_MAX = 64
-#: a step's start within this fraction of its time of a multiple of its sub-interval is on their grid
-_GRID_TOL = 1e-9
 #: Gauss-Legendre nodes and weights on [0, 1] of the moving vehicle's step means (exact to degree 7)
 _GL_X, _GL_W = (0.5 * (np.polynomial.legendre.leggauss(4)[0] + 1.0), 0.5 * np.polynomial.legendre.leggauss(4)[1])
 
@@ -187,9 +185,7 @@ class Vehicle(Block):
             q, w_lc_c = self.attitude_profile(0.0)
             self._static_frames = (quat_to_mat(q), mat_lm(self.lat, self.lon), r_l(self.body, self.lat, self.h),
                                    self._gravitation_l(self.lat, self.lon, self.h), w_lc_c)
-        self._substeps = int(self.param("substeps"))
-        if not 1 <= self._substeps <= SUB_MAX:
-            raise SainsInputError(f"{self.instance_name}.substeps", self._substeps, f"allowed range is [1, {SUB_MAX}]")
+        self._substeps = int(self.param("substeps"))  # in [1, SUB_MAX]: Block.validate
         self._f_sub = self.out("f_sub_ic_c_mps2")
         self._w_sub = self.out("omega_sub_ic_c_radps")
         self.out("sub_count")[0] = self._substeps
@@ -408,18 +404,15 @@ class Vehicle(Block):
     def step(self, t_s: float, dt_s: float) -> None:
         n = self._substeps
         h = dt_s / n
-        # the sub-intervals' times on the grid k * h when the step is on it (a fixed-step master: times
-        # then do not depend on how the steps are grouped, nor on how the master adds them up)
-        k = round(t_s / h)
-        on_grid = abs(k * h - t_s) <= _GRID_TOL * max(1.0, abs(t_s))
+        bounds = sub_interval_bounds(t_s, dt_s, n)
         for j in range(n):
-            f, w = self._step_mean((k + j) * h if on_grid else t_s + j * h, h)
+            f, w = self._step_mean(bounds[j], h)
             self._f_sub[j], self._w_sub[j] = f, w
             if j < n - 1 and self.traverse is not None:
                 # the path is integrated on from the last time asked: ask at each sub-interval's end, as
                 # single steps do (their outputs), so that its rounding does not depend on the grouping
-                self.traverse.lat_lon((k + j + 1) * h if on_grid else t_s + (j + 1) * h)
-        self._write((k + n) * h if on_grid else t_s + dt_s, f, w)
+                self.traverse.lat_lon(bounds[j + 1])
+        self._write(bounds[n], f, w)
 
     def _step_mean(self, t_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """The means of the case's specific force and inertial rate over ``[t_s, t_s + dt_s]``."""
