@@ -152,7 +152,7 @@ SYSTEM_SECTIONS: dict[str, dict[str, Field]] = {
            description="steps of step_size_s inside one communication step (the vehicle, IMU and filter exchange "
                        "one array of them; the results are those of single steps); auto: the most that keep every "
                        "sensor sample, recorded row, checkpoint and the end on a communication point "
-                       "(orchestrator.scenario.run_substeps)"),
+                       "(orchestrator.stepping.run_substeps)"),
         _f("record_interval_s", NUM, 1.0, 1e-4, 1e6, unit="s", description="time between recorded rows"),
         _f("coupling", str, "gauss-seidel", choices=("gauss-seidel", "jacobi"), description="master algorithm"),
     )},

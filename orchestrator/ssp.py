@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sains.blocks.ekf import SUB_INPUTS
 from sains.errors import SainsInputError
 
 __all__ = ["Connector", "ComponentSpec", "SystemDescription", "standard_system", "write_ssd", "write_ssv", "read_ssd",
@@ -68,10 +69,7 @@ SUB_CONNECTIONS = (
     ("vehicle", "f_sub_ic_c_mps2", "imu", "f_sub_ic_c_mps2"),
     ("vehicle", "omega_sub_ic_c_radps", "imu", "omega_sub_ic_c_radps"),
     ("vehicle", "sub_count", "imu", "sub_count"),
-    ("imu", "dv_sub_c_mps", "ekf", "dv_sub_c_mps"),
-    ("imu", "dtheta_sub_c_rad", "ekf", "dtheta_sub_c_rad"),
-    ("imu", "dt_sub_s", "ekf", "dt_sub_s"),
-    ("imu", "imu_sub_count", "ekf", "imu_sub_count"),
+    *(("imu", name, "ekf", name) for name in SUB_INPUTS),
 )
 
 
@@ -157,8 +155,8 @@ def standard_system(name: str, parameters: dict[str, dict[str, Any]], step_multi
         conns = (interfaces or {}).get(cname) or block_connectors(cls)
         comps.append(ComponentSpec(cname, src, conns, _scalarize_params(cls, parameters.get(cname, {})),
                                    int((step_multiple or {}).get(cname, 1))))
-    conns = STANDARD_CONNECTIONS + (SUB_CONNECTIONS if sub_connections else ())
-    return SystemDescription(name, comps, expand_connections(BLOCKS, conns), parameter_set=name)
+    connections = STANDARD_CONNECTIONS + (SUB_CONNECTIONS if sub_connections else ())
+    return SystemDescription(name, comps, expand_connections(BLOCKS, connections), parameter_set=name)
 
 
 def _fmt(v: Any) -> str:
