@@ -78,7 +78,7 @@ from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 __all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_prediction",
            "mat_lm_partials", "inject", "difference", "reset_rows", "SENSOR_NAMES", "MIN_STAR_SIGMA_RAD",
            "TURN_RATE_RADPS",
-           "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS", "FORWARD_AXIS_C", "odometer_slip_model",
+           "MIN_ALTIMETER_SIGMA_M", "MIN_SPEED_SIGMA_MPS", "COUNTERS", "FORWARD_AXIS_C", "odometer_slip_model",
            "body_velocity_prediction"]
 
 N_ERR = 53
@@ -178,6 +178,10 @@ MIN_STAR_SIGMA_RAD = 1e-6 * ARCSEC
 MIN_ALTIMETER_SIGMA_M = 1e-3
 MIN_SPEED_SIGMA_MPS = 1e-4
 
+
+#: the filter's measurement counters (``SainsEkf.counts``; the EKF block's ``n_<name>`` outputs)
+COUNTERS = ("star_accepted", "star_rejected", "star_invalid", "alt_accepted", "alt_rejected", "zupt_accepted",
+            "zupt_rejected", "speed_accepted", "speed_rejected", "invalid_input", "star_skipped_moving")
 
 #: the rover's forward axis in the case frame (sains.traverse: the case y axis follows the path)
 FORWARD_AXIS_C = 1
@@ -529,9 +533,7 @@ class SainsEkf:
         #: interval sums of the attitude-dependent terms of F while the case turns (None: at rest)
         self._turn: dict | None = None
         self._omega_c = np.zeros(3)  # the last corrected inertial rate, case frame (star smear)
-        self.counts = {k: 0 for k in ("star_accepted", "star_rejected", "star_invalid", "alt_accepted",
-                                      "alt_rejected", "zupt_accepted", "zupt_rejected", "speed_accepted",
-                                      "speed_rejected", "invalid_input", "star_skipped_moving")}
+        self.counts = {k: 0 for k in COUNTERS}
         self.last_nis = {"star": float("nan"), "alt": float("nan"), "zupt": float("nan"), "speed": float("nan")}
         self.last_star_innov = np.zeros(0)
         self._defl_cache: tuple | None = None

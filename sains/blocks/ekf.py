@@ -21,7 +21,7 @@ import numpy as np
 
 from ..block import Block
 from ..constants import ARCSEC
-from ..ekf import N_ERR, N_SENS, FilterConfig, SainsEkf, inject
+from ..ekf import COUNTERS, N_ERR, N_SENS, FilterConfig, SainsEkf, inject
 from ..health import HealthMonitor, known_hips
 from ..ins import NavState
 from .altimeter import Altimeter
@@ -61,9 +61,6 @@ SENSOR_PORTS = (
     ("tt", "turntable_home_error_rad", "rad", 1, "turntable home-angle error (case turned about z from the rover body)"),
 )
 
-_COUNTERS = ("star_accepted", "star_rejected", "star_invalid", "alt_accepted", "alt_rejected",
-             "zupt_accepted", "zupt_rejected", "speed_accepted", "speed_rejected", "invalid_input",
-             "star_skipped_moving")
 
 
 class SainsEkfBlock(Block):
@@ -205,7 +202,7 @@ class SainsEkfBlock(Block):
         real("nis_star", "output", 0.0, "1", "mean normalised innovation squared of the last frame's stars"),
         real("nis_alt", "output", 0.0, "1", "normalised innovation squared of the last altimeter sample"),
         real("nis_zupt", "output", 0.0, "1", "normalised innovation squared of the last zero-velocity update"),
-        *(integer(f"n_{c}", "output", 0, f"count of {c.replace('_', ' ')} measurements") for c in _COUNTERS),
+        *(integer(f"n_{c}", "output", 0, f"count of {c.replace('_', ' ')} measurements") for c in COUNTERS),
         *(integer(f"n_recoveries_{k}", "output", 0, f"recoveries after runs of rejected {w} updates")
           for k, w in (("star", "star"), ("alt", "altimeter"), ("odometer", "odometer"))),
         integer("health_code", "output", 0, "why the filter is not healthy: 0 healthy; bits 1 covariance or state "
@@ -364,7 +361,7 @@ class SainsEkfBlock(Block):
         for key, name in (("star", "nis_star"), ("alt", "nis_alt"), ("zupt", "nis_zupt")):
             v = f.last_nis[key]
             r[lay[name]] = v if math.isfinite(v) else 0.0
-        self.i[lay["counts"]] = [f.counts[c] for c in _COUNTERS]
+        self.i[lay["counts"]] = [f.counts[c] for c in COUNTERS]
         self.i[lay["recoveries"]] = [self.health.recoveries[k] for k in ("star", "alt", "odometer")]
 
     def _layout_slots(self) -> dict:
@@ -384,7 +381,7 @@ class SainsEkfBlock(Block):
         assert sens.stop - sens.start == N_SENS and sig_sens.stop - sig_sens.start == N_SENS
         sig_pos = slice(one("sigma_lat_rad"), one("sigma_h_m") + 1)
         assert sig_pos.stop - sig_pos.start == 3
-        counts = [one(f"n_{c}") for c in _COUNTERS]
+        counts = [one(f"n_{c}") for c in COUNTERS]
         return {"lat": one("lat_rad"), "lon": one("lon_rad"), "h": one("h_m"), "v": rs("v_l_mps"), "q": rs("q_lc"),
                 "sens": sens, "sig_sens": sig_sens, "sig_pos": sig_pos, "sig_v": rs("sigma_v_l_mps"),
                 "sig_att": rs("sigma_att_l_rad"), "cov": rs("cov_enu_m2"), "sig_e": one("sigma_east_m"),
