@@ -25,7 +25,8 @@ walks (their own row, ``Q_e``: the small process noise the filter gives its
 constant parameters), the star noise R_s (camera noise and almanac term), the
 altimeter R_h, the zero-velocity and speed updates R_v, the six IMU
 instrument errors and three star-sensor errors (their parts of ``P0``), the
-model states, the odometer's scale-factor and the turntable's home-angle errors, the initial position, velocity and attitude errors, and the truth-minus-filter
+model states, the odometer's scale-factor and the turntable's home-angle errors,
+the initial position, velocity and attitude errors, and the truth-minus-filter
 gravity model.  The last is not in the filter's covariance: when the world's
 gravity (``[truth]``) and the filter's (``[ekf]``) differ, ``delta g = g_truth - g_filter`` along the
 trajectory forces the same stored-gain error dynamics as a deterministic

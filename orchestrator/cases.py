@@ -2,8 +2,9 @@
 
 The scenario files are the one list: a built-in scenario with ``paper_figure = "Figure N"`` and
 ``paper_sigma_horizontal_m`` is a paper case, and one with ``beyond_paper_of = "<paper case>"``
-goes beyond that case (indexing, roving: issue 10) and is set beside it in the report.  The files are read with :mod:`tomllib` directly
-(only those two keys and the name), so this does not depend on the scenario schema.
+goes beyond that case (indexing, roving: issue 10) and is set beside it in the report.  The files
+are read with :mod:`tomllib` directly (only those keys, the name, the traverse legs and the truth's
+deflection error), so this does not depend on the scenario schema.
 """
 
 from __future__ import annotations
