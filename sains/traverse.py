@@ -170,10 +170,16 @@ class Traverse:
         pts = self._cuts
         return pts[bisect.bisect_right(pts, t0):bisect.bisect_left(pts, t1)]
 
+    def _phase_index(self, t: float) -> int | None:
+        """The index of the phase holding ``t``; None after the last leg (at rest where it ended)."""
+        if t >= self.t_end:
+            return None
+        return max(bisect.bisect_right(self.starts, t) - 1, 0)
+
     def _phase(self, t: float):
-        if t >= self.t_end:  # after the last leg: at rest where it ended
+        k = self._phase_index(t)
+        if k is None:
             return (self.t_end, math.inf, "rest", (self.final_heading, None)), self.distance_m
-        k = max(bisect.bisect_right(self.starts, t) - 1, 0)
         return self.phases[k], None
 
     def _kin(self, t: float) -> tuple:
@@ -203,9 +209,9 @@ class Traverse:
         return self._kin(t)[:7]
 
     def _motion(self, t: float):
-        if t >= self.t_end:  # after the last leg: at rest where it ended
+        k = self._phase_index(t)
+        if k is None:  # after the last leg: at rest where it ended
             return self.distance_m, 0.0, 0.0, self.final_heading, 0.0, 0.0, 0.0
-        k = max(bisect.bisect_right(self.starts, t) - 1, 0)
         a, b, kind, data = self.phases[k]
         if kind == "turn":
             psi0, r = data
