@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import tomllib
 
 import numpy as np
 import pytest
@@ -64,10 +65,10 @@ def test_ten_substeps_are_ten_steps_bit_for_bit(name, duration_s):
     _assert_same(_table(scn, 1), _table(scn, 10))
 
 
-def test_substeps_on_a_traverse_with_indexing_are_single_steps_bit_for_bit(tmp_path):
+def test_substeps_on_a_traverse_with_indexing_are_single_steps_bit_for_bit():
     """A rover that indexes, turns to its heading and drives on rough terrain: the truth's Gauss-Legendre
     step means, taken per sub-interval, and the odometer's body-velocity updates."""
-    scn = parse_scenario(__import__("tomllib").loads(TRAVERSE), "sub_traverse", "test", TRAVERSE)
+    scn = parse_scenario(tomllib.loads(TRAVERSE), "sub_traverse", "test", TRAVERSE)
     assert run_substeps(scn) == 10
     a, b = _table(scn, 1), _table(scn, 10)
     assert a["distance_true_m"][-1] > 5.0  # it drove
@@ -87,19 +88,14 @@ def test_auto_takes_the_most_that_keep_every_exchange_on_a_communication_point()
     assert run_substeps(base.with_overrides(record_interval_s=0.1)) == 1
 
 
-@pytest.mark.parametrize("extra, where", [
-    ("[altimeter]\nrate_hz = 3.0\n", "altimeter sample interval"),
-    ("[scenario]\n", None),
+@pytest.mark.parametrize("scenario_lines, extra, where", [
+    ("substeps = 10", "[altimeter]\nrate_hz = 3.0\n", "altimeter sample interval"),
+    ("substeps = 10\nrecord_interval_s = 0.5", "", "scenario.record_interval_s"),  # 0.5 s: no multiple of 1 s
 ])
-def test_a_substeps_number_that_moves_a_sample_is_one_line_exit_2(tmp_path, extra, where):
-    text = load_scenario("mars_mimu").text.replace('imu_grade = "mimu"', 'imu_grade = "mimu"\nsubsteps = 10')
-    if where is None:  # a record interval of 0.5 s is not a whole number of 1 s steps
-        text = text.replace("substeps = 10", "substeps = 10\nrecord_interval_s = 0.5")
-        where = "scenario.record_interval_s"
-    else:
-        text += extra
+def test_a_substeps_number_that_moves_a_sample_is_one_line_exit_2(tmp_path, scenario_lines, extra, where):
+    text = load_scenario("mars_mimu").text.replace('imu_grade = "mimu"', f'imu_grade = "mimu"\n{scenario_lines}')
     p = tmp_path / "s.toml"
-    p.write_text(text)
+    p.write_text(text + extra)
     r = subprocess.run([sys.executable, "-m", "orchestrator.cli", str(p), "--no-plot", "--out", str(tmp_path / "o")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2, r.stderr
