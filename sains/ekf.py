@@ -70,8 +70,9 @@ from .attitude import mat_to_quat, quat_conj, quat_mult, quat_normalize, quat_to
 from .bodies import Body
 from .chi2 import chi2_quantile
 from .constants import ARCSEC
+from .gravity import check_geodetic
 from .geodesy import cross3, geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
-from .indexing import star_smear_variance
+from .indexing import star_smear_variances
 from .ins import Mechanization, NavState, centrifugal_l
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 
@@ -301,7 +302,9 @@ def inject(nav: NavState, sens: np.ndarray, dx: np.ndarray) -> tuple[NavState, n
 def _inject(nav: NavState, sens: np.ndarray, dx: np.ndarray):
     """:func:`inject`, and the level frames it made (``mat_lm0``, ``Psi0``, ``mat_lm1``; None when the
     position does not move), which :func:`_reset_rows` needs as well."""
-    lat1, lon1 = nav.lat_rad + dx[0], nav.lon_rad + dx[1]
+    # Python floats, not numpy scalars: the scalar arithmetic downstream (mechanization, gravity)
+    # is several times faster on them, with the same IEEE results
+    lat1, lon1 = float(nav.lat_rad + dx[0]), float(nav.lon_rad + dx[1])
     dth = dx[6:9]
     if dx[0] == 0.0 and dx[1] == 0.0:
         q = quat_normalize(quat_mult(rotvec_to_quat(dth), nav.q_lc))
@@ -314,7 +317,7 @@ def _inject(nav: NavState, sens: np.ndarray, dx: np.ndarray):
         rho_l = quat_to_rotvec(mat_to_quat(c_lm1 @ c_lm0.T))  # old level frame to new
         q = quat_normalize(quat_mult(rotvec_to_quat(rho_l), quat_mult(rotvec_to_quat(phi_l), nav.q_lc)))
         frames = (c_lm0, psi0, c_lm1)
-    out = NavState(lat1, lon1, nav.h_m + dx[2], nav.v_l_mps + dx[3:6], q)
+    out = NavState(lat1, lon1, float(nav.h_m + dx[2]), nav.v_l_mps + dx[3:6], q)
     return out, sens + dx[9:], frames
 
 
@@ -337,6 +340,33 @@ def difference(nav: NavState, sens: np.ndarray, nav_true: NavState, sens_true: n
 
 def _total_gravity_l(body: Body, gravity, lat: float, lon: float, h: float) -> np.ndarray:
     return np.asarray(gravity.gravitation_l(lat, lon, h)) + centrifugal_l(body, lat, h)
+
+
+def _total_gravity_floats(body: Body, gravity, lat: float, lon: float, h: float) -> tuple[float, float, float]:
+    """:func:`_total_gravity_l` in Python floats, the same arithmetic (the gravity gradient's seven
+    evaluations per Jacobian): the field's ENU components for a point checked once by the caller,
+    plus ``-W_im x (W_im x r_l)`` written out (``W_im`` and ``r_l`` have no east component)."""
+    enu = getattr(gravity, "_enu_floats", None)
+    if enu is None:  # another gravity object: its public method
+        ge, gn, gu = np.asarray(gravity.gravitation_l(lat, lon, h), dtype=float).tolist()
+    else:
+        ge, gn, gu = enu(lat, lon, h, False)
+    om = body.omega_radps
+    s, c = math.sin(lat), math.cos(lat)
+    w1, w2 = om * c, om * s  # omega_im_l
+    e2 = body.e2
+    w = math.sqrt(1.0 - e2 * s * s)
+    r1, r2 = -body.a_m * e2 * c * s / w, body.a_m * w + h  # r_l
+    x0 = w1 * r2 - w2 * r1  # W_im x r_l = (x0, 0 * ..., ...)
+    x1 = w2 * 0.0 - 0.0 * r2
+    x2 = 0.0 * r1 - w1 * 0.0
+    return (ge + -(w1 * x2 - w2 * x1), gn + -(w2 * x0 - 0.0 * x2), gu + -(0.0 * x1 - w1 * x0))
+
+
+def _central(plus, minus, eps: float) -> np.ndarray:
+    """The central difference ``(plus - minus) / (2 eps)`` of two triples of floats."""
+    d = 2 * eps
+    return np.array([(plus[0] - minus[0]) / d, (plus[1] - minus[1]) / d, (plus[2] - minus[2]) / d])
 
 
 def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_c_mps2: np.ndarray,
@@ -388,12 +418,14 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
     # --- velocity (eq. 16)
     sv = skew(v)
     eps_lat, eps_lon, eps_h = 1e-7, 1e-7, 1.0
-    g_lat = (_total_gravity_l(body, gravity, lat + eps_lat, lon, h)
-             - _total_gravity_l(body, gravity, lat - eps_lat, lon, h)) / (2 * eps_lat)
-    g_lon = (_total_gravity_l(body, gravity, lat, lon + eps_lon, h)
-             - _total_gravity_l(body, gravity, lat, lon - eps_lon, h)) / (2 * eps_lon)
-    g_h = (_total_gravity_l(body, gravity, lat, lon, h + eps_h)
-           - _total_gravity_l(body, gravity, lat, lon, h - eps_h)) / (2 * eps_h)
+    check_geodetic(body, lat - eps_lat, lon, h - eps_h)  # the points below: checked once
+    check_geodetic(body, lat + eps_lat, lon, h)
+    g_lat = _central(_total_gravity_floats(body, gravity, lat + eps_lat, lon, h),
+                     _total_gravity_floats(body, gravity, lat - eps_lat, lon, h), eps_lat)
+    g_lon = _central(_total_gravity_floats(body, gravity, lat, lon + eps_lon, h),
+                     _total_gravity_floats(body, gravity, lat, lon - eps_lon, h), eps_lon)
+    g_h = _central(_total_gravity_floats(body, gravity, lat, lon, h + eps_h),
+                   _total_gravity_floats(body, gravity, lat, lon, h - eps_h), eps_h)
     F[3:6, 0] = g_lat + sv @ (dwml_dlat + 2.0 * dwim_dlat)
     F[3:6, 1] = g_lon
     F[3:6, 2] = g_h + sv @ dwml_dh
@@ -404,7 +436,7 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
     F[3:6, IDX["xa"]] = -c_lc * a_meas  # -c_lc @ diag(a_meas)
     F[3:6, IDX["na"]] = -c_lc @ nonorthogonality_jacobian(a_meas)
     # omitted deflection: the horizontal gravity the filter's field lacks is g_up * [eta, xi]
-    g_up = float(_total_gravity_l(body, gravity, lat, lon, h)[2])
+    g_up = _total_gravity_floats(body, gravity, lat, lon, h)[2]
     F[3, IDX["dfl"].start + 1] = g_up
     F[4, IDX["dfl"].start] = g_up
     F[5, IDX["dgu"].start] = 1.0
@@ -480,29 +512,60 @@ def joseph_update(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray, PH
 
 def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Predicted star measurement (eq. 9, without noise) and its Jacobian (3 x N_ERR)."""
+    y, H = star_predictions(nav, sens, np.asarray(s_m, dtype=float).reshape(1, 3))
+    return y[0], H
+
+
+def star_predictions(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`star_prediction` of the ``n`` almanac directions ``s_m`` (n x 3) of one frame at once:
+    the predictions (n x 3) and the stacked Jacobian (3n x N_ERR, star ``j`` in rows ``3j..3j+2``).
+
+    ``y = M_s (mat_lc^T mat_lm s_m' + b_s)`` with ``M_s = I + Y(ns) + diag(xs)`` and
+    ``s_m' = s_m + rot x s_m``; the frame's matrices are formed once and the per-star products
+    are matrix products over all stars (summation order of the dot products differs from
+    one star at a time at rounding level).
+    """
     c_lc = quat_to_mat(nav.q_lc)
     c_lm = mat_lm(nav.lat_rad, nav.lon_rad)
     rot = sens[_S["rot"]]
-    s_m0 = s_m
+    s_m0 = np.asarray(s_m, dtype=float)
+    s_m = s_m0
     if rot.any():  # the estimated rotation of the true planet-fixed frame (zero: exactly s_m)
-        s_m = s_m + cross3(rot, s_m)
-    s_l = c_lm @ s_m
-    s_c = c_lc.T @ s_l
+        s_m = s_m0 + np.cross(rot, s_m0)
+    s_l = s_m @ c_lm.T
     b_s = sens[_S["bs"]]
     m_s = np.eye(3) + nonorthogonality_matrix(sens[_S["ns"]]) + np.diag(sens[_S["xs"]])
-    u = s_c + b_s
-    y = m_s @ u
+    u = s_l @ c_lc + b_s  # s_c + b_s
+    y = u @ m_s.T
     d_lat, d_lon = mat_lm_partials(nav.lat_rad, nav.lon_rad)
-    H = np.zeros((3, N_ERR))
     mct = m_s @ c_lc.T
-    H[:, 0] = mct @ (d_lat @ s_m)
-    H[:, 1] = mct @ (d_lon @ s_m)
-    H[:, 6:9] = mct @ skew(s_l)
-    H[:, IDX["bs"]] = m_s
-    H[:, IDX["xs"]] = np.diag(u)
-    H[:, IDX["ns"]] = nonorthogonality_jacobian(u)
-    H[:, IDX["rot"]] = -mct @ c_lm @ skew(s_m0)
-    return y, H
+    n = len(s_m)
+    H = np.zeros((n, 3, N_ERR))
+    H[:, :, 0] = s_m @ (mct @ d_lat).T
+    H[:, :, 1] = s_m @ (mct @ d_lon).T
+    # mct @ skew(s_l): column k is mct @ (s_l x e_k), i.e. -(mct @ skew(e_k)) @ s_l
+    H[:, :, 6:9] = np.einsum("ab,jbc->jac", mct, _skews(s_l))
+    H[:, :, IDX["bs"]] = m_s
+    k = np.arange(3)
+    H[:, k, IDX["xs"].start + k] = u
+    ns = IDX["ns"].start  # nonorthogonality_jacobian(u), row by row
+    H[:, 0, ns] = -u[:, 2]
+    H[:, 0, ns + 1] = u[:, 1]
+    H[:, 1, ns + 2] = u[:, 2]
+    H[:, 1, ns + 3] = -u[:, 0]
+    H[:, 2, ns + 4] = -u[:, 1]
+    H[:, 2, ns + 5] = u[:, 0]
+    H[:, :, IDX["rot"]] = np.einsum("ab,jbc->jac", -mct @ c_lm, _skews(s_m0))
+    return y, H.reshape(3 * n, N_ERR)
+
+
+def _skews(v: np.ndarray) -> np.ndarray:
+    """:func:`skew` of each row of ``v`` (n x 3): n x 3 x 3."""
+    out = np.zeros((len(v), 3, 3))
+    out[:, 0, 1], out[:, 0, 2] = -v[:, 2], v[:, 1]
+    out[:, 1, 0], out[:, 1, 2] = v[:, 2], -v[:, 0]
+    out[:, 2, 0], out[:, 2, 1] = -v[:, 1], v[:, 0]
+    return out
 
 
 #: a case turning faster than this relative to inertial space is "turning" for the covariance
@@ -774,18 +837,15 @@ class SainsEkf:
         site = geodetic_to_pf(self.body, self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)
         s_m_all = np.atleast_2d(self.star_directions_pf(t_tdb_s, site, [hips[k] for k in good]))
         n = len(good)
-        H = np.empty((3 * n, N_ERR))
-        r = np.empty(3 * n)
-        R = np.zeros((3 * n, 3 * n))
-        eye = np.eye(3)
-        for j, k in enumerate(good):
-            y, Hj = star_prediction(self.nav, self.sens, s_m_all[j])
-            rows = slice(3 * j, 3 * j + 3)
-            H[rows] = Hj
-            r[rows] = s_meas[k] - y
-            u = y / np.linalg.norm(y)
-            R[rows, rows] = ((self._r_star + star_smear_variance(self.cfg.star_exposure_s, self._omega_c, u)) * eye
-                             + self._r_almanac * (eye - np.outer(u, u)))
+        y, H = star_predictions(self.nav, self.sens, s_m_all)
+        r = (s_meas[good] - y).reshape(3 * n)
+        u = y / np.sqrt(np.einsum("ja,ja->j", y, y))[:, None]
+        # white noise (with the smear of a turning camera) on every axis, the almanac error across the line of sight
+        white = self._r_star + star_smear_variances(self.cfg.star_exposure_s, self._omega_c, u)
+        blocks_r = white[:, None, None] * np.eye(3) + self._r_almanac * (np.eye(3) - u[:, :, None] * u[:, None, :])
+        R = np.zeros((n, 3, n, 3))
+        R[np.arange(n), :, np.arange(n), :] = blocks_r
+        R = R.reshape(3 * n, 3 * n)
         # each star's gate: its own 3x3 block of S
         PHt = self.P @ H.T
         blocks = np.einsum("jai,jib->jab", H.reshape(n, 3, N_ERR), PHt.reshape(N_ERR, n, 3).transpose(1, 0, 2))
@@ -934,6 +994,7 @@ class SainsEkf:
             "counts": dict(self.counts), "last_nis": dict(self.last_nis),
             "last_star_innov": self.last_star_innov.copy(),
             "gcache": (self.mech._g.key, self.mech._g.g0.copy(), self.mech._g.grad_up),
+            "gcache_grad_ne": self.mech._g.grad_ne.copy(),
             "turn": None if self._turn is None else {k: v.copy() for k, v in self._turn.items()},
             "omega_c": self._omega_c.copy(),
             "mech_prev": None if self.mech.prev is None else (self.mech.prev[0].copy(), self.mech.prev[1].copy()),
@@ -958,6 +1019,11 @@ class SainsEkf:
         self.last_star_innov = np.array(st["last_star_innov"])
         key, g0, grad = st["gcache"]
         self.mech._g.key, self.mech._g.g0, self.mech._g.grad_up = key, np.array(g0), grad
+        grad_ne = st.get("gcache_grad_ne")
+        if grad_ne is not None:
+            self.mech._g.grad_ne = np.array(grad_ne, dtype=float)
+        elif self.mech._g.horizontal_gradient:  # a state from before the horizontal gradient was kept
+            self.mech._g.key = None  # evaluate the field and its gradient afresh at the next interval
         turn = st.get("turn")
         self._turn = None if turn is None else {k: np.array(v, dtype=float) for k, v in turn.items()}
         self._omega_c = np.array(st.get("omega_c", np.zeros(3)), dtype=float)

@@ -1049,6 +1049,10 @@ class GravityModel:
         return g0 * (1.0 - 2.0 / a * (k1 - 2.0 * f * s2) * h + 3.0 * h * h / (a * a))
 
     def _enu(self, lat, lon, h, with_centrifugal: bool) -> np.ndarray:
+        return np.array(self._enu_floats(lat, lon, h, with_centrifugal))
+
+    def _enu_floats(self, lat, lon, h, with_centrifugal: bool) -> tuple[float, float, float]:
+        """:meth:`_enu` as Python floats, for a checked point (the filter's gravity gradient)."""
         sl, cl = math.sin(lat), math.cos(lat)
         so, co = math.sin(lon), math.cos(lon)
         body = self.body
@@ -1060,20 +1064,20 @@ class GravityModel:
         if self._normal:
             gamma = self._normal_up(lat, h)
             if with_centrifugal:
-                return np.array([0.0, 0.0, -gamma])
+                return 0.0, 0.0, -gamma
             # gravitation = gravity - centrifugal; centrifugal = w^2 (x, y, 0) in m.
             cx, cy = self._w2 * x, self._w2 * y
             ge = -(-so * cx + co * cy)
             gn = -(-sl * co * cx - sl * so * cy)
             gu = -gamma - (cl * co * cx + cl * so * cy)
-            return np.array([ge, gn, gu])
+            return ge, gn, gu
         gx, gy, gz = self._sh_m(x, y, z)
         if with_centrifugal:
             gx += self._w2 * x
             gy += self._w2 * y
-        return np.array([-so * gx + co * gy,
-                         -sl * co * gx - sl * so * gy + cl * gz,
-                         cl * co * gx + cl * so * gy + sl * gz])
+        return (-so * gx + co * gy,
+                -sl * co * gx - sl * so * gy + cl * gz,
+                cl * co * gx + cl * so * gy + sl * gz)
 
     # --- public ----------------------------------------------------------------------------------
     def gravitation_l(self, lat_rad: float, lon_rad: float, h_m: float) -> np.ndarray:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["IndexSchedule", "rotating_mean", "sinc", "star_smear_variance"]
+__all__ = ["IndexSchedule", "rotating_mean", "sinc", "star_smear_variance", "star_smear_variances"]
 
 
 def sinc(x: float) -> float:
@@ -137,7 +137,13 @@ def star_smear_variance(exposure_s: float, omega_ic_c_radps: np.ndarray, s_c: np
     """Variance per axis a star's smear adds: a uniform streak of length ``exposure |omega x s|``
     (the star's apparent motion over the exposure) has the RMS ``length / sqrt(12)`` about its
     centre, the direction at mid-exposure."""
+    return float(star_smear_variances(exposure_s, omega_ic_c_radps, np.reshape(s_c, (1, 3)))[0])
+
+
+def star_smear_variances(exposure_s: float, omega_ic_c_radps: np.ndarray, s_c: np.ndarray) -> np.ndarray:
+    """:func:`star_smear_variance` of each direction (row) of ``s_c`` (n x 3)."""
+    s_c = np.asarray(s_c, dtype=float)
     if exposure_s <= 0.0:
-        return 0.0
-    length = exposure_s * float(np.linalg.norm(np.cross(omega_ic_c_radps, s_c)))
-    return length * length / 12.0
+        return np.zeros(len(s_c))
+    streak = exposure_s * np.cross(omega_ic_c_radps, s_c)
+    return np.einsum("ja,ja->j", streak, streak) / 12.0

@@ -120,14 +120,13 @@ class _GravityCache:
         if key is not None:
             if self._key_terms is None or self._key_terms[0] is not key:  # key or g0 set from outside
                 self._set_terms()
-            _, lat0, lon0, h0, r_m, r_p, cos0, g0 = self._key_terms
+            _, lat0, lon0, h0, r_m, r_p, cos0, g0, gn = self._key_terms
             dn = (lat - lat0) * r_m
             de = (lon - lon0) * r_p * cos0
             if dn * dn + de * de + (h - h0) ** 2 < self.move_m ** 2:
                 if self.horizontal_gradient:
-                    gn = self.grad_ne
-                    return (g0[0] + (gn[0, 0] * dn + gn[0, 1] * de), g0[1] + (gn[1, 0] * dn + gn[1, 1] * de),
-                            (g0[2] + self.grad_up * (h - h0)) + (gn[2, 0] * dn + gn[2, 1] * de))
+                    return (g0[0] + (gn[0][0] * dn + gn[0][1] * de), g0[1] + (gn[1][0] * dn + gn[1][1] * de),
+                            (g0[2] + self.grad_up * (h - h0)) + (gn[2][0] * dn + gn[2][1] * de))
                 return g0[0], g0[1], g0[2] + self.grad_up * (h - h0)
         self.key = (lat, lon, h)
         self.g0 = np.asarray(self.gravity.gravitation_l(lat, lon, h), dtype=float)
@@ -143,10 +142,12 @@ class _GravityCache:
         return tuple(self._key_terms[7])
 
     def _set_terms(self) -> None:
-        """What the move test and the cached value need of the key, computed once per key."""
+        """What the move test and the cached value need of the key, computed once per key (Python
+        floats: the scalar arithmetic of every IMU interval runs on them)."""
         lat0, lon0, h0 = self.key
         r_m, r_p = radii_of_curvature(self.body, lat0)
-        self._key_terms = (self.key, lat0, lon0, h0, r_m, r_p, math.cos(lat0), self.g0.tolist())
+        self._key_terms = (self.key, lat0, lon0, h0, float(r_m), float(r_p), math.cos(lat0), self.g0.tolist(),
+                           self.grad_ne.tolist())
 
 
 class Mechanization:

@@ -302,3 +302,32 @@ def test_lunar_start_from_ten_kilometres_keeps_position_and_deflection_apart():
     for axis in ("north", "east"):
         assert abs(f[f"error_{axis}_m"]) < 3.0 * f[f"sigma_{axis}_m"]
         assert abs(f[f"astro_error_{axis}_m"]) < 3.0 * f[f"sigma_astro_{axis}_m"]
+
+
+def test_state_round_trip_keeps_the_gravity_gradient_of_a_moving_filter(mars):
+    """A filter with motion corrections follows the horizontal gravity gradient between field
+    evaluations; a fresh filter restored from its state continues bit for bit (the gradient is
+    part of the state: without it the restored filter's gravity was off by the gradient times
+    the move, ~1e-8 m/s^2 per metre)."""
+    body, grav = mars
+    cfg = default_config(motion_corrections=True)
+
+    def filt():
+        f = SainsEkf(body, grav, cfg)
+        f.reset(NavState(math.radians(10.0), math.radians(20.0), -1000.0, np.array([0.3, 0.4, 0.0])),
+                np.eye(N_ERR) * 1e-6)
+        return f
+
+    dt, g_up = 0.1, 3.71
+    dv, dth = np.array([0.0, 0.0, g_up * dt]), np.zeros(3)
+    a = filt()
+    for _ in range(30):  # 3 s at 0.5 m/s: inside the 10 m of one evaluation
+        a.propagate(dv, dth, dt)
+    assert np.any(a.mech._g.grad_ne != 0.0)
+    b = filt()
+    b.set_state(a.get_state())
+    for _ in range(30):
+        a.propagate(dv, dth, dt)
+        b.propagate(dv, dth, dt)
+    np.testing.assert_array_equal(a.nav.as_vector(), b.nav.as_vector())
+    np.testing.assert_array_equal(a.P, b.P)

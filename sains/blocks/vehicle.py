@@ -39,7 +39,9 @@ INDEX_MAX = 8
 #: most legs a traverse may have
 LEGS_MAX = 64
 #: Gauss-Legendre nodes and weights on [0, 1] of the moving vehicle's step means (exact to degree 7)
-_GL_X, _GL_W = (0.5 * (np.polynomial.legendre.leggauss(4)[0] + 1.0), 0.5 * np.polynomial.legendre.leggauss(4)[1])
+# Python floats (the times built from them feed the path's scalar arithmetic)
+_GL_X, _GL_W = ((0.5 * (np.polynomial.legendre.leggauss(4)[0] + 1.0)).tolist(),
+                (0.5 * np.polynomial.legendre.leggauss(4)[1]).tolist())
 
 
 class Vehicle(Block):
