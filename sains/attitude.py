@@ -13,14 +13,19 @@ import math
 
 import numpy as np
 
+def _floats(q):
+    """The components as Python floats when ``q`` is an array (faster arithmetic, the same results)."""
+    return q.tolist() if type(q) is np.ndarray else q
+
+
 __all__ = ["quat_mult", "quat_to_mat", "mat_to_quat", "rotvec_to_quat", "quat_to_rotvec",
            "b_matrix", "quat_conj", "quat_normalize"]
 
 
 def quat_mult(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a (x) b`` (scalar last)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
+    ax, ay, az, aw = _floats(a)
+    bx, by, bz, bw = _floats(b)
     return np.array([
         aw * bx + ax * bw + ay * bz - az * by,
         aw * by - ax * bz + ay * bw + az * bx,
@@ -42,7 +47,7 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion (the transpose of the paper's eq. 22)."""
-    x, y, z, w = q
+    x, y, z, w = _floats(q)
     return np.array([
         [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
         [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
@@ -52,26 +57,26 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
 
 def mat_to_quat(m: np.ndarray) -> np.ndarray:
     """Unit quaternion (scalar last, q4 >= 0) of a rotation matrix (Shepperd's method)."""
-    m = np.asarray(m, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    cands = [tr, m[0, 0], m[1, 1], m[2, 2]]
-    k = int(np.argmax(cands))
+    m = np.asarray(m, dtype=float).tolist()  # Python floats: the same arithmetic, faster
+    tr = m[0][0] + m[1][1] + m[2][2]
+    cands = [tr, m[0][0], m[1][1], m[2][2]]
+    k = cands.index(max(cands))  # the first of the largest, as np.argmax
     if k == 0:
         w = 0.5 * math.sqrt(1.0 + tr)
         f = 0.25 / w
-        q = [(m[2, 1] - m[1, 2]) * f, (m[0, 2] - m[2, 0]) * f, (m[1, 0] - m[0, 1]) * f, w]
+        q = [(m[2][1] - m[1][2]) * f, (m[0][2] - m[2][0]) * f, (m[1][0] - m[0][1]) * f, w]
     elif k == 1:
-        x = 0.5 * math.sqrt(1.0 + 2 * m[0, 0] - tr)
+        x = 0.5 * math.sqrt(1.0 + 2 * m[0][0] - tr)
         f = 0.25 / x
-        q = [x, (m[0, 1] + m[1, 0]) * f, (m[0, 2] + m[2, 0]) * f, (m[2, 1] - m[1, 2]) * f]
+        q = [x, (m[0][1] + m[1][0]) * f, (m[0][2] + m[2][0]) * f, (m[2][1] - m[1][2]) * f]
     elif k == 2:
-        y = 0.5 * math.sqrt(1.0 + 2 * m[1, 1] - tr)
+        y = 0.5 * math.sqrt(1.0 + 2 * m[1][1] - tr)
         f = 0.25 / y
-        q = [(m[0, 1] + m[1, 0]) * f, y, (m[1, 2] + m[2, 1]) * f, (m[0, 2] - m[2, 0]) * f]
+        q = [(m[0][1] + m[1][0]) * f, y, (m[1][2] + m[2][1]) * f, (m[0][2] - m[2][0]) * f]
     else:
-        z = 0.5 * math.sqrt(1.0 + 2 * m[2, 2] - tr)
+        z = 0.5 * math.sqrt(1.0 + 2 * m[2][2] - tr)
         f = 0.25 / z
-        q = [(m[0, 2] + m[2, 0]) * f, (m[1, 2] + m[2, 1]) * f, z, (m[1, 0] - m[0, 1]) * f]
+        q = [(m[0][2] + m[2][0]) * f, (m[1][2] + m[2][1]) * f, z, (m[1][0] - m[0][1]) * f]
     return quat_normalize(np.array(q))
 
 

@@ -20,16 +20,23 @@ __all__ = [
 ]
 
 
+def _triple(v):
+    """A 3-vector's components as Python floats when it is an array (the arithmetic on them is several
+    times faster than on numpy scalars, with the same IEEE results)."""
+    return v.tolist() if type(v) is np.ndarray else v
+
+
 def cross3(a, b) -> np.ndarray:
     """Cross product of two 3-vectors (a fast ``np.cross`` for the hot paths)."""
-    a0, a1, a2 = a
-    b0, b1, b2 = b
+    a0, a1, a2 = _triple(a)
+    b0, b1, b2 = _triple(b)
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrix: ``skew(a) @ b == cross(a, b)`` (the paper's F, eq. 17)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    v0, v1, v2 = _triple(v)
+    return np.array([[0.0, -v2, v1], [v2, 0.0, -v0], [-v1, v0, 0.0]])
 
 
 def radii_of_curvature(body: Body, lat_rad):
@@ -39,6 +46,9 @@ def radii_of_curvature(body: Body, lat_rad):
     ``R_p = a / (1 - e^2 sin^2 phi)^(1/2)``.
     """
     e2 = body.e2
+    if type(lat_rad) is float:  # one point: the same arithmetic in floats (math gives numpy's results)
+        w2 = 1.0 - e2 * math.sin(lat_rad) ** 2
+        return body.a_m * (1.0 - e2) / (w2 * math.sqrt(w2)), body.a_m / math.sqrt(w2)
     w2 = 1.0 - e2 * np.sin(lat_rad) ** 2
     r_p = body.a_m / np.sqrt(w2)
     r_m = body.a_m * (1.0 - e2) / (w2 * np.sqrt(w2))
@@ -119,8 +129,8 @@ def pf_to_geodetic(body: Body, r_m: np.ndarray) -> tuple[float, float, float]:
 
 def mat_lm(lat_rad: float, lon_rad: float) -> np.ndarray:
     """Planet-fixed to east-north-up at (lat, lon): rows are e, n, u in m."""
-    sl, cl = np.sin(lat_rad), np.cos(lat_rad)
-    so, co = np.sin(lon_rad), np.cos(lon_rad)
+    sl, cl = math.sin(lat_rad), math.cos(lat_rad)
+    so, co = math.sin(lon_rad), math.cos(lon_rad)
     return np.array([
         [-so, co, 0.0],
         [-sl * co, -sl * so, cl],

@@ -34,13 +34,13 @@ __all__ = [
 
 def nonorthogonality_matrix(nu: np.ndarray) -> np.ndarray:
     """The matrix ``Y`` of equation (2) from ``nu = [xy, xz, yx, yz, zx, zy]``."""
-    xy, xz, yx, yz, zx, zy = nu
+    xy, xz, yx, yz, zx, zy = nu.tolist() if type(nu) is np.ndarray else nu
     return np.array([[0.0, xz, -xy], [-yz, 0.0, yx], [zy, -zx, 0.0]])
 
 
 def nonorthogonality_jacobian(v: np.ndarray) -> np.ndarray:
     """``d(Y(nu) v)/d nu`` (3 x 6): ``Y(nu) @ v == nonorthogonality_jacobian(v) @ nu``."""
-    x, y, z = v
+    x, y, z = v.tolist() if type(v) is np.ndarray else v
     return np.array([
         [-z, y, 0.0, 0.0, 0.0, 0.0],
         [0.0, 0.0, z, -x, 0.0, 0.0],
