@@ -694,6 +694,7 @@ class Almanac:
         t_tt = (self.catalogue.epoch_jd_tt - J2000_JD_TDB) * SECONDS_PER_DAY
         self.epoch_tdb_s = t_tt + load_leap_seconds().tdb_minus_tt_s(t_tt)
         self._u0, self._dist_m, self._vel_mps = _star_vectors_of(self.catalogue)
+        self._bright_hip_mag: tuple | None = None  # coarse_pf's HIP numbers and magnitudes of self._bright
         self._bright = _block(np.flatnonzero(self.catalogue.hp_mag <= self.mag_max),
                               self._u0, self._dist_m, self._vel_mps)
         self._last_state: _EpochState | None = None
@@ -888,4 +889,11 @@ class Almanac:
         u = blk.u0 + blk.pm_radps * (t - self.epoch_tdb_s)
         u /= np.sqrt(_dot(u, u))[:, None]
         s_m = u @ self.body.rotation.mat_mj(t).T
+        if blk is self._bright:  # the catalogue columns of the bright block: read-only, made once
+            if self._bright_hip_mag is None:
+                hip_b, mag_b = self.catalogue.hip[blk.rows].astype(np.int64), self.catalogue.hp_mag[blk.rows]
+                hip_b.setflags(write=False)
+                mag_b.setflags(write=False)
+                self._bright_hip_mag = (hip_b, mag_b)
+            return CoarsePF(*self._bright_hip_mag, s_m)
         return CoarsePF(self.catalogue.hip[blk.rows].astype(np.int64), self.catalogue.hp_mag[blk.rows], s_m)

@@ -23,6 +23,7 @@ part before ``R3(W)``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,21 +44,27 @@ PCK_MODELS = {
 }
 
 
+def _cos_sin(angle_rad) -> tuple[float, float]:
+    """cos and sin, in floats for a scalar (math gives numpy's results; faster arithmetic after)."""
+    a = float(angle_rad)
+    return math.cos(a), math.sin(a)
+
+
 def rot1(angle_rad: float) -> np.ndarray:
     """Frame rotation about x by ``angle_rad`` (passive, as SPICE's ROTATE)."""
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    c, s = _cos_sin(angle_rad)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
 
 
 def rot2(angle_rad: float) -> np.ndarray:
     """Frame rotation about y by ``angle_rad`` (passive, as SPICE's ROTATE)."""
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    c, s = _cos_sin(angle_rad)
     return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
 
 
 def rot3(angle_rad: float) -> np.ndarray:
     """Frame rotation about z by ``angle_rad`` (passive, as SPICE's ROTATE)."""
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    c, s = _cos_sin(angle_rad)
     return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
@@ -93,9 +100,9 @@ class RotationModel:
         """(alpha0, delta0, W) in radians and their rates in rad/s."""
         d = t_tdb_s / SECONDS_PER_DAY
         T = d / DAYS_PER_JULIAN_CENTURY
-        ra, dra = _poly(np.asarray(self.pole_ra_deg), T)
-        dec, ddec = _poly(np.asarray(self.pole_dec_deg), T)
-        w, dw = _poly(np.asarray(self.pm_deg), d)
+        ra, dra = _poly(self.pole_ra_deg, T)
+        dec, ddec = _poly(self.pole_dec_deg, T)
+        w, dw = _poly(self.pm_deg, d)
         dra /= DAYS_PER_JULIAN_CENTURY  # per day
         ddec /= DAYS_PER_JULIAN_CENTURY
         if self.angles_deg:

@@ -134,19 +134,28 @@ class Imu(Block):
         noise_a = self.acc_noise * math.sqrt(self.rate) * ts
         noise_g = self.gyr_noise * math.sqrt(self.rate) * ts
         total = 0
+        ends = [samples_until(t, self.rate) for t in bounds[1:]]
+        counts = [b - a for a, b in zip([self.samples_done] + ends[:-1], ends)]
+        sums = None
+        if n_sub > 1 and counts[0] > 0 and counts.count(counts[0]) == n_sub:
+            # the same number of samples in every sub-interval: the draws of all of them at once, in the
+            # order of one sub-interval at a time (accelerometer then gyro: the same numbers)
+            sums = self.rng.standard_normal((n_sub, 2, counts[0], 3)).sum(axis=2)
         for j in range(n_sub):
             t_end = bounds[j + 1]
-            end = samples_until(t_end, self.rate)
-            n = end - self.samples_done
-            self.samples_done = end
+            n = counts[j]
+            self.samples_done = ends[j]
             if n <= 0:
                 dv[j] = 0.0
                 dth[j] = 0.0
                 dt[j] = 0.0
                 continue
             # sum over the n samples of (a + b + eps) * ts, then the misalignment/scale matrix
-            eps_a = self.rng.standard_normal((n, 3)).sum(axis=0) * noise_a
-            eps_g = self.rng.standard_normal((n, 3)).sum(axis=0) * noise_g
+            if sums is None:
+                eps_a = self.rng.standard_normal((n, 3)).sum(axis=0) * noise_a
+                eps_g = self.rng.standard_normal((n, 3)).sum(axis=0) * noise_g
+            else:
+                eps_a, eps_g = sums[j, 0] * noise_a, sums[j, 1] * noise_g
             dv[j] = self._m_acc @ ((f_sub[j] + self.acc_err.bias) * (n * ts) + eps_a)
             dth[j] = self._m_gyr @ ((w_sub[j] + self.gyr_err.bias) * (n * ts) + eps_g)
             dt[j] = n * ts

@@ -151,11 +151,16 @@ class StarSensor(Block):
         self.out("star_scale_true")[:] = self.err.scale
         self.out("star_nonorth_true_rad")[:] = self.err.nonorth
 
-    def _almanac_error(self, hip: int, s: np.ndarray) -> np.ndarray:
-        sig = self.param("almanac_error_sigma_rad")
+    def _almanac_error(self, hip: int, s: np.ndarray, sig: float | None = None,
+                       per_star: bool | None = None) -> np.ndarray:
+        """``s`` with the almanac's error: ``sig`` and ``per_star`` are the parameters
+        ``almanac_error_sigma_rad`` and ``almanac_error_per_star`` (None: read here; a frame reads
+        them once for all its stars)."""
+        if sig is None:
+            sig, per_star = self.param("almanac_error_sigma_rad"), self.param("almanac_error_per_star")
         if sig == 0.0:
             return s
-        if self.param("almanac_error_per_star"):  # each star's own draw, kept (a function of seed and HIP)
+        if per_star:  # each star's own draw, kept (a function of seed and HIP)
             n = self._per_star.get(int(hip))
             if n is None:
                 n = self._per_star[int(hip)] = np.random.Generator(
@@ -222,8 +227,9 @@ class StarSensor(Block):
             if math.sqrt(12.0 * max(smear)) > self.param("blur_limit_rad"):
                 self.out("n_frames_blurred")[0] += 1
                 n = 0
+        sig, per_star = self.param("almanac_error_sigma_rad"), self.param("almanac_error_per_star")
         for k in range(n):
-            slots_s[k] = self.measure(c_cm @ self._almanac_error(hip[k], s_m[k]), smear[k])
+            slots_s[k] = self.measure(c_cm @ self._almanac_error(hip[k], s_m[k], sig, per_star), smear[k])
             slots_hip[k] = hip[k]
             slots_v[k] = 1
         tag = frame_time_s + self.param("time_tag_bias_s")

@@ -316,8 +316,11 @@ class Vehicle(Block):
         """
         k = math.floor(t_s)
         if self._w_nodes is None or self._w_nodes[0] != k:
-            _, w0 = self.body.rotation.mat_mj_and_omega(self.epoch_tdb_s + k)
-            _, w1 = self.body.rotation.mat_mj_and_omega(self.epoch_tdb_s + k + 1.0)
+            if self._w_nodes is not None and self._w_nodes[0] == k - 1:  # the next second: its start node is known
+                w0 = self._w_nodes[2]
+            else:
+                _, w0 = self.body.rotation.mat_mj_and_omega(self.epoch_tdb_s + k)
+            _, w1 = self.body.rotation.mat_mj_and_omega(self.epoch_tdb_s + (k + 1))  # the same time as node k + 1
             self._w_nodes = (k, w0, w1)
         _, w0, w1 = self._w_nodes
         return w0 + (t_s - k) * (w1 - w0)
