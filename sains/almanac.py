@@ -888,7 +888,7 @@ class Almanac:
             blk = _block(rows, self._u0, self._dist_m, self._vel_mps)
         u = blk.u0 + blk.pm_radps * (t - self.epoch_tdb_s)
         u /= np.sqrt(_dot(u, u))[:, None]
-        s_m = u @ self.body.rotation.mat_mj(t).T
+        s_m = u @ self._state(t).mat_mj.T  # the epoch's rotation, which the exact places of a frame use too
         if blk is self._bright:  # the catalogue columns of the bright block: read-only, made once
             if self._bright_hip_mag is None:
                 hip_b, mag_b = self.catalogue.hip[blk.rows].astype(np.int64), self.catalogue.hp_mag[blk.rows]

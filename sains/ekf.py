@@ -233,13 +233,11 @@ def mat_lm_partials(lat_rad: float, lon_rad: float) -> tuple[np.ndarray, np.ndar
 
 def _psi_m(lat_rad: float, lon_rad: float) -> np.ndarray:
     """``Psi`` (3 x 2): the first-order rotation of ``mat_lm^T`` (m components) per unit d lat and
-    d lon, ``vee(d mat_lm^T mat_lm)``."""
-    c_lm = mat_lm(lat_rad, lon_rad)
-    out = np.zeros((3, 2))
-    for j, d in enumerate(mat_lm_partials(lat_rad, lon_rad)):
-        a = d.T @ c_lm
-        out[:, j] = 0.5 * np.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
-    return out
+    d lon, ``vee(d mat_lm^T mat_lm)``.  In closed form: a change of latitude turns the level frame
+    about its east axis by ``-d lat`` (``e_m = (-sin lon, cos lon, 0)``), a change of longitude about
+    the planet's z axis by ``d lon``."""
+    so, co = math.sin(lon_rad), math.cos(lon_rad)
+    return np.array([[so, 0.0], [-co, 0.0], [0.0, 1.0]])
 
 
 def _left_jacobian(phi: np.ndarray) -> np.ndarray:
@@ -785,10 +783,15 @@ class SainsEkf:
         """Gate, then Joseph-form update and injection.  Returns (accepted, nis)."""
         PHt = self.P @ H.T
         S = H @ PHt + R
-        try:
-            Sinv = np.linalg.inv(S)
-        except np.linalg.LinAlgError:
-            return False, float("nan")
+        if S.shape == (1, 1):  # a scalar measurement: 1 / s, what LAPACK's inverse gives bit for bit
+            if S[0, 0] == 0.0:
+                return False, float("nan")
+            Sinv = 1.0 / S
+        else:
+            try:
+                Sinv = np.linalg.inv(S)
+            except np.linalg.LinAlgError:
+                return False, float("nan")
         nis = float(innov @ Sinv @ innov)
         if not math.isfinite(nis) or nis > gate:
             return False, nis

@@ -331,3 +331,19 @@ def test_state_round_trip_keeps_the_gravity_gradient_of_a_moving_filter(mars):
         b.propagate(dv, dth, dt)
     np.testing.assert_array_equal(a.nav.as_vector(), b.nav.as_vector())
     np.testing.assert_array_equal(a.P, b.P)
+
+
+def test_psi_is_the_rotation_of_the_level_frame_per_unit_lat_and_lon():
+    """``Psi`` (the closed form in ``sains.ekf._psi_m``) against its definition ``vee(d mat_lm^T mat_lm)``
+    by central differences of ``mat_lm``: a rotation rate per radian, to 1e-9."""
+    from sains.ekf import _psi_m
+
+    rng = np.random.default_rng(7)
+    for lat, lon in zip(rng.uniform(-1.5, 1.5, 20), rng.uniform(-math.pi, math.pi, 20)):
+        c = mat_lm(lat, lon)
+        eps = 1e-6
+        for j, (dlat, dlon) in enumerate(((eps, 0.0), (0.0, eps))):
+            d = (mat_lm(lat + dlat, lon + dlon) - mat_lm(lat - dlat, lon - dlon)).T / (2 * eps)
+            a = d @ c
+            vee = 0.5 * np.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
+            np.testing.assert_allclose(_psi_m(lat, lon)[:, j], vee, atol=1e-9)
