@@ -147,7 +147,10 @@ class Master:
         self.out_refs = {n: {k: np.array(v) for k, v in d.items()} for n, d in outs.items()}
         #: scalar names of the connected outputs, in the order of out_refs
         self.out_names = out_names
+        #: the connected outputs' values as last fetched, and (fetch_vals) those with the watched ones after them
         self.out_vals: dict[str, dict[str, np.ndarray]] = {n: {} for n in self.order}
+        self.fetch_vals: dict[str, dict[str, np.ndarray]] = {n: {} for n in self.order}
+        self._n_connected = {n: {k: len(v) for k, v in d.items()} for n, d in outs.items()}
         # one transfer per (destination, source, kind); sent only when the source has new values
         self.in_plan: dict[str, list] = {}
         for b, kinds in ins.items():
@@ -178,11 +181,26 @@ class Master:
         self.t0_s = t0_s
         self.step_index = 0
 
+    def watch(self, name: str, kind: str, refs) -> np.ndarray:
+        """Fetch these outputs of ``name`` too, in the same get as its connected ones (a recorder reads
+        them from :attr:`fetch_vals` instead of getting them again); returns their positions there.
+        Call before :meth:`initialize`."""
+        cur = self.out_refs[name].get(kind, np.zeros(0, dtype=np.int64)).tolist()
+        self._n_connected[name].setdefault(kind, len(cur))
+        pos = []
+        for r in np.asarray(refs).tolist():
+            if r not in cur:
+                cur.append(r)
+            pos.append(cur.index(r))
+        self.out_refs[name][kind] = np.array(cur)
+        return np.array(pos, dtype=np.int64)
+
     def _fetch(self, name: str) -> None:
         ad = self.adapters[name]
-        vals = self.out_vals[name]
+        vals, allv, n_conn = self.out_vals[name], self.fetch_vals[name], self._n_connected[name]
         for k, refs in self.out_refs[name].items():
-            vals[k] = ad.get(k, refs)
+            v = allv[k] = ad.get(k, refs)
+            vals[k] = v if len(v) == n_conn[k] else v[:n_conn[k]]
         self.fetch_count[name] += 1
 
     def _transfer_into(self, name: str, partial: bool = False, force: bool = False) -> None:

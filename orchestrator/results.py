@@ -65,7 +65,10 @@ class Recorder(Chunked):
     so at most one chunk is held.
     """
 
-    def __init__(self, adapters: dict, record=RECORD, sink=None, chunk_rows: int | None = None):
+    def __init__(self, adapters: dict, record=RECORD, sink=None, chunk_rows: int | None = None, master=None):
+        """With ``master`` (a :class:`orchestrator.master.Master` over these adapters, not yet
+        initialised), the recorded outputs of its components are fetched with its own get after
+        each step and read from there: no FMI calls of the recorder's own."""
         super().__init__(sink, chunk_rows)
         from sains.blocks import BLOCKS
 
@@ -98,11 +101,23 @@ class Recorder(Chunked):
             col += len(refs)
         self._gets = [(ad, kind, np.array(refs)) for ad, kind, refs, _ in groups.values()]
         self._order = np.argsort(np.concatenate([[0]] + [np.array(c) for *_, c in groups.values()]), kind="stable")
+        self._master = master
+        self._watched = None
+        if master is not None:
+            name_of = {id(a): n for n, a in master.adapters.items()}
+            if all(id(ad) in name_of for ad, _, _ in self._gets):
+                self._watched = [(name_of[id(ad)], kind, master.watch(name_of[id(ad)], kind, refs))
+                                 for ad, kind, refs in self._gets]
 
     def record(self, t_s: float) -> None:
         row = [np.array([t_s])]
-        for ad, kind, refs in self._gets:
-            row.append(np.asarray(ad.get(kind, refs), dtype=float))
+        if self._watched is not None:  # the values the master fetched after the components' last steps
+            vals = self._master.fetch_vals
+            for name, kind, pos in self._watched:
+                row.append(np.asarray(vals[name][kind][pos], dtype=float))
+        else:
+            for ad, kind, refs in self._gets:
+                row.append(np.asarray(ad.get(kind, refs), dtype=float))
         self._add(np.concatenate(row)[self._order], t_s)
 
     def table(self) -> dict[str, np.ndarray]:
