@@ -66,7 +66,10 @@ def known_hips(catalogue_hip: np.ndarray, hips: np.ndarray) -> np.ndarray:
     hips = np.asarray(hips, dtype=np.int64)
     if not len(catalogue_hip):
         return np.zeros(hips.shape, bool)
-    idx = np.minimum(np.searchsorted(catalogue_hip, hips), len(catalogue_hip) - 1)
+    # the query in the column's own dtype: searchsorted would otherwise convert the whole column (118k numbers)
+    info = np.iinfo(catalogue_hip.dtype)
+    query = np.clip(hips, info.min, info.max).astype(catalogue_hip.dtype)
+    idx = np.minimum(np.searchsorted(catalogue_hip, query), len(catalogue_hip) - 1)
     return catalogue_hip[idx] == hips
 
 

@@ -258,3 +258,20 @@ def test_requirements_documentation_and_build_record(fmus, name):
     for r in reqs:
         assert r in doc
     assert "SAINS_FMU_PYTHON" in doc and "python3 on PATH" in doc and root.get("guid") in doc
+
+
+def test_a_sub_count_beyond_the_arrays_is_fmi2error_naming_it(fmus, tmp_path):
+    """A source that claims more sub-intervals than the sub-step arrays hold (a foreign vehicle FMU sending
+    sub_count 12) would have lost two of them: the IMU FMU refuses the step with fmi2Error and says why."""
+    from fmpy import extract
+
+    from sains.blocks.common import SUB_MAX
+
+    a = _Instance(fmus["imu"], Path(extract(str(fmus["imu"]), str(tmp_path / "imu"))), "imu_sub")
+    f = a.initialised()
+    f.setInteger([a.vr["sub_count"]], [SUB_MAX + 2])
+    assert a.status(f.doStep, 0.0, 1.0) == 3
+    assert a.errors()[0].startswith(f"imu_sub: doStep at t=0 s: imu_sub input sub_count={SUB_MAX + 2}: "
+                                    f"allowed range is 0 to {SUB_MAX}")
+    f.terminate()
+    f.freeInstance()

@@ -110,3 +110,19 @@ def test_substeps_is_a_whole_number():
     values["scenario"]["substeps"] = 2.5
     with pytest.raises(SainsInputError, match="whole number"):
         run_substeps(parse_scenario(values, "x", "test"))
+
+
+@pytest.mark.parametrize("block, port", [("imu", "sub_count"), ("ekf", "imu_sub_count")])
+@pytest.mark.parametrize("count", [-1, 11])
+def test_a_sub_count_outside_the_arrays_is_an_error_naming_it(block, port, count):
+    """The IMU and the filter take 0 (not connected) to SUB_MAX sub-intervals; a count the arrays cannot
+    hold is an error naming the input, never a silent clamp that drops increments."""
+    from sains.blocks import BLOCKS
+    from sains.blocks.common import SUB_MAX
+
+    assert SUB_MAX == 10
+    b = BLOCKS[block]()
+    b.initialize(0.0)
+    b.set(port, count)
+    with pytest.raises(SainsInputError, match=rf"input {port}={count}: allowed range is 0 to {SUB_MAX}"):
+        b.do_step(0.0, 1.0)

@@ -19,6 +19,16 @@ SUB_MAX = 10
 _GRID_TOL = 1e-9
 
 
+def checked_sub_count(instance: str, name: str, value) -> int:
+    """A sub-interval count input: 0 (not connected) to :data:`SUB_MAX`; anything else is an error that
+    names it (a source claiming more sub-intervals than the arrays hold would lose increments)."""
+    n = int(value)
+    if not 0 <= n <= SUB_MAX:
+        raise SainsInputError(f"{instance} input {name}", n,
+                              f"allowed range is 0 to {SUB_MAX} (the sub-interval arrays hold {SUB_MAX})")
+    return n
+
+
 def sub_interval_bounds(t_s: float, dt_s: float, n: int) -> list[float]:
     """The n + 1 bounds of n equal sub-intervals of the step ``[t_s, t_s + dt_s]``: on the grid
     ``k * dt_s / n`` when the step starts on it (a fixed-step master), so that the times do not depend

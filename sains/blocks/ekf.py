@@ -25,8 +25,8 @@ from ..ekf import COUNTERS, N_ERR, N_SENS, FilterConfig, SainsEkf, inject
 from ..health import HealthMonitor, known_hips
 from ..ins import NavState
 from .altimeter import Altimeter
-from .common import (SUB_MAX, body_ports, boolean, gravity_ports, integer, make_gravity, mirror_ports, real, resolve_body,
-                     seed_port, unit_quaternion)
+from .common import (SUB_MAX, body_ports, boolean, checked_sub_count, gravity_ports, integer, make_gravity,
+                     mirror_ports, real, resolve_body, seed_port, unit_quaternion)
 from .imu import ERROR_PORTS as IMU_ERROR_PORTS
 from .imu import Imu
 from .odometer import Odometer
@@ -248,10 +248,10 @@ class SainsEkfBlock(Block):
     def step(self, t_s: float, dt_s: float) -> None:
         f = self.filter
         v = self.v
-        n_sub = int(v["imu_sub_count"][0])
+        n_sub = checked_sub_count(self.instance_name, "imu_sub_count", v["imu_sub_count"][0])
         if n_sub > 0:
             dv_sub, dth_sub, dt_sub = v["dv_sub_c_mps"], v["dtheta_sub_c_rad"], v["dt_sub_s"]
-            for j in range(min(n_sub, SUB_MAX)):
+            for j in range(n_sub):
                 self._propagate(dv_sub[j], dth_sub[j], float(dt_sub[j]))
         else:
             self._propagate(v["dv_c_mps"], v["dtheta_c_rad"], float(v["dt_imu_s"][0]))

@@ -23,7 +23,7 @@ from ..block import Block, rng_from_state, rng_state
 from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
 from ..instruments import IMU_GRADES, TriadErrors
-from .common import SUB_MAX, boolean, integer, real, seed_port, sub_interval_bounds, triad_truth_ports
+from .common import SUB_MAX, boolean, checked_sub_count, integer, real, seed_port, sub_interval_bounds, triad_truth_ports
 from .periodic import samples_until
 
 __all__ = ["Imu"]
@@ -120,11 +120,10 @@ class Imu(Block):
             self.out(f"{pre}_nonorth_true_rad")[:] = err.nonorth
 
     def step(self, t_s: float, dt_s: float) -> None:
-        n_sub = int(self.v["sub_count"][0])
-        if n_sub <= 0:  # the sub-interval arrays are not connected: the step is one interval
+        n_sub = checked_sub_count(self.instance_name, "sub_count", self.v["sub_count"][0])
+        if n_sub == 0:  # the sub-interval arrays are not connected: the step is one interval
             n_sub, f_sub, w_sub = 1, self.v["f_ic_c_mps2"][None], self.v["omega_ic_c_radps"][None]
         else:
-            n_sub = min(n_sub, SUB_MAX)
             f_sub, w_sub = self.v["f_sub_ic_c_mps2"][:n_sub], self.v["omega_sub_ic_c_radps"][:n_sub]
         if not math.isfinite(float(f_sub.sum()) + float(w_sub.sum())):
             raise SainsInputError(f"{self.instance_name} input", "NaN", "true specific force and rate must be finite")
