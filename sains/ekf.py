@@ -241,12 +241,20 @@ def _psi_m(lat_rad: float, lon_rad: float) -> np.ndarray:
 
 
 def _left_jacobian(phi: np.ndarray) -> np.ndarray:
-    """The left Jacobian of SO(3): ``exp(phi + d) = exp(J_l(phi) d) exp(phi)`` to first order."""
-    th = float(np.linalg.norm(phi))
-    S = skew(phi)
+    """The left Jacobian of SO(3): ``exp(phi + d) = exp(J_l(phi) d) exp(phi)`` to first order.
+
+    ``J_l = I + a [phi x] + b [phi x]^2`` with ``a = (1 - cos t) / t^2``, ``b = (t - sin t) / t^3``
+    (``1/2`` and ``1/6`` below 1e-6 rad) and ``[phi x]^2 = phi phi^T - t^2 I``, in floats."""
+    x, y, z = np.asarray(phi, dtype=float).tolist()
+    t2 = x * x + y * y + z * z
+    th = math.sqrt(t2)
     if th < 1e-6:
-        return np.eye(3) + 0.5 * S + (S @ S) / 6.0
-    return (np.eye(3) + (1.0 - math.cos(th)) / th**2 * S + (th - math.sin(th)) / th**3 * (S @ S))
+        a, b = 0.5, 1.0 / 6.0
+    else:
+        a, b = (1.0 - math.cos(th)) / t2, (th - math.sin(th)) / (t2 * th)
+    return np.array([[1.0 + b * (x * x - t2), -a * z + b * x * y, a * y + b * x * z],
+                     [a * z + b * x * y, 1.0 + b * (y * y - t2), -a * x + b * y * z],
+                     [-a * y + b * x * z, a * x + b * y * z, 1.0 + b * (z * z - t2)]])
 
 
 def reset_rows(nav0: NavState, nav1: NavState, dx: np.ndarray) -> np.ndarray:
@@ -831,7 +839,7 @@ class SainsEkf:
         self.propagate_covariance()
         hips = [int(h) for h in hips]
         s_meas = np.asarray(s_meas, dtype=float).reshape(-1, 3)
-        good = [k for k in range(len(hips)) if np.all(np.isfinite(s_meas[k])) and hips[k] > 0]
+        good = np.flatnonzero(np.isfinite(s_meas).all(axis=1) & (np.array(hips, dtype=np.int64) > 0)).tolist()
         n_bad = len(hips) - len(good)
         self.counts["star_invalid"] += n_bad
         self.counts["star_rejected"] += n_bad

@@ -29,8 +29,8 @@ from ..block import Block, rng_from_state, rng_state
 from ..constants import ARCSEC, DEG
 from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
-from ..geodesy import cross3, geodetic_to_pf, mat_lm
-from ..indexing import star_smear_variance
+from ..geodesy import geodetic_to_pf, mat_lm
+from ..indexing import star_smear_variances
 from ..instruments import TriadErrors
 from ..units import ppm_to_ratio
 from .common import (body_ports, boolean, integer, real, resolve_body, seed_port, triad_truth_ports)
@@ -41,12 +41,15 @@ __all__ = ["StarSensor", "N_SLOTS"]
 N_SLOTS = 10  #: star slots per frame (a structural constant of the interface)
 
 
-def _tangent_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors orthogonal to ``s`` and to each other."""
-    a = (1.0, 0.0, 0.0) if abs(s[0]) < 0.9 else (0.0, 1.0, 0.0)
-    e1 = cross3(s, a)
-    e1 /= math.sqrt(float(e1 @ e1))
-    return e1, cross3(s, e1)
+def _tangent_bases(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of ``s`` (n x 3), two unit vectors orthogonal to it and to each other."""
+    a = np.zeros_like(s)
+    near_x = np.abs(s[:, 0]) >= 0.9
+    a[~near_x, 0] = 1.0
+    a[near_x, 1] = 1.0
+    e1 = np.cross(s, a)
+    e1 /= np.sqrt(np.einsum("ja,ja->j", e1, e1))[:, None]
+    return e1, np.cross(s, e1)
 
 
 class StarSensor(Block):
@@ -153,23 +156,30 @@ class StarSensor(Block):
 
     def _almanac_error(self, hip: int, s: np.ndarray, sig: float | None = None,
                        per_star: bool | None = None) -> np.ndarray:
-        """``s`` with the almanac's error: ``sig`` and ``per_star`` are the parameters
-        ``almanac_error_sigma_rad`` and ``almanac_error_per_star`` (None: read here; a frame reads
-        them once for all its stars)."""
+        """:meth:`_almanac_errors` of one star (its normals drawn here)."""
         if sig is None:
             sig, per_star = self.param("almanac_error_sigma_rad"), self.param("almanac_error_per_star")
+        normals = None if sig == 0.0 or per_star else self.rng.standard_normal((1, 2))
+        return self._almanac_errors([hip], np.reshape(s, (1, 3)), sig, per_star, normals)[0]
+
+    def _almanac_errors(self, hips, s: np.ndarray, sig: float, per_star: bool, normals) -> np.ndarray:
+        """The directions ``s`` (n x 3) with the almanac's error of ``sig`` rad per axis
+        (``almanac_error_sigma_rad``) across each line of sight: each star's own fixed draw with
+        ``per_star`` (``almanac_error_per_star``: a function of the seed and the HIP number), else
+        ``normals`` (n x 2), drawn by the caller from the camera's generator."""
         if sig == 0.0:
             return s
-        if per_star:  # each star's own draw, kept (a function of seed and HIP)
-            n = self._per_star.get(int(hip))
-            if n is None:
-                n = self._per_star[int(hip)] = np.random.Generator(
-                    np.random.PCG64([self.param("seed"), int(hip)])).standard_normal(2)
-        else:
-            n = self.rng.standard_normal(2)
-        e1, e2 = _tangent_basis(s)
-        v = s + sig * (n[0] * e1 + n[1] * e2)
-        return v / np.linalg.norm(v)
+        if per_star:  # each star's own draw, kept
+            normals = np.array([self._per_star_normals(int(h)) for h in hips])
+        e1, e2 = _tangent_bases(s)
+        v = s + sig * (normals[:, :1] * e1 + normals[:, 1:] * e2)
+        return v / np.sqrt(np.einsum("ja,ja->j", v, v))[:, None]
+
+    def _per_star_normals(self, hip: int) -> np.ndarray:
+        n = self._per_star.get(hip)
+        if n is None:
+            n = self._per_star[hip] = np.random.Generator(np.random.PCG64([self.param("seed"), hip])).standard_normal(2)
+        return n
 
     def select(self, t_tdb_s: float, lat: float, lon: float, h: float, c_lc: np.ndarray):
         """Stars visible to the camera: (hip, mag, s_m) sorted brightest first."""
@@ -195,13 +205,17 @@ class StarSensor(Block):
         return hip[ok][order], coarse.mag[cand][ok][order], s_m[ok][order]
 
     def measure(self, s_c_true: np.ndarray, smear_var: float = 0.0) -> np.ndarray:
-        """Eq. (7) plus the white noise of eq. (9): ``(I + Y + Xi)(s_c + b) + u``; a smear adds
-        ``smear_var`` to the noise variance (:func:`sains.ekf.star_smear_variance`)."""
+        """:meth:`measure_frame` of one star (its noise drawn here)."""
+        return self.measure_frame(np.reshape(s_c_true, (1, 3)), np.array([smear_var]),
+                                  self.rng.standard_normal((1, 3)))[0]
+
+    def measure_frame(self, s_c_true: np.ndarray, smear_var: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Eq. (7) plus the white noise of eq. (9) for each row of ``s_c_true`` (n x 3):
+        ``(I + Y + Xi)(s_c + b) + u``, ``u`` the ``normals`` (n x 3) times the noise sigma; a smear adds
+        ``smear_var`` (n) to the noise variance (:func:`sains.indexing.star_smear_variance`)."""
         sigma = self.param("noise_sigma_rad") if self.param("noise_enabled") else 0.0
-        if smear_var > 0.0:
-            sigma = math.sqrt(sigma * sigma + smear_var)
-        u = self.rng.standard_normal(3) * sigma
-        return self._m @ (np.asarray(s_c_true) + self.err.bias) + u
+        sig = np.where(smear_var > 0.0, np.sqrt(sigma * sigma + smear_var), sigma)
+        return (np.asarray(s_c_true) + self.err.bias) @ self._m.T + normals * sig[:, None]
 
     def take_frame(self, frame_time_s: float) -> None:
         lat, lon, h = (self.value(n) for n in ("lat_true_rad", "lon_true_rad", "h_true_m"))
@@ -220,18 +234,22 @@ class StarSensor(Block):
         slots_s[:] = 0.0
         slots_v[:] = 0
         exposure = self.param("exposure_s")
-        smear = [0.0] * n
+        smear = np.zeros(n)
         if exposure > 0.0 and n:
             w = np.asarray(self.inp("omega_ic_c_radps"), dtype=float)
-            smear = [star_smear_variance(exposure, w, c_cm @ s_m[k]) for k in range(n)]
-            if math.sqrt(12.0 * max(smear)) > self.param("blur_limit_rad"):
+            smear = star_smear_variances(exposure, w, s_m[:n] @ c_cm.T)
+            if math.sqrt(12.0 * float(smear.max())) > self.param("blur_limit_rad"):
                 self.out("n_frames_blurred")[0] += 1
                 n = 0
-        sig, per_star = self.param("almanac_error_sigma_rad"), self.param("almanac_error_per_star")
-        for k in range(n):
-            slots_s[k] = self.measure(c_cm @ self._almanac_error(hip[k], s_m[k], sig, per_star), smear[k])
-            slots_hip[k] = hip[k]
-            slots_v[k] = 1
+        if n:
+            sig, per_star = self.param("almanac_error_sigma_rad"), self.param("almanac_error_per_star")
+            # the draws in the order of one star at a time: its almanac error (when drawn), then its noise
+            alm = sig != 0.0 and not per_star
+            z = self.rng.standard_normal((n, 5 if alm else 3))
+            s_true = self._almanac_errors(hip[:n], s_m[:n], sig, per_star, z[:, :2] if alm else None)
+            slots_s[:n] = self.measure_frame(s_true @ c_cm.T, smear[:n], z[:, 2:] if alm else z)
+            slots_hip[:n] = hip[:n]
+            slots_v[:n] = 1
         tag = frame_time_s + self.param("time_tag_bias_s")
         if self.fault_set:
             tag += self.fault_set.apply_star_frame(frame_time_s, slots_hip, slots_s, slots_v, self._fault_hips)
