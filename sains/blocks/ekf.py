@@ -250,9 +250,7 @@ class SainsEkfBlock(Block):
         v = self.v
         n_sub = checked_sub_count(self.instance_name, "imu_sub_count", v["imu_sub_count"][0])
         if n_sub > 0:
-            dv_sub, dth_sub, dt_sub = v["dv_sub_c_mps"], v["dtheta_sub_c_rad"], v["dt_sub_s"]
-            for j in range(n_sub):
-                self._propagate(dv_sub[j], dth_sub[j], float(dt_sub[j]))
+            self._propagate_sub(v["dv_sub_c_mps"][:n_sub], v["dtheta_sub_c_rad"][:n_sub], v["dt_sub_s"][:n_sub])
         else:
             self._propagate(v["dv_c_mps"], v["dtheta_c_rad"], float(v["dt_imu_s"][0]))
         frame = int(v["frame_count"][0])
@@ -320,6 +318,16 @@ class SainsEkfBlock(Block):
                 f.propagate(dv, dth, dt_imu)
             else:
                 f.counts["invalid_input"] += 1
+
+    def _propagate_sub(self, dv_c: np.ndarray, dth_c: np.ndarray, dt_imu: np.ndarray) -> None:
+        """:meth:`_propagate` of each sub-interval in turn (n x 3 increments, n intervals); when all are
+        finite and positive, the filter corrects them at once."""
+        ok = np.isfinite(dt_imu + dv_c.sum(axis=1) + dth_c.sum(axis=1)) & (dt_imu > 0.0)
+        if ok.all():
+            self.filter.propagate_intervals(dv_c.copy(), dth_c.copy(), dt_imu.copy())
+            return
+        for j in range(len(dt_imu)):
+            self._propagate(dv_c[j], dth_c[j], float(dt_imu[j]))
 
     def _observe(self, sensor: str, accepted: int, rejected: int, innovation: float) -> None:
         """Feed one sensor's update outcome to the health monitor (recovery, lost state)."""
