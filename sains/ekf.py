@@ -71,7 +71,7 @@ from .bodies import Body
 from .chi2 import chi2_quantile
 from .constants import ARCSEC
 from .gravity import check_geodetic
-from .geodesy import cross3, geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
+from .geodesy import cross3, geodetic_to_pf, mat3_rows, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
 from .indexing import star_smear_variances
 from .ins import Mechanization, NavState, centrifugal_l
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
@@ -574,15 +574,6 @@ def _skews(v: np.ndarray) -> np.ndarray:
     return out
 
 
-def _mat3_rows(m: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``x @ m.T`` for n x 3 rows ``x``, written out as sums of columns: the same arithmetic for one row
-    as for many (a matrix product's order of summation depends on its shape), so that n intervals
-    corrected at once equal n corrected one at a time, bit for bit."""
-    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
-    x0, x1, x2 = x[:, 0], x[:, 1], x[:, 2]
-    return np.stack(((a * x0 + b * x1) + c * x2, (d * x0 + e * x1) + f * x2, (g * x0 + h * x1) + i * x2), axis=1)
-
-
 #: a case turning faster than this relative to inertial space is "turning" for the covariance
 #: propagation (14 times Mars's spin, 1.0e-3 rad/s = 0.057 deg/s; far above any gyro bias)
 TURN_RATE_RADPS = 1.0e-3
@@ -728,8 +719,8 @@ class SainsEkf:
             mg = np.eye(3) - nonorthogonality_matrix(s[_S["ng"]]) - np.diag(s[_S["xg"]])
             self._corr = (ma, mg)
         ma, mg = self._corr
-        return (_mat3_rows(ma, np.reshape(dv_meas_c_mps, (1, 3)))[0] - s[_S["ba"]] * dt_s,
-                _mat3_rows(mg, np.reshape(dtheta_meas_c_rad, (1, 3)))[0] - s[_S["bg"]] * dt_s)
+        return (mat3_rows(ma, np.reshape(dv_meas_c_mps, (1, 3)))[0] - s[_S["ba"]] * dt_s,
+                mat3_rows(mg, np.reshape(dtheta_meas_c_rad, (1, 3)))[0] - s[_S["bg"]] * dt_s)
 
     def propagate(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float) -> None:
         """Mechanize one IMU interval; propagate P when ``cov_dt_s`` has accumulated.
@@ -751,8 +742,8 @@ class SainsEkf:
         if self._corr is None:
             self.correct_increments(dv_meas_c_mps[0], dtheta_meas_c_rad[0], float(dt_s[0]))  # makes _corr
         ma, mg = self._corr
-        dv_c = _mat3_rows(ma, dv_meas_c_mps) - s[_S["ba"]] * dt_s[:, None]
-        dth_c = _mat3_rows(mg, dtheta_meas_c_rad) - s[_S["bg"]] * dt_s[:, None]
+        dv_c = mat3_rows(ma, dv_meas_c_mps) - s[_S["ba"]] * dt_s[:, None]
+        dth_c = mat3_rows(mg, dtheta_meas_c_rad) - s[_S["bg"]] * dt_s[:, None]
         for j, dt in enumerate(dt_s.tolist()):
             self._propagate_corrected(dv_meas_c_mps[j], dtheta_meas_c_rad[j], dv_c[j], dth_c[j], dt)
 

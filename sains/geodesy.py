@@ -16,7 +16,7 @@ from .bodies import Body
 
 __all__ = [
     "radii_of_curvature", "position_rate", "omega_im_l", "omega_ml_l", "r_l",
-    "geodetic_to_pf", "pf_to_geodetic", "mat_lm", "azimuth_elevation", "skew", "cross3",
+    "geodetic_to_pf", "pf_to_geodetic", "mat_lm", "azimuth_elevation", "skew", "cross3", "mat3_rows", "cross_rows",
 ]
 
 
@@ -31,6 +31,23 @@ def cross3(a, b) -> np.ndarray:
     a0, a1, a2 = _triple(a)
     b0, b1, b2 = _triple(b)
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def mat3_rows(m: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``x @ m.T`` for n x 3 rows ``x`` (``m @ x[j]`` for each row), written out as sums of columns: the
+    same arithmetic for one row as for many (a matrix product's order of summation depends on its
+    shape), so that n intervals computed at once equal n computed one at a time, bit for bit."""
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(m, dtype=float).tolist()
+    x0, x1, x2 = x[:, 0], x[:, 1], x[:, 2]
+    return np.stack(((a * x0 + b * x1) + c * x2, (d * x0 + e * x1) + f * x2, (g * x0 + h * x1) + i * x2), axis=1)
+
+
+def cross_rows(a: np.ndarray, b) -> np.ndarray:
+    """:func:`cross3` of each row of ``a`` (n x 3) with ``b`` (n x 3, or one 3-vector), the same arithmetic."""
+    b = np.asarray(b, dtype=float)
+    b0, b1, b2 = (b[..., 0], b[..., 1], b[..., 2])
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=1)
 
 
 def skew(v: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from ..attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
-from ..geodesy import cross3, mat_lm, omega_ml_l, r_l
+from ..geodesy import cross3, cross_rows, mat3_rows, mat_lm, omega_ml_l, r_l
 from ..block import Block
 from ..constants import ARCSEC
 from ..errors import SainsInputError
@@ -338,13 +338,30 @@ class Vehicle(Block):
         cen = -cross3(w_il, cross3(w_il, r_l(self.body, lat, h)))
         return -self._gravitation_l(lat, lon, h) - cen, w_il
 
+    def _sense_static(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_sense` at the times ``t_s`` (n) of a case at rest in its static frames (n x 3 each): the
+        same arithmetic for one time as for many, the constant factors computed once."""
+        c_lc, m_lm, r, g, w_lc_c = self._static_frames
+        if self._iau:
+            k = math.floor(t_s[0])
+            if math.floor(t_s[-1]) == k:  # one second's rate nodes (the usual: a step within a second)
+                self._omega_m(float(t_s[0]))
+                _, w0, w1 = self._w_nodes
+                w_m = w0 + (t_s - k)[:, None] * (w1 - w0)
+            else:
+                w_m = np.array([self._omega_m(t) for t in t_s.tolist()])
+            w_il = mat3_rows(m_lm, w_m)
+        else:
+            w_il = np.tile(self._omega_mj_l(float(t_s[0]), self.lat, self.lon), (len(t_s), 1))
+        cen = -cross_rows(w_il, cross_rows(w_il, r))
+        c_cl = c_lc.T
+        return mat3_rows(c_cl, -g - cen), mat3_rows(c_cl, w_il) + w_lc_c
+
     def _sense(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Instantaneous true specific force and inertial rate of the case, case frame."""
-        if self._static_frames is not None:  # the same arithmetic, its constant factors computed once
-            c_lc, m_lm, r, g, w_lc_c = self._static_frames
-            w_il = m_lm @ self._omega_m(t_s) if self._iau else self._omega_mj_l(t_s, self.lat, self.lon)
-            cen = -cross3(w_il, cross3(w_il, r))
-            return c_lc.T @ (-g - cen), c_lc.T @ w_il + w_lc_c
+        if self._static_frames is not None:
+            f, w = self._sense_static(np.array([t_s], dtype=float))
+            return f[0], w[0]
         q, w_lc_c = self.attitude_profile(t_s)
         c_lc = quat_to_mat(q)
         f_l, w_il = self._sense_l(t_s)
@@ -410,6 +427,11 @@ class Vehicle(Block):
         n = self._substeps
         h = dt_s / n
         bounds = sub_interval_bounds(t_s, dt_s, n)
+        if self._static and self._static_frames is not None:  # every sub-interval's mean at once
+            f_all, w_all = self._sense_static(np.array([b + 0.5 * h for b in bounds[:n]]))
+            self._f_sub[:n], self._w_sub[:n] = f_all, w_all
+            self._write(bounds[n], f_all[-1], w_all[-1])
+            return
         for j in range(n):
             f, w = self._step_mean(bounds[j], h)
             self._f_sub[j], self._w_sub[j] = f, w
