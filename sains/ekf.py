@@ -711,14 +711,19 @@ class SainsEkf:
         self.mech.dg_up_mps2 = float(self.sens[_S["dgu"]][0])
 
     # -- propagation ---------------------------------------------------------------
-    def correct_increments(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float):
-        """Eqs. (3) and (6) applied to increments: ``(I - Y - Xi) d - b dt``."""
-        s = self.sens
+    def _corrections(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(I - Y - Xi)`` of the accelerometers and of the gyros, kept until the estimates change."""
         if self._corr is None:
+            s = self.sens
             ma = np.eye(3) - nonorthogonality_matrix(s[_S["na"]]) - np.diag(s[_S["xa"]])
             mg = np.eye(3) - nonorthogonality_matrix(s[_S["ng"]]) - np.diag(s[_S["xg"]])
             self._corr = (ma, mg)
-        ma, mg = self._corr
+        return self._corr
+
+    def correct_increments(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float):
+        """Eqs. (3) and (6) applied to increments: ``(I - Y - Xi) d - b dt``."""
+        s = self.sens
+        ma, mg = self._corrections()
         return (mat3_rows(ma, np.reshape(dv_meas_c_mps, (1, 3)))[0] - s[_S["ba"]] * dt_s,
                 mat3_rows(mg, np.reshape(dtheta_meas_c_rad, (1, 3)))[0] - s[_S["bg"]] * dt_s)
 
@@ -739,9 +744,7 @@ class SainsEkf:
         ``dt_s`` n), their corrections (eqs. 3 and 6) made at once: the instrument estimates do not
         change between intervals (only the updates change them)."""
         s = self.sens
-        if self._corr is None:
-            self.correct_increments(dv_meas_c_mps[0], dtheta_meas_c_rad[0], float(dt_s[0]))  # makes _corr
-        ma, mg = self._corr
+        ma, mg = self._corrections()
         dv_c = mat3_rows(ma, dv_meas_c_mps) - s[_S["ba"]] * dt_s[:, None]
         dth_c = mat3_rows(mg, dtheta_meas_c_rad) - s[_S["bg"]] * dt_s[:, None]
         for j, dt in enumerate(dt_s.tolist()):

@@ -39,7 +39,11 @@ def mat3_rows(m: np.ndarray, x: np.ndarray) -> np.ndarray:
     shape), so that n intervals computed at once equal n computed one at a time, bit for bit."""
     (a, b, c), (d, e, f), (g, h, i) = np.asarray(m, dtype=float).tolist()
     x0, x1, x2 = x[:, 0], x[:, 1], x[:, 2]
-    return np.stack(((a * x0 + b * x1) + c * x2, (d * x0 + e * x1) + f * x2, (g * x0 + h * x1) + i * x2), axis=1)
+    out = np.empty((len(x), 3))
+    out[:, 0] = (a * x0 + b * x1) + c * x2
+    out[:, 1] = (d * x0 + e * x1) + f * x2
+    out[:, 2] = (g * x0 + h * x1) + i * x2
+    return out
 
 
 def cross_rows(a: np.ndarray, b) -> np.ndarray:
@@ -47,7 +51,11 @@ def cross_rows(a: np.ndarray, b) -> np.ndarray:
     b = np.asarray(b, dtype=float)
     b0, b1, b2 = (b[..., 0], b[..., 1], b[..., 2])
     a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=1)
+    out = np.empty((len(a), 3))
+    out[:, 0] = a1 * b2 - a2 * b1
+    out[:, 1] = a2 * b0 - a0 * b2
+    out[:, 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def skew(v: np.ndarray) -> np.ndarray:

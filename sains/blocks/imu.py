@@ -22,6 +22,7 @@ import numpy as np
 from ..block import Block, rng_from_state, rng_state
 from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
+from ..geodesy import mat3_rows
 from ..instruments import IMU_GRADES, TriadErrors
 from .common import SUB_MAX, boolean, checked_sub_count, integer, real, seed_port, sub_interval_bounds, triad_truth_ports
 from .periodic import samples_until
@@ -135,11 +136,20 @@ class Imu(Block):
         total = 0
         ends = [samples_until(t, self.rate) for t in bounds[1:]]
         counts = [b - a for a, b in zip([self.samples_done] + ends[:-1], ends)]
-        sums = None
-        if n_sub > 1 and counts[0] > 0 and counts.count(counts[0]) == n_sub:
+        if counts[0] > 0 and counts.count(counts[0]) == n_sub and not self.fault_set:
             # the same number of samples in every sub-interval: the draws of all of them at once, in the
-            # order of one sub-interval at a time (accelerometer then gyro: the same numbers)
-            sums = self.rng.standard_normal((n_sub, 2, counts[0], 3)).sum(axis=2)
+            # order of one sub-interval at a time (accelerometer then gyro: the same numbers), and the
+            # increments of all at once (the same arithmetic as one at a time)
+            n = counts[0]
+            sums = self.rng.standard_normal((n_sub, 2, n, 3)).sum(axis=2)
+            self.samples_done = ends[-1]
+            dv[:n_sub] = mat3_rows(self._m_acc, (f_sub + self.acc_err.bias) * (n * ts) + sums[:, 0] * noise_a)
+            dth[:n_sub] = mat3_rows(self._m_gyr, (w_sub + self.gyr_err.bias) * (n * ts) + sums[:, 1] * noise_g)
+            dt[:n_sub] = n * ts
+            total = n * n_sub
+            self._finish_step(n_sub, total, ts)
+            return
+        sums = None
         for j in range(n_sub):
             t_end = bounds[j + 1]
             n = counts[j]
@@ -155,8 +165,8 @@ class Imu(Block):
                 eps_g = self.rng.standard_normal((n, 3)).sum(axis=0) * noise_g
             else:
                 eps_a, eps_g = sums[j, 0] * noise_a, sums[j, 1] * noise_g
-            dv[j] = self._m_acc @ ((f_sub[j] + self.acc_err.bias) * (n * ts) + eps_a)
-            dth[j] = self._m_gyr @ ((w_sub[j] + self.gyr_err.bias) * (n * ts) + eps_g)
+            dv[j] = mat3_rows(self._m_acc, ((f_sub[j] + self.acc_err.bias) * (n * ts) + eps_a)[None])[0]
+            dth[j] = mat3_rows(self._m_gyr, ((w_sub[j] + self.gyr_err.bias) * (n * ts) + eps_g)[None])[0]
             dt[j] = n * ts
             if self.fault_set and not self._apply_faults(t_end, n * ts, dv[j], dth[j]):
                 dv[j] = 0.0  # the triads share one interval: either one lost loses the IMU's output
@@ -164,6 +174,11 @@ class Imu(Block):
                 dt[j] = 0.0
                 continue
             total += n
+        self._finish_step(n_sub, total, ts)
+
+    def _finish_step(self, n_sub: int, total: int, ts: float) -> None:
+        """The step's outputs from the sub-intervals' increments (the unused slots zero)."""
+        dv, dth, dt = self._dv_sub, self._dth_sub, self._dt_sub
         dv[n_sub:] = 0.0
         dth[n_sub:] = 0.0
         dt[n_sub:] = 0.0
