@@ -149,3 +149,51 @@ def test_two_builds_of_the_same_sources_have_the_same_guid(builds):
         for n in a.namelist():
             if n != "modelDescription.xml":
                 assert a.read(n) == b.read(n), n
+
+
+SHARED = r"""
+import importlib, shutil, sys, tempfile
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+tag = sys.argv[1]
+tmp = tempfile.mkdtemp()
+live = []
+for i, path in enumerate(sys.argv[2:]):
+    md = read_model_description(path)
+    d = extract(path, f"{tmp}/{i}")
+    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=f"c{i}")
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.doStep(0.0, 1.0)
+    live.append((s, d))
+pkgs = sorted({m.split(".")[0] for m in sys.modules if m.startswith("sains_") and not m.startswith("sains_fmi")})
+print(" ".join(pkgs))
+# the directory the shared copy was loaded from goes (a host freeing and deleting that FMU): the other
+# FMUs' later imports of the package's submodules find them in their own resources
+first = sys.modules["sains_" + tag].__path__[0]
+shutil.rmtree(live[0][1])
+print(importlib.import_module("sains_" + tag + ".packets").__file__.startswith(first))
+for s, _ in live[1:]:
+    s.doStep(1.0, 1.0)
+    s.terminate()
+    s.freeInstance()
+print("done")
+"""
+
+
+def test_the_fmus_of_one_build_share_one_copy_that_outlives_the_first_directory(builds):
+    """The FMUs of one build carry the same sains (their tag is its hash): a process imports it once. When
+    the directory it was imported from is deleted, the other FMUs still find its modules (their own copies)."""
+    fmus = [fbuild.build_fmu(n, BUILD_DIR).resolve() for n in ("altimeter", "odometer", "imu")]
+    tags = {_tag(f) for f in fmus}
+    assert len(tags) == 1
+    tag = tags.pop()
+    r = subprocess.run([sys.executable, "-c", SHARED, tag, *map(str, fmus)], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    pkgs, from_first, done = r.stdout.split("\n")[:3]
+    assert pkgs == f"sains_{tag}" and from_first == "False" and done == "done"
