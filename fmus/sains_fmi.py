@@ -167,23 +167,25 @@ class SainsSlave(Fmi2Slave):
         self.failed = f"{self.instance_name}: {where}: {msg}"
         self.log(self.failed, Fmi2Status.error)
 
-    def _check_vrs(self, vrs, kind: str) -> np.ndarray:
-        """Value references -> indices, checked once per distinct request (cached)."""
+    def _check_vrs(self, vrs, kind: str) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+        """Value references -> (indices, store slots, any fixed parameter, any tunable one), checked and
+        derived once per distinct request (cached: the master repeats the same requests every step)."""
         key = (kind, tuple(vrs))
-        idx = self._vr_cache.get(key)
-        if idx is not None:
-            return idx
+        hit = self._vr_cache.get(key)
+        if hit is not None:
+            return hit
         idx = np.asarray(vrs, dtype=np.int64)
         if idx.size and (idx.min() < 0 or idx.max() >= len(self._slot) or np.any(self._kind[idx] != kind)):
             bad = [int(v) for v in idx if v < 0 or v >= len(self._slot) or self._kind[v] != kind]
             raise TypeError(f"value references {bad} are not {kind}-type variables of {self.instance_name}")
+        hit = (idx, self._slot[idx], bool(self._fixed[idx].any()), bool(self._tunable[idx].any()))
         if len(self._vr_cache) < 1024:
-            self._vr_cache[key] = idx
-        return idx
+            self._vr_cache[key] = hit
+        return hit
 
-    def _retune(self, idx: np.ndarray) -> None:
+    def _retune(self, tunable: bool) -> None:
         """A tunable parameter set mid-run (fmi2SetXXX between steps): let the block refresh."""
-        if self.block.initialized and self._tunable[idx].any():
+        if tunable and self.block.initialized:
             try:
                 self.block.validate()  # the new value's range, as at initialisation
                 self.block.retune()
@@ -191,8 +193,8 @@ class SainsSlave(Fmi2Slave):
                 self._fail("set", exc)
                 raise
 
-    def _guard_set(self, idx: np.ndarray) -> None:
-        if self.block.initialized and self._fixed[idx].any():
+    def _guard_set(self, idx: np.ndarray, fixed: bool) -> None:
+        if fixed and self.block.initialized:
             name = self._scalars[int(idx[np.flatnonzero(self._fixed[idx])[0]])].name
             exc = SainsInputError(f"{self.instance_name}.{name}", "(set after initialisation)",
                                   "is a fixed parameter: set it before initialisation")
@@ -201,41 +203,41 @@ class SainsSlave(Fmi2Slave):
 
     # -- vectorised access ------------------------------------------------------------------
     def get_real(self, vrs):
-        return self.block.r[self._slot[self._check_vrs(vrs, "r")]].tolist()
+        return self.block.r[self._check_vrs(vrs, "r")[1]].tolist()
 
     def set_real(self, vrs, values):
-        idx = self._check_vrs(vrs, "r")
-        self._guard_set(idx)
-        self.block.r[self._slot[idx]] = values
-        self._retune(idx)
+        idx, slots, fixed, tunable = self._check_vrs(vrs, "r")
+        self._guard_set(idx, fixed)
+        self.block.r[slots] = values
+        self._retune(tunable)
 
     def get_integer(self, vrs):
-        return self.block.i[self._slot[self._check_vrs(vrs, "i")]].tolist()
+        return self.block.i[self._check_vrs(vrs, "i")[1]].tolist()
 
     def set_integer(self, vrs, values):
-        idx = self._check_vrs(vrs, "i")
-        self._guard_set(idx)
-        self.block.i[self._slot[idx]] = values
-        self._retune(idx)
+        idx, slots, fixed, tunable = self._check_vrs(vrs, "i")
+        self._guard_set(idx, fixed)
+        self.block.i[slots] = values
+        self._retune(tunable)
 
     def get_boolean(self, vrs):
-        return [bool(x) for x in self.block.i[self._slot[self._check_vrs(vrs, "b")]]]
+        return [bool(x) for x in self.block.i[self._check_vrs(vrs, "b")[1]]]
 
     def set_boolean(self, vrs, values):
-        idx = self._check_vrs(vrs, "b")
-        self._guard_set(idx)
-        self.block.i[self._slot[idx]] = [1 if v else 0 for v in values]
-        self._retune(idx)
+        idx, slots, fixed, tunable = self._check_vrs(vrs, "b")
+        self._guard_set(idx, fixed)
+        self.block.i[slots] = [1 if v else 0 for v in values]
+        self._retune(tunable)
 
     def get_string(self, vrs):
-        return [self.block.s[int(s)] for s in self._slot[self._check_vrs(vrs, "s")]]
+        return [self.block.s[int(s)] for s in self._check_vrs(vrs, "s")[1]]
 
     def set_string(self, vrs, values):
-        idx = self._check_vrs(vrs, "s")
-        self._guard_set(idx)
-        for s, v in zip(self._slot[idx], values):
+        idx, slots, fixed, tunable = self._check_vrs(vrs, "s")
+        self._guard_set(idx, fixed)
+        for s, v in zip(slots, values):
             self.block.s[int(s)] = str(v)
-        self._retune(idx)
+        self._retune(tunable)
 
     # -- lifecycle --------------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
