@@ -50,8 +50,8 @@ from pathlib import Path
 
 from sains.errors import SainsInputError
 
-__all__ = ["build_dir", "FMU_SCRIPTS", "build_fmu", "build_all", "source_hash", "build_tag", "content_guid",
-           "default_experiment", "set_default_experiment", "with_default_experiment",
+__all__ = ["build_dir", "FMU_SCRIPTS", "build_fmu", "build_all", "source_hash", "package_hash", "build_tag",
+           "content_guid", "default_experiment", "set_default_experiment", "with_default_experiment",
            "requirements", "DEFAULT_BUILD_DIR", "FMUS_DIR", "PYTHON_LOOKUP"]
 
 FMUS_DIR = Path(__file__).resolve().parent
@@ -104,23 +104,17 @@ def _file_sha256(path: str, size: int, mtime_ns: int) -> bytes:
     return hashlib.sha256(Path(path).read_bytes()).digest()
 
 
-def source_hash(name: str) -> str:
-    """sha256 over every file that goes into the FMU, and the tool versions."""
-    import importlib.metadata as md
-
-    h = hashlib.sha256()
+def source_hash(name: str, package: str | None = None) -> str:
+    """sha256 over every file that goes into the FMU, and the tool versions: the :func:`package_hash`
+    (``package``, when the caller has it for several FMUs) and the FMU's own slave script."""
+    h = hashlib.sha256((package or package_hash()).encode())
     script = FMU_SCRIPTS[name]
     extra = [p for p in _files(script.parent) if p != script]
-    named = [(f"fmus/{p.relative_to(script.parent.parent)}", p) for p in (script, *extra)]
-    named += [(f"fmus/{p.name}", p) for p in (SHELL, BUILD_PY)] + [("fmus/shim/" + SHIM_C.name, SHIM_C)]
-    named += [(f"sains/{p.relative_to(SAINS_DIR)}", p) for p in _files(SAINS_DIR)]
-    for rel, p in named:
-        h.update(rel.encode())
+    for p in (script, *extra):
+        h.update(f"fmus/{p.relative_to(script.parent.parent)}".encode())
         st = p.stat()
         h.update(_file_sha256(str(p), st.st_size, st.st_mtime_ns))
     h.update(repr(default_experiment()).encode())
-    h.update(md.version("pythonfmu").encode())
-    h.update(sys.version.split()[0].encode())
     return h.hexdigest()
 
 
@@ -408,14 +402,17 @@ def _compile_shim(out: Path) -> None:
         raise RuntimeError(f"compiling the FMU shim failed: {' '.join(cmd)}\n{res.stderr}")
 
 
-def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False) -> Path:
-    """Build one FMU into ``out_dir/<name>.fmu`` (skipped if up to date)."""
+def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False,
+              package: str | None = None) -> Path:
+    """Build one FMU into ``out_dir/<name>.fmu`` (skipped if up to date).  ``package``: the
+    :func:`package_hash` of these sources, when the caller builds several FMUs (hashed once)."""
     if name not in FMU_SCRIPTS:
         raise SainsInputError("fmu", name, "allowed values are " + ", ".join(FMU_SCRIPTS))
     out_dir = Path(out_dir)
     dest = out_dir / f"{name}.fmu"
     stamp = out_dir / f"{name}.fmu.sha256"
-    digest = source_hash(name)
+    package = package or package_hash()
+    digest = source_hash(name, package)
     if not _installed_pythonfmu_loaded():
         if not force and _up_to_date(dest, stamp, digest):
             return dest
@@ -433,7 +430,7 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False)
             return dest
         from pythonfmu import FmuBuilder
 
-        tag = build_tag(package_hash())
+        tag = build_tag(package)
         with tempfile.TemporaryDirectory(prefix=f"sains_{name}_") as tmp:
             tmp = Path(tmp)
             src = tmp / "src"
@@ -531,7 +528,8 @@ def _installed_pythonfmu_loaded() -> bool:
 
 
 def build_all(out_dir: Path = DEFAULT_BUILD_DIR, names=STANDARD, force: bool = False) -> dict[str, Path]:
-    return {n: build_fmu(n, out_dir, force) for n in names}
+    package = package_hash()
+    return {n: build_fmu(n, out_dir, force, package) for n in names}
 
 
 if __name__ == "__main__":  # python -m fmus.build NAME OUT_DIR [--force] [--script PATH] [--sains-dir DIR]

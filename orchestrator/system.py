@@ -67,10 +67,12 @@ def fmu_sources(scn: Scenario, build_dir: Path | None = None) -> dict[str, str]:
     build_dir = Path(build_dir or fbuild.build_dir())
     base = Path(scn.source).parent if scn.source != "built-in" else Path.cwd()
     out = {}
+    package = None
     for comp in COMPONENTS:
         swap = scn["components"].get(comp)
         if swap is None:
-            out[comp] = str(build_fmu(comp, build_dir).resolve())
+            package = package or fbuild.package_hash()  # the sources they share, hashed once
+            out[comp] = str(build_fmu(comp, build_dir, package=package).resolve())
             continue
         p = Path(swap)
         p = p if p.is_absolute() else (base / p)
