@@ -888,7 +888,11 @@ class Almanac:
             blk = _block(rows, self._u0, self._dist_m, self._vel_mps)
         u = blk.u0 + blk.pm_radps * (t - self.epoch_tdb_s)
         u /= np.sqrt(_dot(u, u))[:, None]
-        s_m = u @ self._state(t).mat_mj.T  # the epoch's rotation, which the exact places of a frame use too
+        try:  # the epoch's rotation, which the exact places of a frame use too (the same bits as mat_mj)
+            mat_mj = self._state(t).mat_mj
+        except SainsInputError:  # beyond the ephemeris: the coarse places need the rotation only
+            mat_mj = self.body.rotation.mat_mj(t)
+        s_m = u @ mat_mj.T
         if blk is self._bright:  # the catalogue columns of the bright block: read-only, made once
             if self._bright_hip_mag is None:
                 hip_b, mag_b = self.catalogue.hip[blk.rows].astype(np.int64), self.catalogue.hp_mag[blk.rows]

@@ -549,3 +549,23 @@ def test_describe(almanacs):
                                 "aberration": True, "diurnal_aberration": True}
     assert d["deflectors"] == ["sun", "jupiter barycenter", "saturn barycenter"]
     assert d["n_stars"] == alm.n_stars and d["mag_max"] == 6.0
+
+
+def test_coarse_places_use_the_epoch_rotation_and_need_no_ephemeris(almanacs):
+    """The coarse places take the rotation of the epoch the exact places use (the same bits whether or
+    not another epoch's exact places were made before), and beyond the ephemeris's span, where the exact
+    places are refused, they still come, from the rotation alone, as unit vectors."""
+    from sains.almanac import Almanac
+
+    alm = almanacs("mars")
+    t = utc_to_tdb_s("2030-06-01T00:00:00")
+    fresh = Almanac(alm.body, alm.catalogue)
+    first = fresh.coarse_pf(t).s_m
+    fresh.star_directions_pf(t + 1.0, [3.39e6, 0.0, 0.0], [32349])  # another epoch's state cached
+    assert np.array_equal(Almanac(alm.body, alm.catalogue).coarse_pf(t).s_m, first)
+    assert np.array_equal(fresh.coarse_pf(t).s_m, first)
+    far = utc_to_tdb_s("2200-01-01T00:00:00")
+    with pytest.raises(SainsInputError, match="outside the span"):
+        fresh.star_directions_pf(far, [3.39e6, 0.0, 0.0], [32349])
+    s = fresh.coarse_pf(far).s_m
+    np.testing.assert_allclose(np.linalg.norm(s, axis=1), 1.0, atol=1e-12)
