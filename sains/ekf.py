@@ -66,7 +66,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from .attitude import mat_to_quat, quat_conj, quat_mult, quat_normalize, quat_to_mat, quat_to_rotvec, rotvec_to_quat
+from .attitude import quat_conj, quat_mult, quat_normalize, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .bodies import Body
 from .chi2 import chi2_quantile
 from .constants import ARCSEC
@@ -284,6 +284,18 @@ def _reset_rows(c0: np.ndarray, psi0: np.ndarray, c1: np.ndarray, nav1: NavState
     return rows
 
 
+def _level_turn(lat0: float, lon0: float, lat1: float, lon1: float) -> np.ndarray:
+    """The rotation vector of ``mat_lm(lat1, lon1) @ mat_lm(lat0, lon0).T`` (the old level frame to the
+    new), from its factors: ``mat_lm = R1(pi/2 - lat) R3(pi/2 + lon)``, so the product is
+    ``R1(pi/2 - lat1) R3(lon1 - lon0) R1(lat0 - pi/2)``; the frame rotation ``Rk(a)`` is the quaternion
+    of the turn by ``-a`` about axis k."""
+    s1, c1 = math.sin(0.25 * math.pi - 0.5 * lat1), math.cos(0.25 * math.pi - 0.5 * lat1)
+    sz, cz = math.sin(0.5 * (lon1 - lon0)), math.cos(0.5 * (lon1 - lon0))
+    s0, c0 = math.sin(0.5 * lat0 - 0.25 * math.pi), math.cos(0.5 * lat0 - 0.25 * math.pi)
+    q = quat_mult((-s1, 0.0, 0.0, c1), quat_mult((0.0, 0.0, -sz, cz), (-s0, 0.0, 0.0, c0)))
+    return quat_to_rotvec(q if q[3] >= 0.0 else -q)
+
+
 def inject(nav: NavState, sens: np.ndarray, dx: np.ndarray) -> tuple[NavState, np.ndarray]:
     """The true state given an estimate and an error ``dx`` (true = estimate (+) dx).
 
@@ -320,7 +332,7 @@ def _inject(nav: NavState, sens: np.ndarray, dx: np.ndarray):
         psi0 = _psi_m(nav.lat_rad, nav.lon_rad)
         c_lm1 = mat_lm(lat1, lon1)
         phi_l = dth + c_lm0 @ (psi0 @ dx[0:2])  # the turn of mat_mc, level axes
-        rho_l = quat_to_rotvec(mat_to_quat(c_lm1 @ c_lm0.T))  # old level frame to new
+        rho_l = _level_turn(nav.lat_rad, nav.lon_rad, lat1, lon1)  # old level frame to new
         q = quat_normalize(quat_mult(rotvec_to_quat(rho_l), quat_mult(rotvec_to_quat(phi_l), nav.q_lc)))
         frames = (c_lm0, psi0, c_lm1)
     out = NavState(lat1, lon1, float(nav.h_m + dx[2]), nav.v_l_mps + dx[3:6], q)
@@ -338,7 +350,7 @@ def difference(nav: NavState, sens: np.ndarray, nav_true: NavState, sens_true: n
         dx[6:9] = quat_to_rotvec(turn)
         return dx
     c_lm0 = mat_lm(nav.lat_rad, nav.lon_rad)
-    rho_l = quat_to_rotvec(mat_to_quat(mat_lm(nav_true.lat_rad, nav_true.lon_rad) @ c_lm0.T))
+    rho_l = _level_turn(nav.lat_rad, nav.lon_rad, nav_true.lat_rad, nav_true.lon_rad)
     phi_l = quat_to_rotvec(quat_mult(quat_conj(rotvec_to_quat(rho_l)), turn))
     dx[6:9] = phi_l - c_lm0 @ (_psi_m(nav.lat_rad, nav.lon_rad) @ dx[0:2])
     return dx
