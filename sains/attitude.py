@@ -13,19 +13,21 @@ import math
 
 import numpy as np
 
-def _floats(q):
-    """The components as Python floats when ``q`` is an array (faster arithmetic, the same results)."""
-    return q.tolist() if type(q) is np.ndarray else q
-
-
 __all__ = ["quat_mult", "quat_to_mat", "mat_to_quat", "rotvec_to_quat", "quat_to_rotvec",
-           "b_matrix", "quat_conj", "quat_normalize"]
+           "b_matrix", "quat_conj", "quat_normalize", "as_floats"]
+
+
+def as_floats(v):
+    """The components of ``v`` as Python floats when it is a numpy array (``tolist``: the scalar
+    arithmetic of the hot paths is several times faster on them than on numpy scalars, with the same
+    IEEE results); any other sequence as it is."""
+    return v.tolist() if type(v) is np.ndarray else v
 
 
 def quat_mult(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a (x) b`` (scalar last)."""
-    ax, ay, az, aw = _floats(a)
-    bx, by, bz, bw = _floats(b)
+    ax, ay, az, aw = as_floats(a)
+    bx, by, bz, bw = as_floats(b)
     return np.array([
         aw * bx + ax * bw + ay * bz - az * by,
         aw * by - ax * bz + ay * bw + az * bx,
@@ -47,7 +49,7 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion (the transpose of the paper's eq. 22)."""
-    x, y, z, w = _floats(q)
+    x, y, z, w = as_floats(q)
     return np.array([
         [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
         [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],

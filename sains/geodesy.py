@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from .attitude import as_floats
 from .bodies import Body
 
 __all__ = [
@@ -20,16 +21,10 @@ __all__ = [
 ]
 
 
-def _triple(v):
-    """A 3-vector's components as Python floats when it is an array (the arithmetic on them is several
-    times faster than on numpy scalars, with the same IEEE results)."""
-    return v.tolist() if type(v) is np.ndarray else v
-
-
 def cross3(a, b) -> np.ndarray:
     """Cross product of two 3-vectors (a fast ``np.cross`` for the hot paths)."""
-    a0, a1, a2 = _triple(a)
-    b0, b1, b2 = _triple(b)
+    a0, a1, a2 = as_floats(a)
+    b0, b1, b2 = as_floats(b)
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
@@ -60,7 +55,7 @@ def cross_rows(a: np.ndarray, b) -> np.ndarray:
 
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrix: ``skew(a) @ b == cross(a, b)`` (the paper's F, eq. 17)."""
-    v0, v1, v2 = _triple(v)
+    v0, v1, v2 = as_floats(v)
     return np.array([[0.0, -v2, v1], [v2, 0.0, -v0], [-v1, v0, 0.0]])
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .attitude import quat_mult, quat_to_mat
+from .attitude import as_floats, quat_mult, quat_to_mat
 from .bodies import Body
 from .geodesy import cross3, omega_im_l, omega_ml_l, position_rate, r_l, radii_of_curvature
 
@@ -195,7 +195,7 @@ class Mechanization:
                 dtheta_c = dtheta_c + cross3(dth_p, dtheta_c) / 12.0
         body = self.body
         lat, lon, h = nav.lat_rad, nav.lon_rad, nav.h_m
-        ve, vn, vu = _floats(nav.v_l_mps)
+        ve, vn, vu = as_floats(nav.v_l_mps)
         e2 = body.e2
         sl, cl = math.sin(lat), math.cos(lat)
         w2 = 1.0 - e2 * sl * sl
@@ -209,8 +209,8 @@ class Mechanization:
         wml = (-vn / RM, ve / RN, ve * sl / cl / RN)
         wil = (wim[0] + wml[0], wim[1] + wml[1], wim[2] + wml[2])
         # attitude: q1 = q(-w_il dt) (x) q0 (x) q(dtheta); q_mid with half of each
-        q0 = _floats(nav.q_lc)
-        dth = _floats(dtheta_c)
+        q0 = as_floats(nav.q_lc)
+        dth = as_floats(dtheta_c)
         q_body_half = _rv2q(0.5 * dth[0], 0.5 * dth[1], 0.5 * dth[2])
         q_nav_half = _rv2q(-0.5 * wil[0] * dt_s, -0.5 * wil[1] * dt_s, -0.5 * wil[2] * dt_s)
         q_mid = _qmul(q_nav_half, _qmul(q0, q_body_half))
@@ -219,7 +219,7 @@ class Mechanization:
         sgn = 1.0 / n if q1[3] >= 0.0 else -1.0 / n
         q1 = np.array([q1[0] * sgn, q1[1] * sgn, q1[2] * sgn, q1[3] * sgn])
         # velocity (eq. 16): rotate the increment with the mid-interval attitude
-        dv = _qrot(q_mid, _floats(dv_c))
+        dv = _qrot(q_mid, as_floats(dv_c))
         g = self._g.components(lat, lon, h)
         xi, eta = self.deflection_rad
         dgu = self.dg_up_mps2
@@ -248,11 +248,6 @@ class Mechanization:
         RNm = body.a_m / wrm + h_mid
         return NavState(lat + mn / RMm * dt_s, lon + me / (RNm * cm) * dt_s, h + mu * dt_s,
                         np.array([v1e, v1n, v1u]), q1)
-
-
-def _floats(x) -> list[float]:
-    """The components as Python floats (``tolist`` of a float array: 3x faster than a generator)."""
-    return np.asarray(x, dtype=float).tolist()
 
 
 def _rv2q(x: float, y: float, z: float) -> tuple[float, float, float, float]:

@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .attitude import as_floats
 from .units import (arcsec_to_rad, deg_per_h_to_radps, deg_per_rth_to_radps_per_rthz, mg_to_mps2,
                     ppm_to_ratio, ug_per_rthz_to_mps2_per_rthz)
 
@@ -34,13 +35,13 @@ __all__ = [
 
 def nonorthogonality_matrix(nu: np.ndarray) -> np.ndarray:
     """The matrix ``Y`` of equation (2) from ``nu = [xy, xz, yx, yz, zx, zy]``."""
-    xy, xz, yx, yz, zx, zy = nu.tolist() if type(nu) is np.ndarray else nu
+    xy, xz, yx, yz, zx, zy = as_floats(nu)
     return np.array([[0.0, xz, -xy], [-yz, 0.0, yx], [zy, -zx, 0.0]])
 
 
 def nonorthogonality_jacobian(v: np.ndarray) -> np.ndarray:
     """``d(Y(nu) v)/d nu`` (3 x 6): ``Y(nu) @ v == nonorthogonality_jacobian(v) @ nu``."""
-    x, y, z = v.tolist() if type(v) is np.ndarray else v
+    x, y, z = as_floats(v)
     return np.array([
         [-z, y, 0.0, 0.0, 0.0, 0.0],
         [0.0, 0.0, z, -x, 0.0, 0.0],
