@@ -73,7 +73,7 @@ from .constants import ARCSEC
 from .gravity import check_geodetic
 from .geodesy import cross3, geodetic_to_pf, mat3_rows, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
 from .indexing import star_smear_variances
-from .ins import Mechanization, NavState, centrifugal_l
+from .ins import Mechanization, NavState
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 
 __all__ = ["N_ERR", "IDX", "FilterConfig", "SainsEkf", "error_jacobian", "star_prediction",
@@ -356,14 +356,11 @@ def difference(nav: NavState, sens: np.ndarray, nav_true: NavState, sens_true: n
     return dx
 
 
-def _total_gravity_l(body: Body, gravity, lat: float, lon: float, h: float) -> np.ndarray:
-    return np.asarray(gravity.gravitation_l(lat, lon, h)) + centrifugal_l(body, lat, h)
-
-
 def _total_gravity_floats(body: Body, gravity, lat: float, lon: float, h: float) -> tuple[float, float, float]:
-    """:func:`_total_gravity_l` in Python floats, the same arithmetic (the gravity gradient's seven
-    evaluations per Jacobian): the field's ENU components for a point checked once by the caller,
-    plus ``-W_im x (W_im x r_l)`` written out (``W_im`` and ``r_l`` have no east component)."""
+    """The filter's gravitation plus :func:`sains.ins.centrifugal_l` in ENU, in Python floats with that
+    function's arithmetic (the gravity gradient's seven evaluations per Jacobian): the field's ENU
+    components for a point checked once by the caller, plus ``-W_im x (W_im x r_l)`` written out
+    (``W_im`` and ``r_l`` have no east component)."""
     enu = getattr(gravity, "_enu_floats", None)
     if enu is None:  # another gravity object: its public method
         ge, gn, gu = np.asarray(gravity.gravitation_l(lat, lon, h), dtype=float).tolist()

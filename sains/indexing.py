@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["IndexSchedule", "rotating_mean", "sinc", "star_smear_variance", "star_smear_variances"]
+__all__ = ["IndexSchedule", "rotating_mean", "sinc", "star_smear_variances"]
 
 
 def sinc(x: float) -> float:
@@ -133,15 +133,10 @@ class IndexSchedule:
         return acc / (t1_s - t0_s)
 
 
-def star_smear_variance(exposure_s: float, omega_ic_c_radps: np.ndarray, s_c: np.ndarray) -> float:
-    """Variance per axis a star's smear adds: a uniform streak of length ``exposure |omega x s|``
-    (the star's apparent motion over the exposure) has the RMS ``length / sqrt(12)`` about its
-    centre, the direction at mid-exposure."""
-    return float(star_smear_variances(exposure_s, omega_ic_c_radps, np.reshape(s_c, (1, 3)))[0])
-
-
 def star_smear_variances(exposure_s: float, omega_ic_c_radps: np.ndarray, s_c: np.ndarray) -> np.ndarray:
-    """:func:`star_smear_variance` of each direction (row) of ``s_c`` (n x 3)."""
+    """Variance per axis a star's smear adds, for each direction (row) of ``s_c`` (n x 3): a uniform
+    streak of length ``exposure |omega x s|`` (the star's apparent motion over the exposure) has the RMS
+    ``length / sqrt(12)`` about its centre, the direction at mid-exposure."""
     s_c = np.asarray(s_c, dtype=float)
     if exposure_s <= 0.0:
         return np.zeros(len(s_c))

@@ -212,7 +212,7 @@ class StarSensor(Block):
     def measure_frame(self, s_c_true: np.ndarray, smear_var: np.ndarray, normals: np.ndarray) -> np.ndarray:
         """Eq. (7) plus the white noise of eq. (9) for each row of ``s_c_true`` (n x 3):
         ``(I + Y + Xi)(s_c + b) + u``, ``u`` the ``normals`` (n x 3) times the noise sigma; a smear adds
-        ``smear_var`` (n) to the noise variance (:func:`sains.indexing.star_smear_variance`)."""
+        ``smear_var`` (n) to the noise variance (:func:`sains.indexing.star_smear_variances`)."""
         sigma = self.param("noise_sigma_rad") if self.param("noise_enabled") else 0.0
         sig = np.where(smear_var > 0.0, np.sqrt(sigma * sigma + smear_var), sigma)
         return (np.asarray(s_c_true) + self.err.bias) @ self._m.T + normals * sig[:, None]
