@@ -24,7 +24,8 @@ from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
 from ..geodesy import mat3_rows
 from ..instruments import IMU_GRADES, TriadErrors
-from .common import SUB_MAX, boolean, checked_sub_count, integer, real, seed_port, sub_interval_bounds, triad_truth_ports
+from .common import (SUB_MAX, boolean, checked_sub_count, integer, real, seed_port, sub_interval_bounds,
+                     triad_truth_ports)
 from .periodic import samples_until
 
 __all__ = ["Imu"]
@@ -133,60 +134,49 @@ class Imu(Block):
         ts = 1.0 / self.rate
         noise_a = self.acc_noise * math.sqrt(self.rate) * ts
         noise_g = self.gyr_noise * math.sqrt(self.rate) * ts
-        total = 0
         ends = [samples_until(t, self.rate) for t in bounds[1:]]
-        counts = [b - a for a, b in zip([self.samples_done] + ends[:-1], ends)]
-        if counts[0] > 0 and counts.count(counts[0]) == n_sub and not self.fault_set:
-            # the same number of samples in every sub-interval: the draws of all of them at once, in the
-            # order of one sub-interval at a time (accelerometer then gyro: the same numbers), and the
-            # increments of all at once (the same arithmetic as one at a time)
-            n = counts[0]
-            sums = self.rng.standard_normal((n_sub, 2, n, 3)).sum(axis=2)
-            self.samples_done = ends[-1]
-            dv[:n_sub] = mat3_rows(self._m_acc, (f_sub + self.acc_err.bias) * (n * ts) + sums[:, 0] * noise_a)
-            dth[:n_sub] = mat3_rows(self._m_gyr, (w_sub + self.gyr_err.bias) * (n * ts) + sums[:, 1] * noise_g)
-            dt[:n_sub] = n * ts
-            total = n * n_sub
-            self._finish_step(n_sub, total, ts)
-            return
-        sums = None
-        for j in range(n_sub):
-            t_end = bounds[j + 1]
-            n = counts[j]
-            self.samples_done = ends[j]
-            if n <= 0:
-                dv[j] = 0.0
-                dth[j] = 0.0
-                dt[j] = 0.0
-                continue
-            # sum over the n samples of (a + b + eps) * ts, then the misalignment/scale matrix
-            if sums is None:
-                eps_a = self.rng.standard_normal((n, 3)).sum(axis=0) * noise_a
-                eps_g = self.rng.standard_normal((n, 3)).sum(axis=0) * noise_g
-            else:
-                eps_a, eps_g = sums[j, 0] * noise_a, sums[j, 1] * noise_g
-            dv[j] = mat3_rows(self._m_acc, ((f_sub[j] + self.acc_err.bias) * (n * ts) + eps_a)[None])[0]
-            dth[j] = mat3_rows(self._m_gyr, ((w_sub[j] + self.gyr_err.bias) * (n * ts) + eps_g)[None])[0]
-            dt[j] = n * ts
-            if self.fault_set and not self._apply_faults(t_end, n * ts, dv[j], dth[j]):
-                dv[j] = 0.0  # the triads share one interval: either one lost loses the IMU's output
-                dth[j] = 0.0
-                dt[j] = 0.0
-                continue
-            total += n
-        self._finish_step(n_sub, total, ts)
-
-    def _finish_step(self, n_sub: int, total: int, ts: float) -> None:
-        """The step's outputs from the sub-intervals' increments (the unused slots zero)."""
-        dv, dth, dt = self._dv_sub, self._dth_sub, self._dt_sub
-        dv[n_sub:] = 0.0
-        dth[n_sub:] = 0.0
-        dt[n_sub:] = 0.0
+        counts = np.diff([self.samples_done] + ends)  # samples in each sub-interval
+        self.samples_done = ends[-1]
+        live = np.flatnonzero(counts > 0)
+        dv[:] = 0.0  # the unused slots and the sub-intervals without a sample stay zero
+        dth[:] = 0.0
+        dt[:] = 0.0
+        if len(live):
+            # sum over each sub-interval's n samples of (a + b + eps) * ts, then the misalignment/scale matrix
+            sums = self._noise_sums(counts[live])
+            span = counts[live] * ts
+            dv[live] = mat3_rows(self._m_acc, (f_sub[live] + self.acc_err.bias) * span[:, None] + sums[:, 0] * noise_a)
+            dth[live] = mat3_rows(self._m_gyr, (w_sub[live] + self.gyr_err.bias) * span[:, None] + sums[:, 1] * noise_g)
+            dt[live] = span
+        total = int(counts[live].sum())
+        if self.fault_set:
+            for j in live.tolist():
+                if not self._apply_faults(bounds[j + 1], float(dt[j]), dv[j], dth[j]):
+                    dv[j] = 0.0  # the triads share one interval: either one lost loses the IMU's output
+                    dth[j] = 0.0
+                    dt[j] = 0.0
+                    total -= int(counts[j])
         self.out("imu_sub_count")[0] = n_sub
         self.out("dv_c_mps")[:] = dv[0] if n_sub == 1 else dv[:n_sub].sum(axis=0)
         self.out("dtheta_c_rad")[:] = dth[0] if n_sub == 1 else dth[:n_sub].sum(axis=0)
         self.out("dt_imu_s")[0] = total * ts
         self.out("imu_sample_count")[0] = total
+
+    def _noise_sums(self, counts: np.ndarray) -> np.ndarray:
+        """The sums of the unit normals of each sub-interval's samples (len(counts) x 2 x 3: accelerometer,
+        gyro), drawn at once in the order of one sub-interval at a time, accelerometer then gyro: the
+        numbers and sums of drawing them one sub-interval after the other."""
+        z = self.rng.standard_normal((2 * int(counts.sum()), 3))
+        n = int(counts[0])
+        if (counts == n).all():
+            return z.reshape(len(counts), 2, n, 3).sum(axis=2)
+        out = np.empty((len(counts), 2, 3))
+        k = 0
+        for j, n in enumerate(counts.tolist()):
+            out[j, 0] = z[k:k + n].sum(axis=0)
+            out[j, 1] = z[k + n:k + 2 * n].sum(axis=0)
+            k += 2 * n
+        return out
 
     def _apply_faults(self, t1: float, interval_s: float, dv: np.ndarray, dth: np.ndarray) -> bool:
         """The scheduled faults (:mod:`sains.faults`), on the rates of one interval's increments, in place;
