@@ -65,21 +65,23 @@ class Recorder(Chunked):
     so at most one chunk is held.
     """
 
-    def __init__(self, adapters: dict, record=RECORD, sink=None, chunk_rows: int | None = None, master=None):
-        """With ``master`` (a :class:`orchestrator.master.Master` over these adapters, not yet
-        initialised), the recorded outputs of its components are fetched with its own get after
-        each step and read from there: no FMI calls of the recorder's own."""
+    def __init__(self, master, record=RECORD, sink=None, chunk_rows: int | None = None):
+        """``master``: the :class:`orchestrator.master.Master` of the run, not yet initialised. The recorded
+        outputs of each component are fetched with its connected ones, in the master's one get per
+        component and kind after each step (:meth:`~orchestrator.master.Master.watch`), and read from
+        there: the recorder makes no FMI calls of its own."""
         super().__init__(sink, chunk_rows)
         from sains.blocks import BLOCKS
 
-        self.items = []  # (adapter, kind, refs, scalar names)
+        self._master = master
         self.columns = ["time_s"]
+        groups: dict[tuple, list] = {}  # (component, kind) -> [refs, columns]
+        col = 1
         for comp, port in record:
-            if comp not in adapters:
+            ad = master.adapters.get(comp)
+            if ad is None:
                 continue
-            ad = adapters[comp]
-            cls = BLOCKS[comp]
-            lay = cls.layout()
+            lay = BLOCKS[comp].layout()
             if port not in lay.ports:
                 continue
             names = lay.ports[port].scalar_names()
@@ -87,37 +89,18 @@ class Recorder(Chunked):
                 refs = [ad.ref(n) for n in names]
             except Exception:  # noqa: BLE001 - a swapped component may lack optional truth outputs
                 continue
-            kind = refs[0][0]
-            self.items.append((ad, kind, np.array([r[1] for r in refs]), names))
+            g = groups.setdefault((comp, refs[0][0]), [[], []])
+            g[0].extend(r[1] for r in refs)
+            g[1].extend(range(col, col + len(refs)))
             self.columns += [_col(comp, n) for n in names]
-        # one get per component and kind (not per port: an FMI call costs ~6 us), then the
-        # values put in column order
-        groups: dict[tuple, list] = {}
-        col = 1
-        for ad, kind, refs, _ in self.items:
-            g = groups.setdefault((id(ad), kind), [ad, kind, [], []])
-            g[2].extend(refs.tolist())
-            g[3].extend(range(col, col + len(refs)))
             col += len(refs)
-        self._gets = [(ad, kind, np.array(refs)) for ad, kind, refs, _ in groups.values()]
-        self._order = np.argsort(np.concatenate([[0]] + [np.array(c) for *_, c in groups.values()]), kind="stable")
-        self._master = master
-        self._watched = None
-        if master is not None:
-            name_of = {id(a): n for n, a in master.adapters.items()}
-            if all(id(ad) in name_of for ad, _, _ in self._gets):
-                self._watched = [(name_of[id(ad)], kind, master.watch(name_of[id(ad)], kind, refs))
-                                 for ad, kind, refs in self._gets]
+        self._watched = [(comp, kind, master.watch(comp, kind, refs)) for (comp, kind), (refs, _) in groups.items()]
+        # the values put in column order
+        self._order = np.argsort(np.concatenate([[0]] + [np.array(c) for _, c in groups.values()]), kind="stable")
 
     def record(self, t_s: float) -> None:
-        row = [np.array([t_s])]
-        if self._watched is not None:  # the values the master fetched after the components' last steps
-            vals = self._master.fetch_vals
-            for name, kind, pos in self._watched:
-                row.append(np.asarray(vals[name][kind][pos], dtype=float))
-        else:
-            for ad, kind, refs in self._gets:
-                row.append(np.asarray(ad.get(kind, refs), dtype=float))
+        vals = self._master.fetch_vals  # as fetched after each component's last step
+        row = [np.array([t_s])] + [np.asarray(vals[comp][kind][pos], dtype=float) for comp, kind, pos in self._watched]
         self._add(np.concatenate(row)[self._order], t_s)
 
     def table(self) -> dict[str, np.ndarray]:

@@ -179,7 +179,7 @@ class ScenarioRun:
                 self.sensor_stream = SeriesStream(self.out_dir, "sensor_log.csv", order=False)
         elif not self.keep_table:
             self.stream = LastRow(lambda t: derive(t, body, pck))
-        self.rec = Recorder(self.adapters, sink=self.stream, master=self.master)
+        self.rec = Recorder(self.master, sink=self.stream)
         self.sensor_log = SensorLog(self.master, self.sensor_stream) if self.record_sensors else None
 
     def start(self) -> "ScenarioRun":
