@@ -82,9 +82,6 @@ def run_ssp(ssp: str, steps: int, tmp: str) -> int:
 
 
 def main(argv: list[str]) -> int:
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
     steps = 100
     if "--steps" in argv:
         k = argv.index("--steps")
@@ -102,28 +99,37 @@ def main(argv: list[str]) -> int:
             print(path, len(res), res[-1])
         return 0
     with tempfile.TemporaryDirectory(prefix="fmpy_multi_") as tmp:
-        slaves = []
-        for i, path in enumerate(argv):
-            md = read_model_description(path)
-            d = extract(path, f"{tmp}/{i}")
-            s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                          instanceName=f"c{i}")
-            s.instantiate()
-            s.setupExperiment(startTime=0.0)
-            s.enterInitializationMode()
-            s.exitInitializationMode()
-            reals = [v.valueReference for v in md.modelVariables if v.type == "Real"][:3]
-            slaves.append((path, s, reals))
+        slaves = open_slaves(argv, tmp)
         t = 0.0
         for _ in range(steps):
-            for _, s, _ in slaves:
+            for _, s, _, _ in slaves:
                 s.doStep(t, 0.1)
             t += 0.1
-        for path, s, reals in slaves:
-            print(path, s.getReal(reals))
+        for path, s, md, _ in slaves:
+            print(path, s.getReal([v.valueReference for v in md.modelVariables if v.type == "Real"][:3]))
             s.terminate()
             s.freeInstance()
     return 0
+
+
+def open_slaves(paths, tmp: str) -> list:
+    """Every FMU of ``paths`` unzipped into ``tmp/<i>``, instantiated (instance ``c<i>``), set up at
+    t = 0 and initialised: ``[(path, FMU2Slave, model description, unzip directory), ...]``."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    slaves = []
+    for i, path in enumerate(paths):
+        md = read_model_description(path)
+        d = extract(path, f"{tmp}/{i}")
+        s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=f"c{i}")
+        s.instantiate()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        slaves.append((path, s, md, d))
+    return slaves
 
 
 if __name__ == "__main__":

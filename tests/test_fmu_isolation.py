@@ -153,23 +153,13 @@ def test_two_builds_of_the_same_sources_have_the_same_guid(builds):
 
 SHARED = r"""
 import importlib, shutil, sys, tempfile
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+sys.path.insert(0, sys.argv[1])
+from fmpy_multi_host import open_slaves  # the plain fmpy host of benchmarks/
 
-tag = sys.argv[1]
-tmp = tempfile.mkdtemp()
-live = []
-for i, path in enumerate(sys.argv[2:]):
-    md = read_model_description(path)
-    d = extract(path, f"{tmp}/{i}")
-    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=f"c{i}")
-    s.instantiate()
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
+tag = sys.argv[2]
+live = [(s, d) for _, s, _, d in open_slaves(sys.argv[3:], tempfile.mkdtemp())]
+for s, _ in live:
     s.doStep(0.0, 1.0)
-    live.append((s, d))
 pkgs = sorted({m.split(".")[0] for m in sys.modules if m.startswith("sains_") and not m.startswith("sains_fmi")})
 print(" ".join(pkgs))
 # the directory the shared copy was loaded from goes (a host freeing and deleting that FMU): the other
@@ -192,8 +182,8 @@ def test_the_fmus_of_one_build_share_one_copy_that_outlives_the_first_directory(
     tags = {_tag(f) for f in fmus}
     assert len(tags) == 1
     tag = tags.pop()
-    r = subprocess.run([sys.executable, "-c", SHARED, tag, *map(str, fmus)], capture_output=True, text=True,
-                       timeout=300)
+    r = subprocess.run([sys.executable, "-c", SHARED, str(REPO / "benchmarks"), tag, *map(str, fmus)],
+                       capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     pkgs, from_first, done = r.stdout.split("\n")[:3]
     assert pkgs == f"sains_{tag}" and from_first == "False" and done == "done"
