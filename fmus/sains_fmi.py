@@ -10,7 +10,10 @@ block class; everything else is derived from the block's declared ports:
 * a complete ``ModelStructure``: ``Outputs`` (no direct feedthrough: outputs
   change only in ``doStep``) and ``InitialUnknowns``;
 * vectorised ``get_*``/``set_*`` over the block's stores (pythonfmu's
-  per-variable getters are a third of its call overhead);
+  per-variable getters are a third of its call overhead), and the stores handed
+  to the C shim at instantiation, which then serves the gets and sets of Reals,
+  Integers and Booleans itself (:meth:`SainsSlave._attach_to_shim`; parameters,
+  bad references and Strings still come here);
 * the whole block state (stores, random generators, covariance) in
   ``fmi2GetFMUstate``/``fmi2SerializeFMUstate``, serialized by :mod:`sains.state_codec`
   (JSON and npz, versioned and checksummed: a state from elsewhere cannot run code).
@@ -157,6 +160,45 @@ class SainsSlave(Fmi2Slave):
             self._kind[vr] = "b" if p.type == "Boolean" else sc.kind
             self._fixed[vr] = p.causality == "parameter" and p.fmi_variability == "fixed"
             self._tunable[vr] = p.causality == "parameter" and p.fmi_variability == "tunable"
+        self._attach_to_shim()
+
+    def _attach_to_shim(self) -> bool:
+        """Hand the block's stores to the FMU's C shim, which then serves fmi2Get/Set of Reals,
+        Integers and Booleans itself (see "Direct access" in ``fmus/shim``): the same copies as
+        :meth:`get_real` and friends, without pythonfmu's conversion of every value to a Python
+        object.  False, and every call comes here as before, when the FMU's binary is not this
+        project's Linux shim or is not the one instantiating this slave."""
+        import os
+        import sys
+        if not sys.platform.startswith("linux") or not self.resources:
+            return False
+        path = os.path.join(self.resources, os.pardir, "binaries", "linux64", type(self).__name__ + ".so")
+        if not os.path.isfile(path):
+            return False
+        import _ctypes
+        try:
+            lib = ctypes.CDLL(path)  # the library the host loaded: dlopen finds it by its file
+        except OSError:
+            return False
+        try:
+            attach = getattr(lib, "sains_shim_attach", None)
+            if attach is None:
+                return False
+            attach.restype = ctypes.c_int
+            attach.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_size_t,
+                               ctypes.c_char_p, ctypes.c_char_p, ctypes.c_void_p]
+            r, i = self.block.r, self.block.i
+            if r.dtype != np.float64 or i.dtype != np.int64 or not (r.flags.c_contiguous and i.flags.c_contiguous):
+                return False
+            # kept with the slave: the shim reads and writes these arrays until the instance is freed
+            self._direct_stores = (r, i)
+            kind = "".join(k if k in "rib" else "-" for k in self._kind).encode()
+            plain = bytes(0 if (f or t) else 1 for f, t in zip(self._fixed, self._tunable))
+            slot = np.ascontiguousarray(self._slot, dtype=np.int64)
+            return bool(attach(r.ctypes.data, r.size, i.ctypes.data, i.size, len(self._slot), kind, plain,
+                               slot.ctypes.data))
+        finally:
+            _ctypes.dlclose(lib._handle)  # give back the reference CDLL took: the host owns the library
 
     # -- errors -----------------------------------------------------------------------------
     def _fail(self, where: str, exc: BaseException) -> None:

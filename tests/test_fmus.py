@@ -275,3 +275,121 @@ def test_a_sub_count_beyond_the_arrays_is_fmi2error_naming_it(fmus, tmp_path):
                                     f"allowed range is 0 to {SUB_MAX}")
     f.terminate()
     f.freeInstance()
+
+
+def _python_path(a: "_Instance"):
+    """pythonfmu's own fmi2Get/Set entry points and its component under the shim (the first field of the
+    shim's instance): the Python path, which the shim's direct access must reproduce bit for bit."""
+    import ctypes
+
+    ident = a.md.coSimulation.modelIdentifier
+    inner = ctypes.CDLL(str(Path(a.fmu.unzipDirectory) / "binaries" / "linux64" / f"{ident}_pythonfmu.so"))
+    py = ctypes.cast(a.fmu.component, ctypes.POINTER(ctypes.c_void_p))[0]
+    fns = {}
+    for name, ctype in (("Real", ctypes.c_double), ("Integer", ctypes.c_int), ("Boolean", ctypes.c_int)):
+        for op in ("Get", "Set"):
+            fn = getattr(inner, f"fmi2{op}{name}")
+            fn.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t, ctypes.POINTER(ctype)]
+            fn.restype = ctypes.c_int
+            fns[op, name] = (fn, ctype)
+
+    def call(op: str, kind: str, vrs: list[int], values=None) -> list:
+        fn, ctype = fns[op, kind]
+        v = (ctype * len(vrs))(*(values or []))
+        assert fn(py, (ctypes.c_uint * len(vrs))(*vrs), len(vrs), v) == 0
+        return list(v)
+    return call
+
+
+def _direct(a: "_Instance") -> int:
+    import ctypes
+
+    fn = a.fmu.dll.sains_shim_direct
+    fn.argtypes, fn.restype = [ctypes.c_void_p], ctypes.c_int
+    return fn(a.fmu.component)
+
+
+@pytest.mark.parametrize("name", ["altimeter", "imu", "ekf"])
+def test_the_shim_serves_values_from_the_block_stores_as_the_python_path_does(fmus, tmp_path, name):
+    """fmi2Get/Set of Reals, Integers and Booleans are served by the shim from the block's stores: every
+    value equals pythonfmu's path bit for bit, in both directions, including a NaN, a negative Integer and a
+    Boolean set as 2; parameters and bad references still take the Python path with its checks; after
+    fmi2Reset the new slave's stores are attached (a stale address would read freed memory)."""
+    import struct
+
+    from fmpy import extract
+
+    a = _Instance(fmus[name], Path(extract(str(fmus[name]), str(tmp_path / name))), f"{name}_direct")
+    assert _direct(a) == 1
+    py = _python_path(a)
+    f = a.initialised()
+    by_kind: dict[str, list] = {"Real": [], "Integer": [], "Boolean": []}
+    for v in a.md.modelVariables:
+        if v.type in by_kind:
+            by_kind[v.type].append(v)
+    get = {"Real": f.getReal, "Integer": f.getInteger, "Boolean": f.getBoolean}
+    sets = {"Real": f.setReal, "Integer": f.setInteger, "Boolean": f.setBoolean}
+    bits = (lambda xs: [struct.pack("<d", x) for x in xs])
+
+    def same(kind: str) -> None:
+        vrs = [v.valueReference for v in by_kind[kind]]
+        direct = get[kind](vrs)
+        python = py("Get", kind, vrs)
+        if kind == "Real":
+            assert bits(direct) == bits(python)
+        else:
+            assert [int(x) for x in direct] == [int(x) for x in python]
+
+    for kind in by_kind:
+        same(kind)
+    inputs = {k: [v for v in vs if v.causality == "input"] for k, vs in by_kind.items()}
+    trial = {"Real": [float("nan"), -0.0, 1.0e300, 5e-324], "Integer": [-7, 3, 0, 2**31 - 1],
+             "Boolean": [2, 0, 1, 1]}
+    def state() -> bytes:  # the whole block state: what a set stored, not only what a get shows of it
+        s = f.getFMUstate()
+        try:
+            return bytes(f.serializeFMUstate(s))
+        finally:
+            f.freeFMUstate(s)
+
+    for kind, vs in inputs.items():
+        if not vs:
+            continue
+        vrs = [v.valueReference for v in vs]
+        vals = (trial[kind] * len(vrs))[:len(vrs)]
+        py("Set", kind, vrs, vals)
+        stored = state()
+        sets[kind](vrs, [0] * len(vrs))
+        sets[kind](vrs, vals)  # direct
+        assert state() == stored
+        back = py("Get", kind, vrs)
+        if kind == "Real":
+            assert bits(back) == bits(vals)
+        else:
+            assert back == [(1 if x else 0) if kind == "Boolean" else x for x in vals]
+        py("Set", kind, vrs, list(reversed(vals)))  # the Python path, read back directly
+        if kind == "Real":
+            assert bits(get[kind](vrs)) == bits(list(reversed(vals)))
+        else:
+            assert [int(x) for x in get[kind](vrs)] == [(1 if x else 0) if kind == "Boolean" else x
+                                                       for x in reversed(vals)]
+    # a parameter still goes through Python: a fixed one set now is refused with its message
+    fixed = [v for v in by_kind["Real"] if v.causality == "parameter" and v.variability == "fixed"]
+    if fixed:
+        assert a.status(f.setReal, [fixed[0].valueReference], [1.0]) == 3
+        assert f"{name}_direct.{fixed[0].name}" in a.errors()[0]
+    # a reference of another type is refused by the Python path, not read from the wrong store
+    if by_kind["Integer"]:
+        n0 = len(a.messages)
+        assert a.status(f.getReal, [by_kind["Integer"][0].valueReference]) == 3
+        assert any("are not r-type variables" in m for _, m in a.messages[n0:])
+    # fmi2Reset: pythonfmu makes a new slave, which attaches its own stores; the start values come back
+    f.reset()
+    assert _direct(a) == 1
+    for kind in by_kind:
+        same(kind)
+    starts = [(v.valueReference, float(v.start)) for v in by_kind["Real"] if v.start is not None
+              and v.causality != "parameter"]
+    assert bits(f.getReal([r for r, _ in starts])) == bits([s for _, s in starts])
+    f.terminate()
+    f.freeInstance()

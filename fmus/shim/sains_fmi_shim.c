@@ -8,7 +8,10 @@
  * loads pythonfmu's library (shipped beside it as <modelIdentifier>_pythonfmu.so),
  * forwards every fmi2 call, and reports fmi2Fatal from the Python layer as
  * fmi2Error.  It also gives the host logger a category when pythonfmu passes
- * NULL, and reports fatal log messages with the error status.
+ * NULL, and reports fatal log messages with the error status.  It serves
+ * fmi2Get/Set of Reals, Integers and Booleans straight from the block's stores
+ * when the slave has attached them ("Direct access", below), since pythonfmu's
+ * conversion to Python objects and back was most of an FMI call's cost.
  *
  * Native hosts.  pythonfmu's library does not link libpython: it expects the
  * host process to contain an initialised Python.  When the process has none
@@ -42,6 +45,7 @@
 #include <errno.h>
 #include <spawn.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -387,11 +391,24 @@ out:
     return ok;
 }
 
+/* The block's stores, for fmi2Get/Set straight from C (see "Direct access" below). */
+typedef struct {
+    double *r;            /* the block's Real store (a float64 numpy array's data) */
+    size_t nr;
+    int64_t *i;           /* its Integer and Boolean store (int64) */
+    size_t ni;
+    size_t nvr;           /* value references 0 .. nvr-1 */
+    unsigned char *kind;  /* per value reference: 'r', 'i', 'b', or 0 (a String: never direct) */
+    unsigned char *plain; /* 1: may be set directly (not a parameter: those go through Python's checks) */
+    int64_t *slot;        /* index into r (kind 'r') or i ('i', 'b') */
+} Direct;
+
 /* The instance: pythonfmu's component plus the host's callbacks. */
 typedef struct {
     fmi2Component py;
     fmi2CallbackFunctions host;
     fmi2CallbackFunctions mine;
+    Direct *direct;       /* NULL: every call goes to pythonfmu */
 } Shim;
 
 static fmi2Status S(fmi2Status s) { return s == fmi2Fatal ? fmi2Error : s; }
@@ -417,6 +434,91 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
     if (sh && sh->host.logger)
         sh->host.logger(sh->host.componentEnvironment, name, S(status), category, buf);
 }
+
+/* ---- Direct access -------------------------------------------------------------------------
+ * pythonfmu turns every fmi2Get/Set into a Python call that builds a list of Python objects
+ * and converts them back (measured: 8-33 us per call for the filter's 26-37 values, against
+ * 0.1 us for the copy itself).  The sains shell's get_real/set_real and friends only copy
+ * between the host's array and the block's stores (sains.block: one float64 and one int64
+ * numpy array, allocated once per instance and only ever written in place), so the shim does
+ * that copy itself:
+ *   - while this shim instantiates (or resets) an instance, the slave's constructor calls
+ *     sains_shim_attach (through ctypes, on this thread) with the stores' addresses and, per
+ *     value reference, its kind, its slot and whether it may be set directly;
+ *   - fmi2GetReal/Integer/Boolean of valid references of the right kind, and fmi2Set* of
+ *     valid references that are not parameters, are then served here, without the GIL, with
+ *     the conversions of the Python path (Integer: the int64 cast to fmi2Integer; Boolean:
+ *     nonzero is fmi2True; a Boolean set stores 1 or 0);
+ *   - anything else (a bad reference, a wrong type, a parameter with its checks and retuning,
+ *     Strings) goes to pythonfmu as before, with the same messages.
+ * The slave keeps the stores alive as long as the instance; fmi2Reset makes a new slave, so
+ * the shim forgets the old addresses first.  Results are bit for bit those of the Python path. */
+static __thread Shim *attaching = NULL; /* the instance whose slave is being constructed on this thread */
+
+static void direct_free(Shim *sh)
+{
+    Direct *d = sh->direct;
+    sh->direct = NULL;
+    if (!d) return;
+    free(d->kind);
+    free(d->plain);
+    free(d->slot);
+    free(d);
+}
+
+/* Called by the slave's constructor (fmus/sains_fmi.py).  Returns 1 if the instance now serves its
+ * values directly, 0 if not (no instantiation in progress on this thread, or tables out of range). */
+int sains_shim_attach(double *r, size_t nr, int64_t *i, size_t ni, size_t nvr, const unsigned char *kind,
+                      const unsigned char *plain, const int64_t *slot)
+{
+    Shim *sh = attaching;
+    if (!sh || sh->direct || (nvr && (!kind || !plain || !slot)) || (nr && !r) || (ni && !i)) return 0;
+    for (size_t k = 0; k < nvr; k++) {
+        if (kind[k] == 'r' && (slot[k] < 0 || (size_t)slot[k] >= nr)) return 0;
+        if ((kind[k] == 'i' || kind[k] == 'b') && (slot[k] < 0 || (size_t)slot[k] >= ni)) return 0;
+    }
+    Direct *d = calloc(1, sizeof(Direct));
+    if (!d) return 0;
+    d->kind = malloc(nvr ? nvr : 1);
+    d->plain = malloc(nvr ? nvr : 1);
+    d->slot = malloc((nvr ? nvr : 1) * sizeof(int64_t));
+    if (!d->kind || !d->plain || !d->slot) {
+        free(d->kind); free(d->plain); free(d->slot); free(d);
+        return 0;
+    }
+    if (nvr) {
+        memcpy(d->plain, plain, nvr);
+        memcpy(d->slot, slot, nvr * sizeof(int64_t));
+        for (size_t k = 0; k < nvr; k++)
+            d->kind[k] = (kind[k] == 'r' || kind[k] == 'i' || kind[k] == 'b') ? kind[k] : 0;
+    }
+    d->r = r; d->nr = nr; d->i = i; d->ni = ni; d->nvr = nvr;
+    sh->direct = d;
+    return 1;
+}
+
+/* 1 if the instance's Real, Integer and Boolean values are served by the shim (for tests and tools). */
+int sains_shim_direct(fmi2Component c) { return c && ((Shim *)c)->direct ? 1 : 0; }
+
+/* The Direct tables if every reference is valid, of kind k, and (for a set) not a parameter. */
+static Direct *direct_for(fmi2Component c, const fmi2ValueReference vr[], size_t n, unsigned char k, int set)
+{
+    Direct *d = c ? ((Shim *)c)->direct : NULL;
+    if (!d || (n && !vr)) return NULL;
+    for (size_t j = 0; j < n; j++) {
+        fmi2ValueReference v = vr[j];
+        if (v >= d->nvr || d->kind[v] != k || (set && !d->plain[v])) return NULL;
+    }
+    return d;
+}
+
+static fmi2Status null_values(fmi2Component c, const char *what)
+{
+    Shim *sh = (Shim *)c;
+    shim_logger(sh, "", fmi2Error, "logStatusError", what);
+    return fmi2Error;
+}
+#define VALUES_OR_ERROR(v, n, what) if ((n) && !(v)) return null_values(c, what " with a NULL value array")
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -479,7 +581,9 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     sh->mine = sh->host;
     sh->mine.logger = shim_logger;
     sh->mine.componentEnvironment = sh;
+    attaching = sh; /* the slave's constructor calls sains_shim_attach */
     sh->py = p_fmi2Instantiate(name, type, guid, resources, &sh->mine, visible, loggingOn);
+    attaching = NULL;
     /* Exit-time heap corruption (measured: "corrupted double-linked list", rc 134, in 3 of 20 runs of
      * a six-FMU fmpy script; valgrind: an invalid read in finalizePythonInterpreter at exit).  pythonfmu
      * keeps its interpreter guard in a static std::shared_ptr.  Its library has GNU_UNIQUE symbols, so
@@ -491,6 +595,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
      * destructors then see an empty pointer.  pythonfmu makes a new guard at the next instantiation. */
     if (p_reset_pystate) p_reset_pystate();
     if (!sh->py) {
+        direct_free(sh);
         free(sh);
         report(cb, name, "pythonfmu could not instantiate the model (see its messages, if logging was on): "
                "check that the FMU's Python has the packages of resources/requirements.txt");
@@ -503,6 +608,7 @@ void fmi2FreeInstance(fmi2Component c)
 {
     if (!c) return;
     p_fmi2FreeInstance(C(c));
+    direct_free((Shim *)c);
     free(c);
 }
 
@@ -513,21 +619,78 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fm
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return S(p_fmi2EnterInitializationMode(C(c))); }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return S(p_fmi2ExitInitializationMode(C(c))); }
 fmi2Status fmi2Terminate(fmi2Component c) { return S(p_fmi2Terminate(C(c))); }
-fmi2Status fmi2Reset(fmi2Component c) { return S(p_fmi2Reset(C(c))); }
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    if (!c) return fmi2Error;
+    Shim *sh = (Shim *)c;
+    direct_free(sh); /* pythonfmu makes a new slave: its stores are new, and it attaches them */
+    attaching = sh;
+    fmi2Status s = S(p_fmi2Reset(sh->py));
+    attaching = NULL;
+    return s;
+}
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
-{ return S(p_fmi2GetReal(C(c), vr, n, v)); }
+{
+    Direct *d = direct_for(c, vr, n, 'r', 0);
+    if (d) {
+        VALUES_OR_ERROR(v, n, "fmi2GetReal");
+        for (size_t j = 0; j < n; j++) v[j] = d->r[d->slot[vr[j]]];
+        return fmi2OK;
+    }
+    return S(p_fmi2GetReal(C(c), vr, n, v));
+}
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[])
-{ return S(p_fmi2GetInteger(C(c), vr, n, v)); }
+{
+    Direct *d = direct_for(c, vr, n, 'i', 0);
+    if (d) {
+        VALUES_OR_ERROR(v, n, "fmi2GetInteger");
+        for (size_t j = 0; j < n; j++) v[j] = (fmi2Integer)d->i[d->slot[vr[j]]]; /* pythonfmu's cast */
+        return fmi2OK;
+    }
+    return S(p_fmi2GetInteger(C(c), vr, n, v));
+}
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[])
-{ return S(p_fmi2GetBoolean(C(c), vr, n, v)); }
+{
+    Direct *d = direct_for(c, vr, n, 'b', 0);
+    if (d) {
+        VALUES_OR_ERROR(v, n, "fmi2GetBoolean");
+        for (size_t j = 0; j < n; j++) v[j] = d->i[d->slot[vr[j]]] != 0 ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
+    return S(p_fmi2GetBoolean(C(c), vr, n, v));
+}
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
 { return S(p_fmi2GetString(C(c), vr, n, v)); }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
-{ return S(p_fmi2SetReal(C(c), vr, n, v)); }
+{
+    Direct *d = direct_for(c, vr, n, 'r', 1);
+    if (d) {
+        VALUES_OR_ERROR(v, n, "fmi2SetReal");
+        for (size_t j = 0; j < n; j++) d->r[d->slot[vr[j]]] = v[j];
+        return fmi2OK;
+    }
+    return S(p_fmi2SetReal(C(c), vr, n, v));
+}
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[])
-{ return S(p_fmi2SetInteger(C(c), vr, n, v)); }
+{
+    Direct *d = direct_for(c, vr, n, 'i', 1);
+    if (d) {
+        VALUES_OR_ERROR(v, n, "fmi2SetInteger");
+        for (size_t j = 0; j < n; j++) d->i[d->slot[vr[j]]] = (int64_t)v[j];
+        return fmi2OK;
+    }
+    return S(p_fmi2SetInteger(C(c), vr, n, v));
+}
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[])
-{ return S(p_fmi2SetBoolean(C(c), vr, n, v)); }
+{
+    Direct *d = direct_for(c, vr, n, 'b', 1);
+    if (d) {
+        VALUES_OR_ERROR(v, n, "fmi2SetBoolean");
+        for (size_t j = 0; j < n; j++) d->i[d->slot[vr[j]]] = v[j] ? 1 : 0;
+        return fmi2OK;
+    }
+    return S(p_fmi2SetBoolean(C(c), vr, n, v));
+}
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
 { return S(p_fmi2SetString(C(c), vr, n, v)); }
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { return S(p_fmi2GetFMUstate(C(c), s)); }
