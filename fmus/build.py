@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import ast
 import fcntl
-import functools
 import hashlib
 import html
 import json
@@ -73,6 +72,12 @@ def build_dir() -> Path:
     """The FMU build directory: ``$SAINS_BUILD_DIR``, else ``build/fmus``."""
     return Path(os.environ.get("SAINS_BUILD_DIR") or DEFAULT_BUILD_DIR)
 
+
+def _hash_dir() -> Path | None:
+    """Where the source files' hashes are kept: the build directory, if it exists."""
+    d = build_dir()
+    return d if d.is_dir() else None
+
 #: component name -> slave script (unique module names)
 FMU_SCRIPTS = {
     "vehicle": FMUS_DIR / "vehicle_fmu" / "vehicle_fmu.py",
@@ -97,11 +102,71 @@ def _files(root: Path):
             yield p
 
 
-@functools.lru_cache(maxsize=4096)
-def _file_sha256(path: str, size: int, mtime_ns: int) -> bytes:
-    """A file's sha256, once per (path, size, mtime) in a process: the six FMUs share the sains
-    sources (4 MB), which a run hashed twelve times (two checks of six FMUs)."""
-    return hashlib.sha256(Path(path).read_bytes()).digest()
+INDEX_NAME = ".sha256-index.json"  #: the file hashes kept in a directory (see file_sha256)
+_INDEXES: dict[str, dict] = {}  # directory -> {real path: [dev, ino, size, mtime_ns, ctime_ns, sha256]}
+
+
+def _index(directory: Path | None) -> dict:
+    key = str(directory)
+    idx = _INDEXES.get(key)
+    if idx is None:
+        idx = {}
+        if directory is not None:
+            try:  # JSON only; anything unreadable or of another shape is an empty index
+                raw = json.loads((Path(directory) / INDEX_NAME).read_text())
+                if isinstance(raw, dict):
+                    idx = {k: v for k, v in raw.items() if isinstance(v, list) and len(v) == 6
+                           and all(isinstance(x, int) for x in v[:5]) and isinstance(v[5], str)}
+            except (OSError, ValueError):
+                pass
+        _INDEXES[key] = idx
+    return idx
+
+
+def save_index(directory: Path | None) -> None:
+    """Write the hashes :func:`file_sha256` found for ``directory`` (atomically; a read-only directory
+    keeps none, and they are found again next time)."""
+    if directory is None:
+        return
+    idx = _index(directory)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{INDEX_NAME}.", suffix=".tmp")
+    except OSError:
+        return
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(idx, fh, separators=(",", ":"))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, Path(directory) / INDEX_NAME)
+    except OSError:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def file_sha256(path: Path | str, index_dir: Path | None = None, save: bool = True) -> str:
+    """The hex sha256 of a file's bytes.
+
+    Kept per process, and with ``index_dir`` in a JSON index there (:data:`INDEX_NAME`), trusted while
+    the file's device, inode, size, mtime and ctime are those it had when it was hashed: git's rule for
+    its index (a write changes the mtime and the ctime; the ctime cannot be set back).  Six FMUs share
+    the sains sources (4 MB), and a run checked each FMU file (2.6 MB) twice: 45 ms of a one-second run
+    went to hashing bytes that had not changed.  ``save=False`` leaves writing the index to the caller
+    (:func:`save_index`), after a batch.
+    """
+    p = Path(path)
+    st = os.stat(p)
+    sig = [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns]
+    real = os.path.realpath(p)
+    idx = _index(index_dir)
+    hit = idx.get(real)
+    if hit is not None and hit[:5] == sig:
+        return hit[5]
+    digest = hashlib.sha256(p.read_bytes()).hexdigest()
+    st = os.stat(p)
+    if [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns] == sig:  # not written meanwhile
+        idx[real] = sig + [digest]
+        if save:
+            save_index(index_dir)
+    return digest
 
 
 def source_hash(name: str, package: str | None = None) -> str:
@@ -112,8 +177,8 @@ def source_hash(name: str, package: str | None = None) -> str:
     extra = [p for p in _files(script.parent) if p != script]
     for p in (script, *extra):
         h.update(f"fmus/{p.relative_to(script.parent.parent)}".encode())
-        st = p.stat()
-        h.update(_file_sha256(str(p), st.st_size, st.st_mtime_ns))
+        h.update(bytes.fromhex(file_sha256(p, _hash_dir(), save=False)))
+    save_index(_hash_dir())
     h.update(repr(default_experiment()).encode())
     return h.hexdigest()
 
@@ -121,16 +186,16 @@ def source_hash(name: str, package: str | None = None) -> str:
 def package_hash() -> str:
     """sha256 over what every FMU of a build carries alike: sains, the shell, this script, the shim and
     the tool versions (:func:`source_hash` adds the FMU's own slave script)."""
-    import importlib.metadata as md
+    from sains.installed import versions
 
     h = hashlib.sha256()
     named = [(f"fmus/{p.name}", p) for p in (SHELL, BUILD_PY)] + [("fmus/shim/" + SHIM_C.name, SHIM_C)]
     named += [(f"sains/{p.relative_to(SAINS_DIR)}", p) for p in _files(SAINS_DIR)]
     for rel, p in named:
         h.update(rel.encode())
-        st = p.stat()
-        h.update(_file_sha256(str(p), st.st_size, st.st_mtime_ns))
-    h.update(md.version("pythonfmu").encode())
+        h.update(bytes.fromhex(file_sha256(p, _hash_dir(), save=False)))
+    save_index(_hash_dir())
+    h.update(versions(["pythonfmu"])["pythonfmu"].encode())
     h.update(sys.version.split()[0].encode())
     return h.hexdigest()
 
@@ -489,7 +554,7 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False,
                     info.external_attr = 0o644 << 16
                     zout.writestr(info, entries[n])
             _replace_from(final.read_bytes(), dest)  # a fresh temporary file: never through a planted link
-            _replace_from(f"{digest} {hashlib.sha256(dest.read_bytes()).hexdigest()}\n".encode(), stamp)
+            _replace_from(f"{digest} {file_sha256(dest, dest.parent)}\n".encode(), stamp)
     return dest
 
 
@@ -502,7 +567,7 @@ def _up_to_date(dest: Path, stamp: Path, digest: str) -> bool:
         if stamp.stat().st_size > 1024:
             return False
         fields = stamp.read_text().split()
-        return len(fields) == 2 and fields[0] == digest and fields[1] == hashlib.sha256(dest.read_bytes()).hexdigest()
+        return len(fields) == 2 and fields[0] == digest and fields[1] == file_sha256(dest, dest.parent)
     except (OSError, UnicodeDecodeError):
         return False
 

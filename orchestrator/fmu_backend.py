@@ -76,17 +76,12 @@ def open_fmu(path: Path):
     return md
 
 
-_DIGESTS: dict[tuple, str] = {}
-
-
 def _digest(path: Path) -> str:
-    """sha256 (16 hex digits) of a file's bytes, kept per (path, size, mtime) within the process."""
-    st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
-    d = _DIGESTS.get(key)
-    if d is None:
-        d = _DIGESTS[key] = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    return d
+    """sha256 (16 hex digits) of a file's bytes (kept in the unzip root's hash index: fmus.build.file_sha256)."""
+    from fmus.build import file_sha256
+
+    root = _unzip_root()
+    return file_sha256(path, root if root.is_dir() else None)[:16]
 
 
 def _check_sains_guid_once(path: Path, guid: str) -> None:

@@ -100,6 +100,31 @@ def test_build_skips_unchanged_and_rebuilds_changed(tmp_path, monkeypatch):
     assert fbuild.build_fmu("altimeter", out).stat().st_size > 100_000
 
 
+def test_the_file_hash_index_is_trusted_only_while_the_file_is_untouched(tmp_path):
+    """fmus.build.file_sha256 keeps hashes on disk (git's index rule): a file rewritten with other bytes of
+    the same size, its mtime set back, is hashed again (its ctime moved); a damaged index is ignored."""
+    import hashlib
+    import os
+
+    f = tmp_path / "model.fmu"
+    f.write_bytes(b"A" * 4096)
+    st = f.stat()
+    assert fbuild.file_sha256(f, tmp_path) == hashlib.sha256(b"A" * 4096).hexdigest()
+    fbuild._INDEXES.clear()  # as a new process: from the index file
+    assert fbuild.file_sha256(f, tmp_path) == hashlib.sha256(b"A" * 4096).hexdigest()
+    time.sleep(0.01)
+    f.write_bytes(b"B" * 4096)
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns))  # same size, same mtime: only the ctime tells
+    assert f.stat().st_mtime_ns == st.st_mtime_ns and f.stat().st_size == st.st_size
+    for fresh in (False, True):
+        if fresh:
+            fbuild._INDEXES.clear()
+        assert fbuild.file_sha256(f, tmp_path) == hashlib.sha256(b"B" * 4096).hexdigest()
+    (tmp_path / fbuild.INDEX_NAME).write_text('{"' + str(f.resolve()) + '": [1, 2, "x"], "y": 3')
+    fbuild._INDEXES.clear()
+    assert fbuild.file_sha256(f, tmp_path) == hashlib.sha256(b"B" * 4096).hexdigest()
+
+
 def test_orchestrate_build_lists_every_fmu(tmp_path):
     r = orchestrate("build", "--out", str(tmp_path / "b"))
     assert r.returncode == 0, r.stderr
