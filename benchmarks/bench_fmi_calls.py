@@ -1,22 +1,23 @@
-"""The cost of one FMI call, split into its layers: master adapter, C (shim + pythonfmu), Python slave, model.
+"""The cost of one FMI call, split into its layers: master adapter, the FMU's binary, pythonfmu, Python slave, model.
 
     python benchmarks/bench_fmi_calls.py [--component altimeter] [--repeat 20000]
 
-One FMU of the build (default the altimeter: its model step is the cheapest) is
-instantiated and initialised through :class:`orchestrator.fmu_backend.FmuComponent`, and
-side by side, interleaved, median per call:
+One FMU of the build (default the altimeter: its model step is the cheapest; ``--component ekf``
+moves 26 outputs and 37 inputs per call) is instantiated and initialised through
+:class:`orchestrator.fmu_backend.FmuComponent`, and side by side, interleaved, median per call:
 
 * ``adapter``: ``FmuComponent.get``/``set``/``do_step`` (what the master calls);
-* ``ctypes``: the FMU's exported ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep`` called
-  directly through ctypes with preallocated arrays (the shim, then pythonfmu's C++ wrapper,
+* ``FMU``: the FMU's exported ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep`` called directly
+  through ctypes with preallocated arrays: for gets and sets the shim's direct copy from and to
+  the block's stores ("Direct access" in ``fmus/shim``), for doStep the shim, pythonfmu's C++
+  wrapper and the Python slave;
+* ``pythonfmu``: pythonfmu's own entry points under the shim, with its component: the path
+  every call took before the direct access (arguments converted to Python objects and back,
   then the Python slave);
 * ``slave``: the Python slave's own ``get_real``/``set_real``/``do_step`` methods (found in
   this process: the FMU runs in the host's interpreter);
 * ``block``: the sains block itself (``block.r[slots]``, ``block.do_step``), as the
   in-process backend calls it.
-
-``ctypes - slave`` is the C layers' cost per call (the shim forwards each call to
-pythonfmu's binary, which converts the arguments to Python objects and back).
 """
 
 from __future__ import annotations
@@ -59,6 +60,19 @@ def main() -> None:
     vr, buf, n, getter, setter, _ = comp._arrays("r", refs_out)
     vr_in, buf_in, n_in, _, setter_in, _ = comp._arrays("r", refs_in)
     step = comp._raw["fmi2DoStep"]
+    # pythonfmu's library under the shim, and its component (the first field of the shim's instance)
+    ident = comp.md.coSimulation.modelIdentifier
+    inner = ctypes.CDLL(os.path.join(comp.fmu.unzipDirectory, "binaries", "linux64", f"{ident}_pythonfmu.so"))
+    py = ctypes.cast(comp.fmu.component, ctypes.POINTER(ctypes.c_void_p))[0]
+    pf = {}
+    for name in ("fmi2GetReal", "fmi2SetReal"):
+        pf[name] = getattr(inner, name)
+        pf[name].argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
+                             ctypes.POINTER(ctypes.c_double)]
+        pf[name].restype = ctypes.c_int
+    pf["fmi2DoStep"] = inner.fmi2DoStep
+    pf["fmi2DoStep"].argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+    pf["fmi2DoStep"].restype = ctypes.c_int
     # the Python slave of this instance (same interpreter)
     slave_mod = [m for name, m in sys.modules.items() if name.startswith("sains_fmi_")]
     slaves = [o for o in gc.get_objects() if any(isinstance(o, m.SainsSlave) for m in slave_mod if hasattr(m, "SainsSlave"))
@@ -75,13 +89,16 @@ def main() -> None:
         return t[0] - dt
 
     rows = {
-        "get": {"adapter": lambda: comp.get("r", refs_out), "ctypes": lambda: getter(comp.fmu.component, vr, n, buf),
+        "get": {"adapter": lambda: comp.get("r", refs_out), "FMU": lambda: getter(comp.fmu.component, vr, n, buf),
+                "pythonfmu": lambda: pf["fmi2GetReal"](py, vr, n, buf),
                 "slave": lambda: slave.get_real(vrs_out), "block": lambda: block.r[slots_out]},
         "set": {"adapter": lambda: comp.set("r", refs_in, vals_in),
-                "ctypes": lambda: setter_in(comp.fmu.component, vr_in, n_in, buf_in),
+                "FMU": lambda: setter_in(comp.fmu.component, vr_in, n_in, buf_in),
+                "pythonfmu": lambda: pf["fmi2SetReal"](py, vr_in, n_in, buf_in),
                 "slave": lambda: slave.set_real(vrs_in, vals_in.tolist()),
                 "block": lambda: block.r.__setitem__(slave._slot[refs_in], vals_in)},
-        "doStep": {"adapter": lambda: comp.do_step(adv(), dt), "ctypes": lambda: step(comp.fmu.component, adv(), dt, 1),
+        "doStep": {"adapter": lambda: comp.do_step(adv(), dt), "FMU": lambda: step(comp.fmu.component, adv(), dt, 1),
+                   "pythonfmu": lambda: pf["fmi2DoStep"](py, adv(), dt, 1),
                    "slave": lambda: slave.do_step(adv(), dt), "block": lambda: block.do_step(adv(), dt)},
     }
     k = max(1, a.repeat // 10)
@@ -93,11 +110,11 @@ def main() -> None:
                 res[(c, l)].append(per_call_us(fn, k))
     print(f"{a.component} FMU: {len(refs_out)} real outputs, {len(refs_in)} real inputs; median of 10 rounds of "
           f"{k} calls; {os.cpu_count()} cores, load average {load0:.2f} -> {os.getloadavg()[0]:.2f}")
-    print(f"  {'call':8s} {'adapter':>9s} {'ctypes':>9s} {'slave':>9s} {'block':>9s}   C layers (ctypes - slave)")
+    cols = ("adapter", "FMU", "pythonfmu", "slave", "block")
+    print("  " + f"{'call':8s}" + "".join(f"{c:>11s}" for c in cols))
     for c, layers in rows.items():
         m = {l: statistics.median(res[(c, l)]) for l in layers}
-        print(f"  {c:8s} {m['adapter']:7.2f}us {m['ctypes']:7.2f}us {m['slave']:7.2f}us {m['block']:7.2f}us"
-              f"   {m['ctypes'] - m['slave']:6.2f} us")
+        print("  " + f"{c:8s}" + "".join(f"{m[l]:9.2f}us" for l in cols))
     comp.terminate()
 
 
