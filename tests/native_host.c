@@ -5,7 +5,8 @@
  *
  * dlopen(binaries/linux64/<id>.so, RTLD_NOW | RTLD_LOCAL), fmi2Instantiate (loggingOn), setup experiment,
  * enter/exit initialisation, STEPS doSteps, read the Real value references REAL_VRS ("0,3,7"), terminate,
- * free, dlclose.  Log messages go to stdout as "LOG <status> <category>: <message>".  Exit status: 0 if every
+ * free, dlclose.  Log messages go to stdout as "LOG <status> <category>: <message>"; "DIRECT 1" if the sains
+ * shim serves the instance's gets and sets from the block's stores (sains_shim_direct).  Exit status: 0 if every
  * call returned fmi2OK/fmi2Warning, 3 if fmi2Instantiate returned NULL, 4 if a call failed, 2 on usage/load.
  */
 #include <dlfcn.h>
@@ -51,6 +52,8 @@ int main(int argc, char **argv)
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     fmi2Component c = fmi2Instantiate("native", fmi2CoSimulation, guid, res, &cb, fmi2False, fmi2True);
     if (!c) { printf("INSTANTIATE NULL\n"); fflush(stdout); return 3; }
+    int (*direct)(fmi2Component) = (int (*)(fmi2Component))dlsym(lib, "sains_shim_direct"); /* optional */
+    if (direct) printf("DIRECT %d\n", direct(c));
     CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
     CHECK(fmi2EnterInitializationMode(c));
     CHECK(fmi2ExitInitializationMode(c));

@@ -96,6 +96,8 @@ def test_every_fmu_steps_in_a_native_host_and_the_process_exits_0_every_time(set
         r = run_native(setup["host"], setup["dirs"][name], setup["info"][name], setup["env"])
         assert r.returncode == 0, (name, run, r.returncode, r.stdout[-2000:], r.stderr[-2000:])
         assert "DONE 100 steps" in r.stdout and "PYTHON IN PROCESS BEFORE" not in r.stdout, r.stdout[-2000:]
+        # the slave found the binary that instantiated it: gets and sets come from the block's stores
+        assert "DIRECT 1" in r.stdout.splitlines(), r.stdout[-2000:]
         assert not [line for line in r.stdout.splitlines() if line.startswith("LOG 3")], r.stdout[-2000:]
 
 
