@@ -125,10 +125,12 @@ def _index(directory: Path | None) -> dict:
 
 def save_index(directory: Path | None) -> None:
     """Write the hashes :func:`file_sha256` found for ``directory`` (atomically; a read-only directory
-    keeps none, and they are found again next time)."""
+    keeps none, and they are found again next time), without those of files that are gone."""
     if directory is None:
         return
     idx = _index(directory)
+    for gone in [k for k in idx if not os.path.exists(k)]:  # files deleted since (temporary builds)
+        del idx[gone]
     try:
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{INDEX_NAME}.", suffix=".tmp")
     except OSError:

@@ -123,6 +123,17 @@ def test_the_file_hash_index_is_trusted_only_while_the_file_is_untouched(tmp_pat
     (tmp_path / fbuild.INDEX_NAME).write_text('{"' + str(f.resolve()) + '": [1, 2, "x"], "y": 3')
     fbuild._INDEXES.clear()
     assert fbuild.file_sha256(f, tmp_path) == hashlib.sha256(b"B" * 4096).hexdigest()
+    # a file that is gone leaves the index at its next write: it does not grow with temporary builds
+    g = tmp_path / "other.fmu"
+    g.write_bytes(b"C")
+    fbuild.file_sha256(g, tmp_path)
+    g.unlink()
+    h = tmp_path / "third.fmu"
+    h.write_bytes(b"D")
+    fbuild.file_sha256(h, tmp_path)
+    import json
+    assert sorted(json.loads((tmp_path / fbuild.INDEX_NAME).read_text())) == sorted(
+        str(x.resolve()) for x in (f, h))
 
 
 def test_orchestrate_build_lists_every_fmu(tmp_path):
