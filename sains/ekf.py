@@ -71,7 +71,7 @@ from .bodies import Body
 from .chi2 import chi2_quantile
 from .constants import ARCSEC
 from .gravity import check_geodetic
-from .geodesy import cross3, geodetic_to_pf, mat3_rows, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
+from .geodesy import geodetic_to_pf, mat3_rows, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
 from .indexing import star_smear_variances
 from .ins import Mechanization, NavState
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
@@ -729,12 +729,15 @@ class SainsEkf:
             self._corr = (ma, mg)
         return self._corr
 
-    def correct_increments(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float):
-        """Eqs. (3) and (6) applied to increments: ``(I - Y - Xi) d - b dt``."""
+    def correct_increments(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s):
+        """Eqs. (3) and (6) applied to the increments of n intervals (rows of n x 3, ``dt_s`` n):
+        ``(I - Y - Xi) d - b dt``, as sums of columns (:func:`sains.geodesy.mat3_rows`: the same bits
+        for one row or many)."""
         s = self.sens
         ma, mg = self._corrections()
-        return (mat3_rows(ma, np.reshape(dv_meas_c_mps, (1, 3)))[0] - s[_S["ba"]] * dt_s,
-                mat3_rows(mg, np.reshape(dtheta_meas_c_rad, (1, 3)))[0] - s[_S["bg"]] * dt_s)
+        dt = np.reshape(dt_s, (-1, 1))
+        return (mat3_rows(ma, dv_meas_c_mps) - s[_S["ba"]] * dt,
+                mat3_rows(mg, dtheta_meas_c_rad) - s[_S["bg"]] * dt)
 
     def propagate(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dt_s: float) -> None:
         """Mechanize one IMU interval; propagate P when ``cov_dt_s`` has accumulated.
@@ -744,18 +747,15 @@ class SainsEkf:
         mid-interval attitude) rather than taken at the interval's end; a change between
         turning and rest first closes the interval accumulated so far.
         """
-        dv_c, dth_c = self.correct_increments(dv_meas_c_mps, dtheta_meas_c_rad, dt_s)
-        self._propagate_corrected(dv_meas_c_mps, dtheta_meas_c_rad, dv_c, dth_c, dt_s)
+        self.propagate_intervals(np.reshape(dv_meas_c_mps, (1, 3)), np.reshape(dtheta_meas_c_rad, (1, 3)),
+                                 np.array([dt_s], dtype=float))
 
     def propagate_intervals(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray,
                             dt_s: np.ndarray) -> None:
         """:meth:`propagate` of n IMU intervals one after the other (rows of the n x 3 increments,
         ``dt_s`` n), their corrections (eqs. 3 and 6) made at once: the instrument estimates do not
         change between intervals (only the updates change them)."""
-        s = self.sens
-        ma, mg = self._corrections()
-        dv_c = mat3_rows(ma, dv_meas_c_mps) - s[_S["ba"]] * dt_s[:, None]
-        dth_c = mat3_rows(mg, dtheta_meas_c_rad) - s[_S["bg"]] * dt_s[:, None]
+        dv_c, dth_c = self.correct_increments(dv_meas_c_mps, dtheta_meas_c_rad, dt_s)
         for j, dt in enumerate(dt_s.tolist()):
             self._propagate_corrected(dv_meas_c_mps[j], dtheta_meas_c_rad[j], dv_c[j], dth_c[j], dt)
 
