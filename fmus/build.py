@@ -104,6 +104,7 @@ def _files(root: Path):
 
 INDEX_NAME = ".sha256-index.json"  #: the file hashes kept in a directory (see file_sha256)
 _INDEXES: dict[str, dict] = {}  # directory -> {real path: [dev, ino, size, mtime_ns, ctime_ns, sha256]}
+_UNSAVED: set[str] = set()  # the directories whose index has entries not yet written
 
 
 def _index(directory: Path | None) -> dict:
@@ -124,10 +125,12 @@ def _index(directory: Path | None) -> dict:
 
 
 def save_index(directory: Path | None) -> None:
-    """Write the hashes :func:`file_sha256` found for ``directory`` (atomically; a read-only directory
-    keeps none, and they are found again next time), without those of files that are gone."""
-    if directory is None:
-        return
+    """Write the hashes :func:`file_sha256` found for ``directory`` since the index was last written
+    (atomically; a read-only directory keeps none, and they are found again next time), without those
+    of files that are gone."""
+    if directory is None or str(directory) not in _UNSAVED:
+        return  # nothing new: an up-to-date run writes nothing
+    _UNSAVED.discard(str(directory))
     idx = _index(directory)
     for gone in [k for k in idx if not os.path.exists(k)]:  # files deleted since (temporary builds)
         del idx[gone]
@@ -155,20 +158,24 @@ def file_sha256(path: Path | str, index_dir: Path | None = None, save: bool = Tr
     (:func:`save_index`), after a batch.
     """
     p = Path(path)
-    st = os.stat(p)
-    sig = [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns]
+    sig = _signature(p)
     real = os.path.realpath(p)
     idx = _index(index_dir)
     hit = idx.get(real)
     if hit is not None and hit[:5] == sig:
         return hit[5]
     digest = hashlib.sha256(p.read_bytes()).hexdigest()
-    st = os.stat(p)
-    if [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns] == sig:  # not written meanwhile
+    if _signature(p) == sig:  # not written meanwhile
         idx[real] = sig + [digest]
+        _UNSAVED.add(str(index_dir))
         if save:
             save_index(index_dir)
     return digest
+
+
+def _signature(p: Path) -> list[int]:
+    st = os.stat(p)
+    return [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns]
 
 
 def source_hash(name: str, package: str | None = None) -> str:
@@ -177,10 +184,11 @@ def source_hash(name: str, package: str | None = None) -> str:
     h = hashlib.sha256((package or package_hash()).encode())
     script = FMU_SCRIPTS[name]
     extra = [p for p in _files(script.parent) if p != script]
+    index = _hash_dir()
     for p in (script, *extra):
         h.update(f"fmus/{p.relative_to(script.parent.parent)}".encode())
-        h.update(bytes.fromhex(file_sha256(p, _hash_dir(), save=False)))
-    save_index(_hash_dir())
+        h.update(bytes.fromhex(file_sha256(p, index, save=False)))
+    save_index(index)
     h.update(repr(default_experiment()).encode())
     return h.hexdigest()
 
@@ -193,10 +201,11 @@ def package_hash() -> str:
     h = hashlib.sha256()
     named = [(f"fmus/{p.name}", p) for p in (SHELL, BUILD_PY)] + [("fmus/shim/" + SHIM_C.name, SHIM_C)]
     named += [(f"sains/{p.relative_to(SAINS_DIR)}", p) for p in _files(SAINS_DIR)]
+    index = _hash_dir()
     for rel, p in named:
         h.update(rel.encode())
-        h.update(bytes.fromhex(file_sha256(p, _hash_dir(), save=False)))
-    save_index(_hash_dir())
+        h.update(bytes.fromhex(file_sha256(p, index, save=False)))
+    save_index(index)
     h.update(versions(["pythonfmu"])["pythonfmu"].encode())
     h.update(sys.version.split()[0].encode())
     return h.hexdigest()
