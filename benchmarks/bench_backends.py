@@ -62,15 +62,17 @@ class Timed:
         return self._timed(self._inner.do_step, t, dt)
 
 
-def timed_run(scn, backend: str) -> tuple[float, dict]:
+def timed_run(scn, backend: str) -> tuple[float, dict, float]:
+    """One run with every adapter timed: the run's wall time (s), the time in each component's
+    adapter (s, by name) and the run loop's wall time (s, the summary's ``wall_s``)."""
     clock: dict = {}
 
     def factory(system):
         return {n: Timed(a, clock) for n, a in make_adapters(system, backend).items()}
 
     t0 = time.perf_counter()
-    run_scenario(scn, None, backend=backend, write=False, plot=False, adapters_factory=factory)
-    return time.perf_counter() - t0, clock
+    res = run_scenario(scn, None, backend=backend, write=False, plot=False, adapters_factory=factory)
+    return time.perf_counter() - t0, clock, res.summary["wall_s"]
 
 
 HERE = Path(__file__).resolve().parents[1]

@@ -54,8 +54,8 @@ def main() -> None:
     comp.initialize(0.0)
     outs = [v for v in comp.md.modelVariables if v.causality == "output" and v.type == "Real"]
     ins = [v for v in comp.md.modelVariables if v.causality == "input" and v.type == "Real"]
-    refs_out = np.array([v.valueReference for v in outs])
-    refs_in = np.array([v.valueReference for v in ins])
+    refs_out = np.array([v.valueReference for v in outs], dtype=np.int64)
+    refs_in = np.array([v.valueReference for v in ins], dtype=np.int64)  # typed: a block may have none
     vals_in = comp.get("r", refs_in)
     vr, buf, n, getter, setter, _ = comp._arrays("r", refs_out)
     vr_in, buf_in, n_in, _, setter_in, _ = comp._arrays("r", refs_in)
