@@ -69,7 +69,7 @@ from .constants import (AU_M, C_MPS, GM_SUN_M3PS2, J2000_JD_TDB, JULIAN_YEAR_S, 
                         SCHWARZSCHILD_SUN_M, SECONDS_PER_DAY)
 from .ephemeris import Ephemeris, load_ephemeris
 from .errors import SainsInputError, check_finite, check_range
-from .geodesy import azimuth_elevation, geodetic_to_pf, mat_lm
+from .geodesy import azimuth_elevation, cross3, geodetic_to_pf, mat_lm
 
 __all__ = [
     "Catalogue", "load_catalogue", "catalogue_cache_dir", "HIP2_EPOCH_JD_TT",
@@ -502,11 +502,6 @@ else:  # pragma: no cover - numpy 1.26
         return np.einsum("ij,ij->i", a, b)
 
 
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two 3-vectors (np.cross costs ~15 us)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
 def deflect(u: np.ndarray, obs_pos_m: np.ndarray, deflector_pos_m: np.ndarray,
             deflector_vel_mps: np.ndarray, schwarzschild_m, limit_radius_m) -> np.ndarray:
     """Light deflection of starlight by k bodies (SOFA ``eraLdsun``/``eraLdn``; NOVAS ``grav_vec``).
@@ -764,7 +759,7 @@ class Almanac:
         pos = st.body_pos_m + mat_jm @ r_m
         vel = st.body_vel_mps
         if self.corrections.diurnal_aberration if diurnal is None else diurnal:
-            vel = vel + mat_jm @ _cross3(st.omega_mj_m, r_m)
+            vel = vel + mat_jm @ cross3(st.omega_mj_m, r_m)
         return pos, vel
 
     def observer_state_j(self, t_tdb_s: float, site_r_m) -> tuple[np.ndarray, np.ndarray]:

@@ -41,15 +41,18 @@ def mat3_rows(m: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def cross_rows(a: np.ndarray, b) -> np.ndarray:
-    """:func:`cross3` of each row of ``a`` (n x 3) with ``b`` (n x 3, or one 3-vector), the same arithmetic."""
+def cross_rows(a, b) -> np.ndarray:
+    """:func:`cross3` of each row of ``a`` with each row of ``b`` (n x 3 each, or one 3-vector either): the
+    arithmetic of ``np.cross`` (products, then their difference), so the same bits, without its
+    ~10 us of set-up per call."""
+    a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
-    b0, b1, b2 = (b[..., 0], b[..., 1], b[..., 2])
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    out = np.empty((len(a), 3))
-    out[:, 0] = a1 * b2 - a2 * b1
-    out[:, 1] = a2 * b0 - a0 * b2
-    out[:, 2] = a0 * b1 - a1 * b0
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
     return out
 
 

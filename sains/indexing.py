@@ -23,10 +23,13 @@ end of a turn (:meth:`IndexSchedule.pieces` splits it there).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from .geodesy import cross3, cross_rows
 
 __all__ = ["IndexSchedule", "rotating_mean", "sinc", "star_smear_variances"]
 
@@ -47,7 +50,7 @@ def rotating_mean(axis: np.ndarray, v: np.ndarray, psi0_rad: float, rate_radps: 
     psi_m = psi0_rad + half
     k = dt_s * sinc(half)
     ic, is_ = k * math.cos(psi_m), k * math.sin(psi_m)
-    return v * ic - np.cross(axis, v) * is_ + axis * (float(axis @ v) * (dt_s - ic))
+    return v * ic - cross3(axis, v) * is_ + axis * (float(axis @ v) * (dt_s - ic))
 
 
 @dataclass(frozen=True)
@@ -95,7 +98,7 @@ class IndexSchedule:
             return 0.0, 0
         n = math.floor(t_s / self.period_s)
         tp = t_s - n * self.period_s
-        k = int(np.searchsorted(self.starts_s, tp, side="right")) - 1
+        k = bisect.bisect_right(self.starts_s, tp) - 1  # np.searchsorted(..., side="right"), on the tuple
         return n * self.period_s, max(k, 0)
 
     def _seg_end(self, base: float, k: int) -> float:
@@ -140,5 +143,5 @@ def star_smear_variances(exposure_s: float, omega_ic_c_radps: np.ndarray, s_c: n
     s_c = np.asarray(s_c, dtype=float)
     if exposure_s <= 0.0:
         return np.zeros(len(s_c))
-    streak = exposure_s * np.cross(omega_ic_c_radps, s_c)
+    streak = exposure_s * cross_rows(omega_ic_c_radps, s_c)
     return np.einsum("ja,ja->j", streak, streak) / 12.0

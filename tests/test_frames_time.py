@@ -16,7 +16,7 @@ from conftest import shared_or_packaged
 from sains.bodies import get_body
 from sains.constants import ARCSEC
 from sains.errors import SainsInputError
-from sains.geodesy import (geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, pf_to_geodetic,
+from sains.geodesy import (cross3, cross_rows, geodetic_to_pf, mat_lm, omega_im_l, omega_ml_l, pf_to_geodetic,
                            position_rate, r_l, radii_of_curvature)
 from sains.timescales import load_leap_seconds, tdb_s_to_utc, utc_to_tdb_s
 
@@ -189,6 +189,20 @@ def test_geodetic_round_trip():
             assert abs(lat - np.radians(lat_deg)) < 1e-12
             assert abs(lon - np.radians(77.0)) < 1e-12
             assert abs(hh - h) < 1e-6
+
+
+def test_the_fast_cross_products_give_np_cross_bit_for_bit():
+    """cross3 and cross_rows replace np.cross in hot paths on the promise of the same bits (the
+    results of the runs are compared byte for byte across such changes): every shape they take."""
+    rng = np.random.default_rng(7)
+    rows_a, rows_b = rng.normal(size=(9, 3)) * 1e3, rng.normal(size=(9, 3)) * 1e-3
+    one_a, one_b = rng.normal(size=3), rng.normal(size=3) * 7e6
+    for a, b in ((rows_a, rows_b), (rows_a, one_b), (one_a, rows_b), (one_a, one_b)):
+        got, want = cross_rows(a, b), np.cross(a, b)
+        assert got.shape == want.shape
+        assert got.tobytes() == want.tobytes()
+    assert cross3(one_a, one_b).tobytes() == np.cross(one_a, one_b).tobytes()
+    assert cross3(one_a.tolist(), tuple(one_b)).tobytes() == np.cross(one_a, one_b).tobytes()
 
 
 @pytest.mark.parametrize("bad", ["2030-13-01T00:00:00", "yesterday", "2030-01-01T25:00:00", "", "2030-02-30"])

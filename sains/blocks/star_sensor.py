@@ -29,7 +29,7 @@ from ..block import Block, rng_from_state, rng_state
 from ..constants import ARCSEC, DEG
 from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
-from ..geodesy import geodetic_to_pf, mat_lm
+from ..geodesy import cross_rows, geodetic_to_pf, mat_lm
 from ..indexing import star_smear_variances
 from ..instruments import TriadErrors
 from ..units import ppm_to_ratio
@@ -47,9 +47,9 @@ def _tangent_bases(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     near_x = np.abs(s[:, 0]) >= 0.9
     a[~near_x, 0] = 1.0
     a[near_x, 1] = 1.0
-    e1 = np.cross(s, a)
+    e1 = cross_rows(s, a)
     e1 /= np.sqrt(np.einsum("ja,ja->j", e1, e1))[:, None]
-    return e1, np.cross(s, e1)
+    return e1, cross_rows(s, e1)
 
 
 class StarSensor(Block):

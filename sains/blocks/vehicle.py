@@ -326,7 +326,7 @@ class Vehicle(Block):
         return w0 + (t_s - k) * (w1 - w0)
 
     def _omega_mj_l(self, t_s: float, lat: float, lon: float) -> np.ndarray:
-        if self.param("rotation") == "iau":
+        if self._iau:
             return mat_lm(lat, lon) @ self._omega_m(t_s)
         w = self.body.omega_radps
         return np.array([0.0, w * np.cos(lat), w * np.sin(lat)])
