@@ -13,6 +13,11 @@ components).  Timing each call adds about a microsecond to it (the ``Timed`` wra
 The sensor blocks do not depend on the filter's outputs (the vehicle's path is scheduled, not
 steered by the estimate), so a faster filter leaves the other blocks' work unchanged: the bound
 is the loop time without it.
+
+``--skip ekf`` (or any blocks) also runs the loop with those blocks' ``step`` a no-op (their
+outputs frozen at their initial values) and without the timing wrapper: the same bound measured
+directly.  Only for blocks no other block reads, as the filter: a skipped sensor would change what
+the filter does.
 """
 
 from __future__ import annotations
@@ -23,7 +28,9 @@ import statistics
 
 from bench_backends import timed_run  # benchmarks/bench_backends.py, beside this script
 
+from orchestrator.run import run_scenario
 from orchestrator.scenario import load_scenario
+from sains.blocks import BLOCKS
 
 
 def main() -> None:
@@ -31,7 +38,12 @@ def main() -> None:
     ap.add_argument("--scenario", default="mars_mimu")
     ap.add_argument("--duration-s", type=float, default=1000.0)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--skip", nargs="+", default=[], metavar="BLOCK",
+                    help="also time the loop with these blocks' step a no-op (e.g. ekf)")
     a = ap.parse_args()
+    unknown = sorted(set(a.skip) - set(BLOCKS))
+    if unknown:
+        ap.error(f"--skip {unknown[0]}: not a block; the blocks are {', '.join(BLOCKS)}")
     scn = load_scenario(a.scenario).with_overrides(duration_s=a.duration_s)
     timed_run(scn.with_overrides(duration_s=1.0), "inprocess")  # warm caches
     load0 = os.getloadavg()[0]
@@ -53,6 +65,17 @@ def main() -> None:
         print(f"  {'ekf+star_sensor':14s} {loop - rest:7.3f}s {100 * (loop - rest) / loop:6.1f}%   {dur / rest:7.0f}x")
     master = loop - sum(t.values())
     print(f"  {'master':14s} {master:7.3f}s {100 * master / loop:6.1f}%   (the loop less its components)")
+    if a.skip:
+        saved = {n: BLOCKS[n].step for n in a.skip}
+        try:
+            for n in a.skip:
+                BLOCKS[n].step = lambda self, t_s, dt_s: None
+            walls = [run_scenario(scn, None, write=False, plot=False).summary["wall_s"] for _ in range(a.repeat)]
+        finally:
+            for n, step in saved.items():
+                BLOCKS[n].step = step
+        w = med(walls)
+        print(f"  run loop with {', '.join(a.skip)}'s step a no-op, untimed: {w:.3f} s, real-time factor {dur / w:.0f}x")
 
 
 if __name__ == "__main__":
