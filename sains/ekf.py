@@ -1006,7 +1006,9 @@ class SainsEkf:
         deflection of the filter's field plus its estimate of what the field omits.  Its error
         does not contain the deflection error."""
         lat, lon, h = self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m
-        key = (round(lat, 7), round(lon, 7))  # ~0.3 km on Mars: the field's deflection is smooth
+        # cells of 1e-7 rad (0.34 m on Mars, 0.17 m on the Moon): the filter's degree-5 field (the shipped
+        # scenarios') moves its deflection by 3e-5" across one at the paper's sites, far below the stars' 0.5"
+        key = (round(lat, 7), round(lon, 7))
         if self._defl_cache is None or self._defl_cache[0] != key:
             xi_as, eta_as = self.gravity.deflection(lat, lon, h)
             self._defl_cache = (key, xi_as * ARCSEC, eta_as * ARCSEC)
@@ -1041,7 +1043,7 @@ class SainsEkf:
             "turn": None if self._turn is None else {k: v.copy() for k, v in self._turn.items()},
             "omega_c": self._omega_c.copy(),
             "mech_prev": None if self.mech.prev is None else (self.mech.prev[0].copy(), self.mech.prev[1].copy()),
-            # the field's deflection as first computed in its ~0.3 km cell (astronomic()): a resume reuses it
+            # the field's deflection as first computed in its 1e-7 rad cell (astronomic()): a resume reuses it
             "defl_cache": None if self._defl_cache is None else (list(self._defl_cache[0]), *self._defl_cache[1:]),
         }
 
