@@ -82,19 +82,32 @@ def run_ssp(ssp: str, steps: int, tmp: str) -> int:
 
 
 def main(argv: list[str]) -> int:
-    steps = 100
-    if "--steps" in argv:
-        k = argv.index("--steps")
-        steps = int(argv[k + 1])
-        argv = argv[:k] + argv[k + 2:]
-    if "--ssp" in argv:
-        k = argv.index("--ssp")
+    import argparse
+    import os
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("fmus", nargs="*", metavar="FMU", help="FMU files, all instantiated at once")
+    ap.add_argument("--steps", type=int, default=100, help="communication steps of 0.1 s (default 100)")
+    ap.add_argument("--simulate", action="store_true", help="fmpy.simulate_fmu on each FMU in turn instead")
+    ap.add_argument("--ssp", metavar="SYSTEM.ssp", help="step the connected system of an SSP package or folder")
+    a = ap.parse_args(argv)
+    if a.steps < 0:
+        ap.error(f"--steps {a.steps}: must be 0 or more")
+    if a.ssp is not None:
+        if not os.path.exists(a.ssp):
+            ap.error(f"--ssp {a.ssp}: no such file or directory")
         with tempfile.TemporaryDirectory(prefix="fmpy_ssp_") as tmp:
-            return run_ssp(argv[k + 1], steps, tmp)
-    if "--simulate" in argv:
+            return run_ssp(a.ssp, a.steps, tmp)
+    if not a.fmus:
+        ap.error("give FMU files, or --ssp SYSTEM.ssp")
+    for path in a.fmus:
+        if not zipfile.is_zipfile(path):
+            ap.error(f"FMU {path}: not an FMU file (no such file, or not a zip archive)")
+    steps, argv = a.steps, a.fmus
+    if a.simulate:
         from fmpy import simulate_fmu
 
-        for path in [a for a in argv if a != "--simulate"]:
+        for path in argv:
             res = simulate_fmu(path, start_time=0.0, stop_time=steps * 0.1, step_size=0.1, output_interval=0.1)
             print(path, len(res), res[-1])
         return 0

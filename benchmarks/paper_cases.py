@@ -7,6 +7,7 @@ Prints a Markdown table (runs two cases at a time on two cores).
 
 from __future__ import annotations
 
+import argparse
 from concurrent.futures import ProcessPoolExecutor
 
 from orchestrator.cases import paper_cases
@@ -19,6 +20,7 @@ def one(name: str) -> dict:
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
     print("| scenario | paper | floor R*b/g | generalised floor | sains sigma_H | vs floor | sigma_up | error N / E |")
     print("|---|---|---|---|---|---|---|---|")
     names = [c.name for c in paper_cases()]

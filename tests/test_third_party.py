@@ -37,6 +37,7 @@ altimeter on ecos's exact clock for 260 s and 2400 s.  libcosim's clock is integ
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -144,6 +145,37 @@ def _check_gauss_seidel_one_step_earlier(run, gs):
 
 
 @needs_libcosim
+def test_a_plain_fmpy_host_reproduces_our_jacobi_run_bit_for_bit(package, ours):
+    """benchmarks/fmpy_multi_host.py --ssp, a host written with fmpy alone (no sains in its process):
+    it applies the package's parameter set, copies every connection after each step and steps all six
+    FMUs at 0.1 s. At the end it prints each component's first three Real outputs; the filter's are
+    its position estimate, which must be our Jacobi run's, bit for bit (as for libcosim and ecos)."""
+    import io
+    import zipfile
+    from pathlib import Path
+
+    from fmpy import read_model_description
+
+    ssp, experiment = package
+    host = Path(__file__).resolve().parents[1] / "benchmarks" / "fmpy_multi_host.py"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    r = subprocess.run([sys.executable, str(host), "--ssp", str(ssp), "--steps", str(experiment["n_steps"])],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    printed = {name: json.loads(values) for name, values in (line.split(" ", 1) for line in r.stdout.splitlines())}
+    assert sorted(printed) == sorted(COMPONENTS)
+    with zipfile.ZipFile(ssp) as z:
+        md = read_model_description(io.BytesIO(z.read("resources/ekf.fmu")))
+    names = [v.name for v in md.modelVariables if v.type == "Real" and v.causality == "output"][:3]
+    assert names == ["lat_rad", "lon_rad", "h_m"]
+    jac = ours["jacobi"]
+    assert printed["ekf"] == [float(jac[n][-1]) for n in names]
+    # and the bad input of that host: one line, exit 2
+    r = subprocess.run([sys.executable, str(host), "--ssp", str(ssp) + ".missing"], capture_output=True, text=True,
+                       timeout=120, env=env)
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].endswith("no such file or directory"), r.stderr
+
+
 def test_libcosim_is_our_gauss_seidel_run_one_step_later(libcosim_run, ours):
     _check_gauss_seidel_one_step_earlier(libcosim_run, ours["gauss-seidel"])
 
