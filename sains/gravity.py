@@ -1099,9 +1099,14 @@ class GravityModel:
         r = self._check_r(r_m)
         if self._normal:
             return self.gravity_pf(r) - centrifugal_pf(self.body, r)
-        if float(np.sqrt(r @ r)) < 0.5 * self.field.r_ref_m:
-            _check_position(r, self.field)
-        return np.array(self._sh_m(float(r[0]), float(r[1]), float(r[2])))
+        return np.array(self._pf_floats(float(r[0]), float(r[1]), float(r[2])))
+
+    def _pf_floats(self, x: float, y: float, z: float) -> tuple[float, float, float]:
+        """:meth:`gravitation_pf` of a spherical-harmonic field at a finite point, in Python floats (for
+        callers that hold a checked point: :class:`sains.gravity_cache.CachedGravity`)."""
+        if math.sqrt(x * x + y * y + z * z) < 0.5 * self.field.r_ref_m:
+            _check_position((x, y, z), self.field)  # refused: the series is meaningless deep inside the body
+        return self._sh_m(x, y, z)
 
     def gravity_pf(self, r_m) -> np.ndarray:
         """Gravity = gravitation + centrifugal (m/s^2) in the sains frame ``m`` at ``r_m`` (frame ``m``)."""

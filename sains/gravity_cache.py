@@ -149,14 +149,10 @@ class CachedGravity:
                         ox += wgt * nx
                         oy += wgt * ny
                         oz += wgt * nz
-        ref = self.reference
-        x, y, z = r.tolist()  # a checked point (from a checked planetodetic one)
-        if math.sqrt(x * x + y * y + z * z) >= 0.5 * ref.field.r_ref_m:
-            # the reference's kernel on the floats, as its gravitation_pf would call it, without its
-            # array checks and conversions: the same sums; a query on a moving path took 18.5 us, now 13
-            gx, gy, gz = ref._sh_m(x, y, z)
-            return np.array([ox + gx, oy + gy, oz + gz])
-        return np.array([ox, oy, oz]) + ref.gravitation_pf(r)  # deep inside the body: its error
+        # the reference on the floats of this checked point (gravitation_pf's kernel without its array
+        # checks and conversions, the same sums: a query on a moving path took 18.5 us, now 13)
+        gx, gy, gz = self.reference._pf_floats(*r.tolist())
+        return np.array([ox + gx, oy + gy, oz + gz])
 
     def _gravitation_m(self, lat: float, lon: float, h: float, r: np.ndarray | None = None
                        ) -> tuple[np.ndarray, np.ndarray]:

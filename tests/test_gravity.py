@@ -637,3 +637,20 @@ def test_low_degree_model_is_cheap():
         model.gravitation_l(0.3, 1.0, 100.0)
         times.append(time.perf_counter() - t0)
     assert float(np.median(times)) < 60e-6
+
+
+def test_a_point_deep_inside_the_body_is_refused_directly_and_through_the_cache():
+    """Below half the reference radius the series is meaningless: gravitation_pf refuses the point in
+    one line naming |r_m| and the allowed range, and CachedGravity (whose reference takes the float
+    path of the same check) does too."""
+    from sains.gravity_cache import CachedGravity
+
+    mars = get_body("mars")
+    model = G.GravityModel(mars, "gmm3", 20)
+    half = 0.5 * model.field.r_ref_m
+    for f in (model.gravitation_pf, CachedGravity(G.GravityModel(mars, "gmm3", 20)).gravitation_pf):
+        with pytest.raises(SainsInputError) as err:
+            f([0.6 * half, 0.0, 0.0])
+        assert err.value.field == "|r_m|"
+        assert str(err.value) == (f"|r_m|={0.6 * half!r}: allowed range is [{half:g}, inf) for gmm3 "
+                                  "(the series is meaningless deep inside the body)")
