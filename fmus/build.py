@@ -73,11 +73,6 @@ def build_dir() -> Path:
     return Path(os.environ.get("SAINS_BUILD_DIR") or DEFAULT_BUILD_DIR)
 
 
-def _hash_dir() -> Path | None:
-    """Where the source files' hashes are kept: the build directory, if it exists."""
-    d = build_dir()
-    return d if d.is_dir() else None
-
 #: component name -> slave script (unique module names)
 FMU_SCRIPTS = {
     "vehicle": FMUS_DIR / "vehicle_fmu" / "vehicle_fmu.py",
@@ -126,8 +121,8 @@ def _index(directory: Path | None) -> dict:
 
 def save_index(directory: Path | None) -> None:
     """Write the hashes :func:`file_sha256` found for ``directory`` since the index was last written
-    (atomically; a read-only directory keeps none, and they are found again next time), without those
-    of files that are gone."""
+    (atomically; a read-only or missing directory keeps none, and they are found again next time),
+    without those of files that are gone."""
     if directory is None or str(directory) not in _UNSAVED:
         return  # nothing new: an up-to-date run writes nothing
     _UNSAVED.discard(str(directory))
@@ -150,9 +145,10 @@ def save_index(directory: Path | None) -> None:
 def file_sha256(path: Path | str, index_dir: Path | None = None, save: bool = True) -> str:
     """The hex sha256 of a file's bytes.
 
-    Kept per process, and with ``index_dir`` in a JSON index there (:data:`INDEX_NAME`), trusted while
-    the file's device, inode, size, mtime and ctime are those it had when it was hashed: git's rule for
-    its index (a write changes the mtime and the ctime; the ctime cannot be set back).  Six FMUs share
+    Kept per process, and with ``index_dir`` in a JSON index there (:data:`INDEX_NAME`; none where the
+    directory is read-only or not there), trusted while the file's device, inode, size, mtime and ctime
+    are those it had when it was hashed: git's rule for its index (a write changes the mtime and the
+    ctime; the ctime cannot be set back).  Six FMUs share
     the sains sources (4 MB), and a run checked each FMU file (2.6 MB) twice: 45 ms of a one-second run
     went to hashing bytes that had not changed.  ``save=False`` leaves writing the index to the caller
     (:func:`save_index`), after a batch.
@@ -184,7 +180,7 @@ def source_hash(name: str, package: str | None = None) -> str:
     h = hashlib.sha256((package or package_hash()).encode())
     script = FMU_SCRIPTS[name]
     extra = [p for p in _files(script.parent) if p != script]
-    index = _hash_dir()
+    index = build_dir()  # the source files' hashes are kept with the builds
     for p in (script, *extra):
         h.update(f"fmus/{p.relative_to(script.parent.parent)}".encode())
         h.update(bytes.fromhex(file_sha256(p, index, save=False)))
@@ -201,7 +197,7 @@ def package_hash() -> str:
     h = hashlib.sha256()
     named = [(f"fmus/{p.name}", p) for p in (SHELL, BUILD_PY)] + [("fmus/shim/" + SHIM_C.name, SHIM_C)]
     named += [(f"sains/{p.relative_to(SAINS_DIR)}", p) for p in _files(SAINS_DIR)]
-    index = _hash_dir()
+    index = build_dir()  # the source files' hashes are kept with the builds
     for rel, p in named:
         h.update(rel.encode())
         h.update(bytes.fromhex(file_sha256(p, index, save=False)))

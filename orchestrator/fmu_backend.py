@@ -80,8 +80,7 @@ def _digest(path: Path) -> str:
     """sha256 (16 hex digits) of a file's bytes (kept in the unzip root's hash index: fmus.build.file_sha256)."""
     from fmus.build import file_sha256
 
-    root = _unzip_root()
-    return file_sha256(path, root if root.is_dir() else None)[:16]
+    return file_sha256(path, _unzip_root())[:16]
 
 
 def _check_sains_guid_once(path: Path, guid: str) -> None:
