@@ -73,7 +73,7 @@ from .geodesy import azimuth_elevation, cross3, geodetic_to_pf, mat_lm
 
 __all__ = [
     "Catalogue", "load_catalogue", "catalogue_cache_dir", "HIP2_EPOCH_JD_TT",
-    "Corrections", "Almanac", "StarsPF", "SunPF", "CoarsePF",
+    "Corrections", "Almanac", "StarsPF", "SunPF", "CoarsePF", "CoarseCosines", "COARSE_CELL_S",
     "apparent_directions_j", "aberrate", "deflect", "star_vectors",
     "SCHWARZSCHILD_M", "CatalogueErrors", "load_catalogue_errors",
 ]
@@ -98,6 +98,9 @@ DEFLECTOR_LIMIT_RADIUS_M = {
     "saturn barycenter": 0.3 * 60_268e3,
 }
 
+#: the coarse places' proper-motion cell (s): a cell's catalogue directions are made once, off by half
+#: a cell of proper motion at most, 5e4 s x 1.6e-12 rad/s (Barnard's star, 10.4"/yr, the largest) = 0.017"
+COARSE_CELL_S = 1.0e5
 _MIN_PARALLAX_MAS = 1.0e-6  # parallax <= 0 -> 1 Gpc, as skyfield's Star
 _CACHE_VERSION = 2
 _ASTROMETRY_FIELDS = ("ra_rad", "dec_rad", "parallax_mas", "pmra_mas_per_yr", "pmdec_mas_per_yr")
@@ -617,6 +620,15 @@ class CoarsePF(NamedTuple):
     s_m: np.ndarray  #: (n, 3)
 
 
+class CoarseCosines(NamedTuple):
+    """The stars to ``mag_max`` and their coarse directions' cosines with some axes (:meth:`Almanac.coarse_cosines`)."""
+
+    hip: np.ndarray
+    mag: np.ndarray
+    rows: np.ndarray  #: catalogue rows, for ``star_directions_pf(..., index=)``
+    cos: np.ndarray  #: (n, k)
+
+
 class _EpochState(NamedTuple):
     t_tdb_s: float
     mat_mj: np.ndarray
@@ -693,6 +705,8 @@ class Almanac:
         self._bright = _block(np.flatnonzero(self.catalogue.hp_mag <= self.mag_max),
                               self._u0, self._dist_m, self._vel_mps)
         self._last_state: _EpochState | None = None
+        #: the bright stars' coarse catalogue directions of one proper-motion cell: (cell, u (n,3))
+        self._coarse_cell: tuple[int, np.ndarray] | None = None
 
     # -- bookkeeping ---------------------------------------------------------------------------
 
@@ -869,10 +883,12 @@ class Almanac:
     def coarse_pf(self, t_tdb_s: float, hip=None) -> CoarsePF:
         """Cheap planet-fixed directions for pre-selecting stars in a field of view.
 
-        The catalogue direction moved by its proper motion, ``u0 + (du/dt) (t - t_epoch)``
+        The catalogue direction moved by its proper motion, ``u0 + (du/dt) (t_cell - t_epoch)``
         normalised, rotated with ``mat_mj(t)``; no parallax, deflection or
         aberration, so the error is below ~23" (20.6" aberration on the Moon,
-        1.3" parallax of Proxima from Mars, 0.2" deflection at 5 deg from the Sun).
+        1.3" parallax of Proxima from Mars, 0.2" deflection at 5 deg from the Sun). The proper
+        motion is taken at the middle ``t_cell`` of the :data:`COARSE_CELL_S` cell holding ``t``
+        (0.02" more at most), so that a cell's directions are made once.
         All stars to ``mag_max`` (above the horizon or not), or the given HIP numbers.
         """
         t = check_finite("t_tdb_s", t_tdb_s)
@@ -881,18 +897,46 @@ class Almanac:
         else:
             rows = self.catalogue.index_of(hip)
             blk = _block(rows, self._u0, self._dist_m, self._vel_mps)
-        u = blk.u0 + blk.pm_radps * (t - self.epoch_tdb_s)
-        u /= np.sqrt(_dot(u, u))[:, None]
-        try:  # the epoch's rotation, which the exact places of a frame use too (the same bits as mat_mj)
-            mat_mj = self._state(t).mat_mj
-        except SainsInputError:  # beyond the ephemeris: the coarse places need the rotation only
-            mat_mj = self.body.rotation.mat_mj(t)
-        s_m = u @ mat_mj.T
-        if blk is self._bright:  # the catalogue columns of the bright block: read-only, made once
-            if self._bright_hip_mag is None:
-                hip_b, mag_b = self.catalogue.hip[blk.rows].astype(np.int64), self.catalogue.hp_mag[blk.rows]
-                hip_b.setflags(write=False)
-                mag_b.setflags(write=False)
-                self._bright_hip_mag = (hip_b, mag_b)
-            return CoarsePF(*self._bright_hip_mag, s_m)
+        s_m = self._coarse_u(blk, t) @ self._coarse_mat_mj(t).T
+        if blk is self._bright:
+            return CoarsePF(*self._bright_columns(), s_m)
         return CoarsePF(self.catalogue.hip[blk.rows].astype(np.int64), self.catalogue.hp_mag[blk.rows], s_m)
+
+    def coarse_cosines(self, t_tdb_s: float, axes_m: np.ndarray) -> CoarseCosines:
+        """The cosines of the angles between the coarse directions of :meth:`coarse_pf` (all stars to
+        ``mag_max``) and the planet-fixed unit vectors ``axes_m`` (k x 3): ``cos = coarse_pf(t).s_m @
+        axes_m.T`` in exact arithmetic, taken as ``u @ (axes_m mat_mj)^T``: the k axes are turned into
+        the catalogue's frame instead of the n stars into the planet's."""
+        t = check_finite("t_tdb_s", t_tdb_s)
+        cos = self._coarse_u(self._bright, t) @ (np.asarray(axes_m, dtype=float) @ self._coarse_mat_mj(t)).T
+        return CoarseCosines(*self._bright_columns(), self._bright.rows, cos)
+
+    def _coarse_u(self, blk: _StarBlock, t: float) -> np.ndarray:
+        """The coarse catalogue directions (n x 3, unit) of ``blk`` in the proper-motion cell of ``t``;
+        the bright block's are kept for their cell (read-only)."""
+        cell = math.floor((t - self.epoch_tdb_s) / COARSE_CELL_S)
+        kept = self._coarse_cell
+        if blk is self._bright and kept is not None and kept[0] == cell:
+            return kept[1]
+        u = blk.u0 + blk.pm_radps * ((cell + 0.5) * COARSE_CELL_S)
+        u /= np.sqrt(_dot(u, u))[:, None]
+        if blk is self._bright:
+            u.setflags(write=False)
+            self._coarse_cell = (cell, u)
+        return u
+
+    def _coarse_mat_mj(self, t: float) -> np.ndarray:
+        try:  # the epoch's rotation, which the exact places of a frame use too (the same bits as mat_mj)
+            return self._state(t).mat_mj
+        except SainsInputError:  # beyond the ephemeris: the coarse places need the rotation only
+            return self.body.rotation.mat_mj(t)
+
+    def _bright_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """The HIP numbers and magnitudes of the bright block: read-only, made once."""
+        if self._bright_hip_mag is None:
+            rows = self._bright.rows
+            hip_b, mag_b = self.catalogue.hip[rows].astype(np.int64), self.catalogue.hp_mag[rows]
+            hip_b.setflags(write=False)
+            mag_b.setflags(write=False)
+            self._bright_hip_mag = (hip_b, mag_b)
+        return self._bright_hip_mag

@@ -121,6 +121,9 @@ class Ephemeris:
         self._kernel = kernel
         self._segments: dict[tuple[int, int], _ChebSegment] = {}
         self._chains: dict[tuple[str, ...], tuple] = {}
+        #: the last :meth:`states` (t, targets, positions, velocities), read-only: the star camera and
+        #: the filter ask for the same epoch in turn (a frame's time), from one process-wide instance
+        self._last: tuple | None = None
         for seg in kernel.segments:
             if seg.data_type != 2:
                 continue
@@ -155,11 +158,15 @@ class Ephemeris:
         return tuple(chain)
 
     def states(self, targets: tuple[str, ...], t_tdb_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Barycentric ICRF positions (k,3) m and velocities (k,3) m/s of several targets at once."""
+        """Barycentric ICRF positions (k,3) m and velocities (k,3) m/s of several targets at once
+        (read-only arrays: the last answer is kept and given again for the same time and targets)."""
+        t = float(t_tdb_s)
+        last = self._last
+        if last is not None and last[0] == t and last[1] == targets:
+            return last[2], last[3]
         chains = self._chains.get(targets)
         if chains is None:
             chains = self._chains[targets] = tuple(self._chain(t) for t in targets)
-        t = float(t_tdb_s)
         self._check_time(t_tdb_s, t)
         pos = np.zeros((len(chains), 3))
         vel = np.zeros((len(chains), 3))
@@ -168,7 +175,11 @@ class Ephemeris:
                 p, v = seg.state(t)
                 pos[i] += p
                 vel[i] += v
-        return pos * _KM, vel * _KM
+        pos, vel = pos * _KM, vel * _KM
+        pos.setflags(write=False)
+        vel.setflags(write=False)
+        self._last = (t, tuple(targets), pos, vel)
+        return pos, vel
 
     def _check_time(self, t_tdb_s, t: float) -> None:
         if not (self.start_tdb_s <= t <= self.end_tdb_s):  # also rejects NaN

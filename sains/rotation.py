@@ -141,13 +141,24 @@ class RotationModel:
         return rot3(w) @ rot1(np.pi / 2 - dec) @ rot3(np.pi / 2 + ra)
 
     def mat_mj_and_omega(self, t_tdb_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """``mat_mj`` and the angular velocity of m relative to j, in m (rad/s)."""
+        """``mat_mj`` and the angular velocity of m relative to j, in m (rad/s); read-only arrays.
+
+        The last answer is kept (beside the frozen fields, not one of them) and given again for the
+        same time: a body's model is one instance per process (:func:`sains.bodies.get_body`), and
+        the star camera, the filter and the vehicle ask for the same epochs in turn.
+        """
+        last = self.__dict__.get("_last")
+        if last is not None and last[0] == t_tdb_s:
+            return last[1], last[2]
         (ra, dec, w), (dra, ddec, dw) = self.euler_angles(t_tdb_s)
         r3w = rot3(w)
         r1 = rot1(np.pi / 2 - dec)
         mat = r3w @ r1 @ rot3(np.pi / 2 + ra)
         omega_m = (np.array([0.0, 0.0, dw]) + r3w @ np.array([-ddec, 0.0, 0.0])
                    + r3w @ r1 @ np.array([0.0, 0.0, dra]))
+        mat.setflags(write=False)
+        omega_m.setflags(write=False)
+        object.__setattr__(self, "_last", (float(t_tdb_s), mat, omega_m))
         return mat, omega_m
 
     def pole_and_w_deg(self, t_tdb_s: float) -> tuple[float, float, float]:

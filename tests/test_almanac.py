@@ -173,6 +173,36 @@ def test_ephemeris_matches_jplephem():
     assert worst_mps < 1e-6
 
 
+def test_the_last_epoch_states_are_kept_read_only_and_given_only_for_their_own_time_and_targets():
+    """The ephemeris and the rotation model keep their last answer (the camera and the filter ask for
+    a frame's epoch in turn): asked again for that time it is the same, for another time or other
+    targets it is what a fresh evaluation gives (jplephem's sums: 1 cm), and it cannot be changed."""
+    eph = load_ephemeris()
+    kernel = eph._kernel
+    t1, t2 = 946684800.0, 946684800.0 + 2.0
+    p1, v1 = eph.states(("mars", "sun"), t1)
+    with pytest.raises(ValueError):
+        p1[0, 0] = 0.0  # read-only: a caller cannot spoil the kept answer
+    p2, _ = eph.states(("mars", "sun"), t2)
+    assert np.all(np.abs(p2[0] - p1[0]) > 1.0e3)  # Mars moves ~24 km/s: a kept t1 answer would fail this
+    p_moon, _ = eph.states(("moon",), t2)  # other targets at the same time
+    pj = sum(kernel[pair].compute_and_differentiate(2451545.0, t2 / 86400.0)[0] * 1e3 for pair in ((0, 3), (3, 301)))
+    assert np.max(np.abs(p_moon[0] - pj)) < 0.01
+    p1b, v1b = eph.states(("mars", "sun"), t1)
+    assert np.array_equal(p1b, p1) and np.array_equal(v1b, v1)
+    rot = get_body("mars").rotation
+    m1, w1 = rot.mat_mj_and_omega(t1)
+    m2, _ = rot.mat_mj_and_omega(t2)
+    with pytest.raises(ValueError):
+        m1[0, 0] = 0.0
+    # Mars turns 2 s x 7.1e-5 rad/s between them; each matches the rotation matrix made afresh
+    np.testing.assert_allclose(m2, rot.mat_mj(t2), rtol=0, atol=1e-15)
+    assert np.max(np.abs(m2 - m1)) > 1e-4
+    m1b, w1b = rot.mat_mj_and_omega(t1)
+    assert np.array_equal(m1b, m1) and np.array_equal(w1b, w1)
+    np.testing.assert_allclose(m1b, rot.mat_mj(t1), rtol=0, atol=1e-15)
+
+
 def test_ephemeris_errors(tmp_path):
     with pytest.raises(SainsInputError) as exc:
         load_ephemeris(tmp_path / "de421.bsp")
@@ -549,6 +579,23 @@ def test_describe(almanacs):
                                 "aberration": True, "diurnal_aberration": True}
     assert d["deflectors"] == ["sun", "jupiter barycenter", "saturn barycenter"]
     assert d["n_stars"] == alm.n_stars and d["mag_max"] == 6.0
+
+
+def test_coarse_cosines_are_the_coarse_places_turned_onto_the_axes(almanacs):
+    """The camera's pre-selection turns its two axes into the catalogue frame instead of every star into
+    the planet's: the cosines are those of the coarse places with the axes (rounding: 1e-15), the stars
+    and rows those of the coarse places."""
+    rng = np.random.default_rng(5)
+    for body in BODIES:
+        alm = almanacs(body)
+        t = utc_to_tdb_s("2030-03-01T12:00:00")
+        axes = rng.standard_normal((2, 3))
+        axes /= np.linalg.norm(axes, axis=1)[:, None]
+        cc = alm.coarse_cosines(t, axes)
+        coarse = alm.coarse_pf(t)
+        assert np.array_equal(cc.hip, coarse.hip) and np.array_equal(cc.mag, coarse.mag)
+        assert np.array_equal(alm.catalogue.hip[cc.rows], cc.hip)
+        np.testing.assert_allclose(cc.cos, coarse.s_m @ axes.T, rtol=0, atol=2e-15)
 
 
 def test_coarse_places_use_the_epoch_rotation_and_need_no_ephemeris(almanacs):

@@ -188,21 +188,21 @@ class StarSensor(Block):
         fov = self.param("fov_half_angle_rad")
         mask = math.sin(self.param("elevation_mask_rad"))
         margin = 1e-3  # rad; the coarse places are good to ~25"
-        coarse = self.almanac.coarse_pf(t_tdb_s)
-        cos_b = coarse.s_m @ (c_cm.T @ self.boresight)
-        el = coarse.s_m @ c_lm[2]
-        cand = np.flatnonzero((cos_b >= math.cos(min(fov + margin, np.pi))) & (el >= mask - margin))
+        coarse = self.almanac.coarse_cosines(t_tdb_s, np.array([c_cm.T @ self.boresight, c_lm[2]]))
+        cos = coarse.cos
+        cand = np.flatnonzero((cos[:, 0] >= math.cos(min(fov + margin, np.pi))) & (cos[:, 1] >= mask - margin))
         if cand.size == 0:
             return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
         hip = coarse.hip[cand]
         site = geodetic_to_pf(self.body, lat, lon, h)
-        s_m = self.almanac.star_directions_pf(t_tdb_s, site, hip=hip)
+        s_m = self.almanac.star_directions_pf(t_tdb_s, site, index=coarse.rows[cand])
         sun = self.almanac.sun_pf(t_tdb_s, lat, lon, h)
         self.out("sun_elevation_rad")[0] = sun.elevation_rad
         ok = ((s_m @ (c_cm.T @ self.boresight) >= math.cos(fov)) & (s_m @ c_lm[2] >= mask)
               & (s_m @ sun.s_m <= math.cos(self.param("sun_exclusion_rad"))))
-        order = np.argsort(coarse.mag[cand][ok], kind="stable")
-        return hip[ok][order], coarse.mag[cand][ok][order], s_m[ok][order]
+        mag = coarse.mag[cand][ok]
+        order = np.argsort(mag, kind="stable")
+        return hip[ok][order], mag[order], s_m[ok][order]
 
     def measure(self, s_c_true: np.ndarray, smear_var: float = 0.0) -> np.ndarray:
         """:meth:`measure_frame` of one star (its noise drawn here)."""
