@@ -61,11 +61,13 @@ covariance is then re-expressed about the moved estimate (:func:`reset_rows`).
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from . import native
 from .attitude import quat_conj, quat_mult, quat_normalize, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .bodies import Body
 from .chi2 import chi2_quantile
@@ -756,13 +758,63 @@ class SainsEkf:
         ``dt_s`` n), their corrections (eqs. 3 and 6) made at once: the instrument estimates do not
         change between intervals (only the updates change them)."""
         dv_c, dth_c = self.correct_increments(dv_meas_c_mps, dtheta_meas_c_rad, dt_s)
-        for j, dt in enumerate(dt_s.tolist()):
-            self._propagate_corrected(dv_meas_c_mps[j], dtheta_meas_c_rad[j], dv_c[j], dth_c[j], dt)
+        dts = dt_s.tolist()
+        j, n = 0, len(dts)
+        rows = None
+        if native.MECHANIZATION is not None and not self.mech.motion_corrections:
+            # the kernel reads rows of 3 doubles one after the other (no copy when they already are)
+            rows = tuple(np.ascontiguousarray(a, dtype=np.float64)
+                         for a in (dv_meas_c_mps, dtheta_meas_c_rad, dv_c, dth_c, dt_s))
+        while j < n:
+            if rows is not None and self._turn is None:
+                done, why = self._mechanize_native(rows, j)
+                j += done
+                if why == native.COVARIANCE_DUE:
+                    self.propagate_covariance()
+                    continue
+                if j == n:
+                    break
+            # what the compiled kernel hands back (a turning case, a gravity refresh), or every interval without it
+            self._propagate_corrected(dv_meas_c_mps[j], dtheta_meas_c_rad[j], dv_c[j], dth_c[j], dts[j])
+            j += 1
+
+    def _mechanize_native(self, rows: tuple[np.ndarray, ...], j: int) -> tuple[int, int]:
+        """:meth:`_propagate_corrected` of intervals ``j, j+1, ...`` of a case at rest in C
+        (:mod:`sains.native`), the same bits: ``rows`` are the measured and the corrected increments
+        (n x 3 each) and the intervals (n), C-contiguous.  Returns how many it did and why it stopped."""
+        g = self.mech._g.native_terms()
+        if g is None:
+            return 0, native.GRAVITY_MOVE  # no gravity key yet: the Python path makes it
+        nav = self.nav
+        st = np.empty(native.STATE_SIZE)
+        st[0], st[1], st[2] = nav.lat_rad, nav.lon_rad, nav.h_m
+        st[3:6] = nav.v_l_mps
+        st[6:10] = nav.q_lc
+        st[10], st[11] = self.t_nav_s, self._acc_dt
+        st[12:15] = self._acc_dv
+        st[15:18] = self._acc_dth
+        st[18:21] = self._omega_c
+        body, mech = self.body, self.mech
+        prm = np.array((body.a_m, body.e2, body.omega_radps, *g, *mech.deflection_rad, mech.dg_up_mps2,
+                        TURN_RATE_RADPS, self.cfg.cov_dt_s - 1e-9))
+        why = ctypes.c_int(0)
+        off = 24 * j  # bytes: row j of the n x 3 arrays, element j of the intervals
+        done = native.MECHANIZATION(st.ctypes.data, prm.ctypes.data, *(a.ctypes.data + off for a in rows[:4]),
+                                    rows[4].ctypes.data + 8 * j, len(rows[4]) - j, ctypes.byref(why))
+        if done:
+            v = st.tolist()
+            self.nav = NavState(v[0], v[1], v[2], st[3:6].copy(), st[6:10].copy())
+            self.t_nav_s, self._acc_dt = v[10], v[11]
+            self._acc_dv = st[12:15].copy()
+            self._acc_dth = st[15:18].copy()
+            self._omega_c = st[18:21].copy()
+        return done, why.value
 
     def _propagate_corrected(self, dv_meas_c_mps: np.ndarray, dtheta_meas_c_rad: np.ndarray, dv_c: np.ndarray,
                              dth_c: np.ndarray, dt_s: float) -> None:
         """:meth:`propagate` after the corrections: the measured and the corrected increments."""
-        turning = float(dth_c @ dth_c) > (TURN_RATE_RADPS * dt_s) ** 2
+        tx, ty, tz = dth_c.tolist()
+        turning = tx * tx + ty * ty + tz * tz > (TURN_RATE_RADPS * dt_s) ** 2  # the compiled kernel's test
         if turning != (self._turn is not None) and self._acc_dt > 0.0:
             self.propagate_covariance()
         if turning and self._turn is None:

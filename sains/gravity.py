@@ -123,6 +123,7 @@ continuous limit of the ellipsoidal formulas.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import math
 import os
@@ -132,6 +133,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import native
 from .bodies import Body
 from .constants import ARCSEC
 from .errors import SainsInputError, check_finite, check_range
@@ -671,15 +673,45 @@ def _sh_numpy(C: np.ndarray, S: np.ndarray, gm: float, r_ref: float, N: int,
     return V, h * cl - g_l * sl, h * sl + g_l * cl, g_r * t - g_t * u
 
 
-def _coeff_rows(C: np.ndarray, S: np.ndarray, N: int):
+class _Rows(list):
+    """:func:`_coeff_rows`: per degree, the tuples (C, S, a, b, alpha/2, beta/2) of the scalar kernel
+    (a list of lists), and ``flat``: the same numbers, then the tables' ``sect`` and ``gamma`` to
+    degree N, in one array for the compiled kernel (``sains/native/gravity_sh.c``)."""
+
+    flat: np.ndarray
+    flat_address: int
+
+
+def _coeff_rows(C: np.ndarray, S: np.ndarray, N: int) -> _Rows:
     """Per-degree Python tuples (C, S, a, b, alpha/2, beta/2) for the scalar kernel."""
     T = _tables(N)
-    return [[(float(C[k, j]), float(S[k, j])) + T.rows[k][j] for j in range(k + 1)] for k in range(N + 1)]
+    rows = _Rows([[(float(C[k, j]), float(S[k, j])) + T.rows[k][j] for j in range(k + 1)] for k in range(N + 1)])
+    rows.flat = np.array([v for row in rows for term in row for v in term]
+                         + T.sect_list[: N + 1] + T.gamma_list[: N + 1], dtype=np.float64)
+    rows.flat.setflags(write=False)
+    rows.flat_address = rows.flat.ctypes.data
+    return rows
 
 
-def _sh_scalar(rows, T: _Tables, gm: float, r_ref: float, N: int,
+def _sh_scalar(rows: _Rows, T: _Tables, gm: float, r_ref: float, N: int,
                x: float, y: float, z: float) -> tuple[float, float, float, float]:
-    """Same formulas as :func:`_sh_numpy` in plain Python floats (fast at low degree)."""
+    """:func:`_sh_scalar_py`, in C where :mod:`sains.native` is built: the same bits, 5-10 times faster."""
+    sh = native.SH_SCALAR
+    if sh is None or N > native.SH_MAX_DEGREE:
+        return _sh_scalar_py(rows, T, gm, r_ref, N, x, y, z)
+    r, t, u, cl, sl = _sph(x, y, z)
+    out = _DOUBLE4()
+    sh(rows.flat_address, N, gm, r_ref, r, t, u, cl, sl, out)
+    return out[0], out[1], out[2], out[3]
+
+
+_DOUBLE4 = ctypes.c_double * 4
+
+
+def _sh_scalar_py(rows, T: _Tables, gm: float, r_ref: float, N: int,
+                  x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """Same formulas as :func:`_sh_numpy` in plain Python floats (fast at low degree): the reference
+    of the compiled kernel."""
     r, t, u, cl, sl = _sph(x, y, z)
     q = r_ref / r
     u2 = u * u

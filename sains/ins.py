@@ -141,6 +141,17 @@ class _GravityCache:
         self._set_terms()
         return tuple(self._key_terms[7])
 
+    def native_terms(self) -> tuple[float, ...] | None:
+        """What :meth:`components` reads of the current key, for the compiled mechanization
+        (:mod:`sains.native`): ``(lat0, lon0, h0, r_m, r_p, cos0, g0_e, g0_n, g0_u, grad_up, move_m)``;
+        None before the first evaluation and with the horizontal gradient (which it does not transcribe)."""
+        if self.key is None or self.horizontal_gradient:
+            return None
+        if self._key_terms is None or self._key_terms[0] is not self.key:
+            self._set_terms()
+        _, lat0, lon0, h0, r_m, r_p, cos0, g0, _ = self._key_terms
+        return (lat0, lon0, h0, r_m, r_p, cos0, g0[0], g0[1], g0[2], self.grad_up, self.move_m)
+
     def _set_terms(self) -> None:
         """What the move test and the cached value need of the key, computed once per key (Python
         floats: the scalar arithmetic of every IMU interval runs on them)."""

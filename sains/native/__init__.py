@@ -1,0 +1,71 @@
+"""Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
+
+Two C files, transcriptions of Python functions that stay the reference:
+
+* ``mechanization.c``: the filter's mechanization of a case at rest over the IMU intervals of a
+  communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
+* ``gravity_sh.c``: the spherical-harmonic gravitation of a field of low degree at a point
+  (:func:`sains.gravity._sh_scalar`; the filter's gravity gradient takes seven a second).
+
+``pip install`` compiles them into ``_kernels*.so`` beside this file (``[tool.setuptools]
+ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
+it).  The library is loaded with ctypes: plain C, no Python API, so one build serves every
+interpreter and every FMU that carries this package (``fmus/build.py`` copies the package whole).
+
+Each kernel does only what it transcribes and hands the rest back (a turning case, a gravity
+refresh, the covariance propagation), and ``tests/test_native.py`` checks that the two give the same
+bits.  ``SAINS_NATIVE=0`` in the environment turns the kernels off (read at import); the functions
+below are then None, as when the library is missing or of another interface version.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from pathlib import Path
+
+__all__ = ["VERSION", "MECHANIZATION", "SH_SCALAR", "describe", "DONE", "COVARIANCE_DUE", "TURNING",
+           "GRAVITY_MOVE", "STATE_SIZE", "PARAM_SIZE", "SH_MAX_DEGREE"]
+
+#: the kernels' interface version (``SAINS_NATIVE_VERSION`` in mechanization.c): a library of another
+#: version (a stale build) is not used
+VERSION = 1
+#: why ``sains_mechanize`` returned (mechanization.c)
+DONE, COVARIANCE_DUE, TURNING, GRAVITY_MOVE = 0, 1, 2, 3
+#: the lengths of its state and parameter arrays (mechanization.c's ST_LAST and P_LAST)
+STATE_SIZE, PARAM_SIZE = 21, 19
+#: the highest degree of ``sains_sh_scalar`` (gravity_sh.c's SH_MAX, sains.gravity._SCALAR_MAX_DEGREE)
+SH_MAX_DEGREE = 14
+
+_HERE = Path(__file__).resolve().parent
+
+
+def _load():
+    """The library's two kernels, ready to call, and what was loaded; (None, None, why) when the
+    kernels are off, missing or of another version."""
+    if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
+        return None, None, "off (SAINS_NATIVE=0): the Python kernels"
+    for path in sorted(_HERE.glob("_kernels*.so")):
+        try:
+            lib = ctypes.CDLL(str(path))
+            if (lib.sains_native_version() != VERSION or lib.sains_native_state_size() != STATE_SIZE
+                    or lib.sains_native_param_size() != PARAM_SIZE or lib.sains_sh_max_degree() != SH_MAX_DEGREE):
+                continue
+        except (OSError, AttributeError):
+            continue
+        mech = lib.sains_mechanize
+        mech.restype = ctypes.c_int
+        mech.argtypes = [ctypes.c_void_p] * 7 + [ctypes.c_int, ctypes.c_void_p]
+        sh = lib.sains_sh_scalar
+        sh.restype = ctypes.c_int
+        sh.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_double] * 7 + [ctypes.c_void_p]
+        return mech, sh, f"compiled ({path.name}, interface {VERSION})"
+    return None, None, "not built: the Python kernels"
+
+
+MECHANIZATION, SH_SCALAR, _STATUS = _load()
+
+
+def describe() -> str:
+    """Which kernels run (the compiled or the Python ones), for the record of a result."""
+    return _STATUS

@@ -1,0 +1,183 @@
+"""The compiled kernels (sains/native) give the bits of the Python reference they transcribe.
+
+The reference is the Python code, run with the kernels switched off (their entry points set to None,
+what ``SAINS_NATIVE=0`` does at import); the kernels must be built wherever a C compiler is (the
+install compiles them), so that these comparisons compare something.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sains import native
+from sains.attitude import rotvec_to_quat
+from sains.bodies import get_body
+from sains.blocks.ekf import default_config
+from sains.ekf import IDX, SainsEkf
+from sains.gravity import GravityModel, _coeff_rows, _sh_scalar, _sh_scalar_py, _tables, load_field
+from sains.instruments import IMU_GRADES
+from sains.ins import NavState, specific_force_l_stationary
+
+pytestmark = pytest.mark.skipif(os.environ.get("SAINS_NATIVE", "1").strip() == "0",
+                                reason="SAINS_NATIVE=0: the compiled kernels are off")
+
+
+def test_the_kernels_are_built_and_loaded():
+    """pip install compiled them (a C compiler is required by the FMU build anyway): a missing or
+    stale library would leave every comparison below comparing the Python code with itself."""
+    assert native.MECHANIZATION is not None and native.SH_SCALAR is not None, native.describe()
+    assert native.describe().startswith("compiled")
+
+
+def test_the_gravity_kernel_gives_the_python_bits_at_every_low_degree():
+    """sains_sh_scalar against _sh_scalar_py: three fields, degrees 0-14, points from 0.6 to 3 radii,
+    and the poles (where the longitude terms vanish): every component bit for bit."""
+    rng = np.random.default_rng(20261222)
+    for key in ("gmm3", "lp165p", "grgm1200l"):
+        f = load_field(key)
+        for n in range(0, native.SH_MAX_DEGREE + 1):
+            rows, tab = _coeff_rows(f.C, f.S, n), _tables(n)
+            pts = rng.standard_normal((40, 3))
+            pts *= (f.r_ref_m * rng.uniform(0.6, 3.0, 40) / np.linalg.norm(pts, axis=1))[:, None]
+            pts = np.vstack([pts, [[0.0, 0.0, 1.2 * f.r_ref_m], [0.0, 0.0, -f.r_ref_m]]])
+            for x, y, z in pts.tolist():
+                got = _sh_scalar(rows, tab, f.gm_m3ps2, f.r_ref_m, n, x, y, z)
+                want = _sh_scalar_py(rows, tab, f.gm_m3ps2, f.r_ref_m, n, x, y, z)
+                assert got == want, (key, n, (x, y, z), got, want)
+
+
+def _filter(body, grav, lat, lon, h, motion_corrections=False, cov_dt_s=0.7):
+    cfg = default_config(**IMU_GRADES["mimu"].values(), cov_dt_s=cov_dt_s, motion_corrections=motion_corrections,
+                         deflection_sigma_rad=2e-5, gravity_disturbance_sigma_mps2=1e-4)
+    ekf = SainsEkf(body, grav, cfg, lambda t, r, hips: np.tile([0.0, 0.0, 1.0], (len(hips), 1)))
+    q = rotvec_to_quat(np.array([0.02, -0.01, 0.6]))
+    ekf.reset(NavState(lat, lon, h, np.zeros(3), q), ekf.initial_covariance(lat, h))
+    sens = ekf.sens.copy()
+    d, g = IDX["dfl"].start - 9, IDX["dgu"].start - 9  # a deflection estimate and a gravity disturbance
+    sens[d], sens[d + 1], sens[g] = 3e-5, -2e-5, 1e-4  # in the mechanization
+    ekf.reset(ekf.nav, ekf.P, sens)
+    return ekf
+
+
+def _at_rest(ekf, body, grav):
+    """The case-frame specific force and rate of the filter's initial state held still."""
+    from sains.attitude import quat_to_mat
+    lat, lon, h = ekf.nav.lat_rad, ekf.nav.lon_rad, ekf.nav.h_m
+    f_l = specific_force_l_stationary(body, grav.gravitation_l(lat, lon, h), lat, h)
+    w_l = np.array([0.0, body.omega_radps * math.cos(lat), body.omega_radps * math.sin(lat)])
+    c_lc = quat_to_mat(ekf.nav.q_lc)
+    return c_lc.T @ f_l, c_lc.T @ w_l
+
+
+def _step(ekf, rest, rng, k, with_updates):
+    """Communication step ``k`` of 10 IMU intervals (one of them half as long): at rest with noise,
+    a burst of acceleration in steps 5-7 (the gravity cache's 10 m sphere is left), a turn in step 12
+    (the kernel hands it back), and updates every third step."""
+    f_c, w_c = rest
+    dt = np.full(10, 0.1)
+    dt[3] = 0.05
+    dv = np.outer(dt, f_c) + rng.standard_normal((10, 3)) * 1e-4
+    dth = np.outer(dt, w_c) + rng.standard_normal((10, 3)) * 1e-7
+    if 5 <= k < 8:
+        dv[:, 1] += 3.0 * dt  # 3 m/s^2 along case y for 3 s: 13 m
+    if k == 12:
+        dth[4:7, 2] += 0.2 * dt[4:7]  # 0.2 rad/s about case z for three intervals: turning
+    ekf.propagate_intervals(dv, dth, dt)
+    if with_updates and k % 3 == 2:
+        ekf.update_zupt()
+        ekf.update_altitude(ekf.nav.h_m + 0.3)
+
+
+def _state(ekf):
+    n = ekf.nav
+    return (n.lat_rad, n.lon_rad, n.h_m, n.v_l_mps.tolist(), n.q_lc.tolist(), ekf.t_nav_s, ekf._acc_dt,
+            ekf._acc_dv.tolist(), ekf._acc_dth.tolist(), ekf._omega_c.tolist(), ekf.P.tobytes(),
+            ekf.sens.tobytes(), dict(ekf.counts))
+
+
+@pytest.mark.parametrize("site", [(0.3, 1.1, 1500.0), (-1.2, -2.5, -3000.0)])
+def test_the_mechanization_kernel_gives_the_python_bits_over_rest_moves_and_turns(site, monkeypatch):
+    """Two filters from one state, one with the compiled mechanization and one without, through 20
+    communication steps of rest, acceleration, a turn and updates: the navigation state, the
+    accumulators, the covariance and the counts are identical at every step's end."""
+    body = get_body("mars")
+    grav = GravityModel(body, "gmm3", 5)
+    lat, lon, h = site
+    kernel = native.MECHANIZATION
+    calls = []
+
+    def counted(*a):
+        calls.append(a[7])
+        return kernel(*a)
+
+    a = _filter(body, grav, lat, lon, h)
+    b = _filter(body, grav, lat, lon, h)
+    rest = _at_rest(a, body, grav)
+    rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
+    keys = set()
+    for k in range(20):
+        monkeypatch.setattr(native, "MECHANIZATION", counted)
+        _step(a, rest, rng_a, k, True)
+        monkeypatch.setattr(native, "MECHANIZATION", None)
+        _step(b, rest, rng_b, k, True)
+        assert _state(a) == _state(b), f"step {k}"
+        keys.add(a.mech._g.key)
+    assert len(calls) >= 20 and sum(calls) >= 100  # the kernel ran (and was handed whole steps)
+    assert len(keys) >= 2  # the gravity cache was refreshed on the way (the kernel handed it back)
+    assert a.counts["zupt_accepted"] + a.counts["zupt_rejected"] == 6
+
+
+def test_the_mechanization_kernel_gives_the_python_bits_for_random_single_intervals(monkeypatch):
+    """5000 single intervals from random states (latitudes to 86 deg, heights +-5 km, velocities to
+    30 m/s, any attitude, a deflection estimate): the kernel's state is the Python step's, bit for bit.
+    The stationary runs above leave many roundings unseen (a last-bit change of a radius of curvature
+    is far below a latitude's last bit); large rates and velocities make them count: a kernel built
+    with GCC's builtins (pow(x, 2) taken as x * x, sin and cos fused into sincos) fails here."""
+    body = get_body("mars")
+    grav = GravityModel(body, "gmm3", 5)
+    rng = np.random.default_rng(12)
+    a = _filter(body, grav, 0.3, 1.1, 0.0, cov_dt_s=100.0)
+    b = _filter(body, grav, 0.3, 1.1, 0.0, cov_dt_s=100.0)
+    kernel = native.MECHANIZATION
+    for i in range(5000):
+        lat, lon, h = rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3)
+        v = rng.uniform(-30.0, 30.0, 3)
+        q = rotvec_to_quat(rng.uniform(-3.0, 3.0, 3))
+        dt = np.array([rng.uniform(0.01, 0.2)])
+        dv = rng.uniform(-0.5, 0.5, (1, 3))
+        dth = rng.uniform(-0.9e-3, 0.9e-3, (1, 3)) * dt[0]  # below the turning rate
+        for ekf, kern in ((a, kernel), (b, None)):
+            ekf.nav = NavState(lat, lon, h, v.copy(), q.copy())
+            ekf.mech._g.components(lat, lon, h)  # the gravity key here: the interval stays in its sphere
+            monkeypatch.setattr(native, "MECHANIZATION", kern)
+            ekf.propagate_intervals(dv, dth, dt)
+        assert _state(a) == _state(b), f"interval {i}"
+
+
+def test_the_motion_corrections_keep_the_python_mechanization(monkeypatch):
+    """The coning and sculling corrections are not in the kernel: a filter with them never calls it."""
+    body = get_body("mars")
+    grav = GravityModel(body, "gmm3", 5)
+
+    def refuse(*a):
+        raise AssertionError("the kernel was called with the motion corrections on")
+
+    monkeypatch.setattr(native, "MECHANIZATION", refuse)
+    ekf = _filter(body, grav, 0.3, 1.1, 0.0, motion_corrections=True)
+    rest, rng = _at_rest(ekf, body, grav), np.random.default_rng(3)
+    for k in range(3):
+        _step(ekf, rest, rng, k, False)
+    assert ekf.t_nav_s == pytest.approx(3 * 0.95)
+
+
+def test_sains_native_0_turns_the_kernels_off_and_the_record_says_so():
+    code = "import sains.native as n; print(n.MECHANIZATION is None, n.SH_SCALAR is None, n.describe())"
+    out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "SAINS_NATIVE": "0"},
+                         capture_output=True, text=True, check=True).stdout.split(" ", 2)
+    assert out[:2] == ["True", "True"] and out[2].startswith("off (SAINS_NATIVE=0)")
