@@ -585,6 +585,10 @@ def _skews(v: np.ndarray) -> np.ndarray:
     return out
 
 
+#: where the compiled mechanization finds the instrument estimates it corrects the increments with
+#: (sains/native/mechanization.c): ba, xa, na, bg, xg, ng in the estimates' array
+_NATIVE_SENS_OFFSETS = (ctypes.c_int * 6)(*(_S[k].start for k in ("ba", "xa", "na", "bg", "xg", "ng")))
+
 #: a case turning faster than this relative to inertial space is "turning" for the covariance
 #: propagation (14 times Mars's spin, 1.0e-3 rad/s = 0.057 deg/s; far above any gyro bias)
 TURN_RATE_RADPS = 1.0e-3
@@ -757,54 +761,50 @@ class SainsEkf:
         """:meth:`propagate` of n IMU intervals one after the other (rows of the n x 3 increments,
         ``dt_s`` n), their corrections (eqs. 3 and 6) made at once: the instrument estimates do not
         change between intervals (only the updates change them)."""
-        dv_c, dth_c = self.correct_increments(dv_meas_c_mps, dtheta_meas_c_rad, dt_s)
-        dts = dt_s.tolist()
-        j, n = 0, len(dts)
-        rows = None
-        if native.MECHANIZATION is not None and not self.mech.motion_corrections:
-            # the kernel reads rows of 3 doubles one after the other (no copy when they already are)
-            rows = tuple(np.ascontiguousarray(a, dtype=np.float64)
-                         for a in (dv_meas_c_mps, dtheta_meas_c_rad, dv_c, dth_c, dt_s))
+        if native.MECHANIZATION is None or self.mech.motion_corrections:
+            dv_c, dth_c = self.correct_increments(dv_meas_c_mps, dtheta_meas_c_rad, dt_s)
+            for j, dt in enumerate(dt_s.tolist()):
+                self._propagate_corrected(dv_meas_c_mps[j], dtheta_meas_c_rad[j], dv_c[j], dth_c[j], dt)
+            return
+        # the compiled kernel (corrections and mechanization at rest), the Python code for what it hands back
+        rows = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (dv_meas_c_mps, dtheta_meas_c_rad, dt_s))
+        addr = [a.ctypes.data for a in rows]  # rows of 3 doubles one after the other; n doubles
+        j, n = 0, len(rows[2])
         while j < n:
-            if rows is not None and self._turn is None:
-                done, why = self._mechanize_native(rows, j)
+            if self._turn is None:
+                done, why = self._mechanize_native(addr, j, n)
                 j += done
                 if why == native.COVARIANCE_DUE:
                     self.propagate_covariance()
                     continue
                 if j == n:
                     break
-            # what the compiled kernel hands back (a turning case, a gravity refresh), or every interval without it
-            self._propagate_corrected(dv_meas_c_mps[j], dtheta_meas_c_rad[j], dv_c[j], dth_c[j], dts[j])
+            # a turning case, a gravity refresh: interval j in Python (its corrections are those of all rows)
+            dv_c, dth_c = self.correct_increments(rows[0][j:j + 1], rows[1][j:j + 1], rows[2][j:j + 1])
+            self._propagate_corrected(rows[0][j], rows[1][j], dv_c[0], dth_c[0], float(rows[2][j]))
             j += 1
 
-    def _mechanize_native(self, rows: tuple[np.ndarray, ...], j: int) -> tuple[int, int]:
-        """:meth:`_propagate_corrected` of intervals ``j, j+1, ...`` of a case at rest in C
-        (:mod:`sains.native`), the same bits: ``rows`` are the measured and the corrected increments
-        (n x 3 each) and the intervals (n), C-contiguous.  Returns how many it did and why it stopped."""
+    def _mechanize_native(self, addr: list[int], j: int, n: int) -> tuple[int, int]:
+        """:meth:`_propagate_corrected` of intervals ``j, j+1, ... n-1`` of a case at rest, with their
+        corrections, in C (:mod:`sains.native`), the same bits; ``addr``: the addresses of the measured
+        increments (n x 3 each) and of the intervals (n), C-contiguous doubles.  Returns how many
+        intervals it did and why it stopped."""
         g = self.mech._g.native_terms()
         if g is None:
             return 0, native.GRAVITY_MOVE  # no gravity key yet: the Python path makes it
         nav = self.nav
-        st = np.empty(native.STATE_SIZE)
-        st[0], st[1], st[2] = nav.lat_rad, nav.lon_rad, nav.h_m
-        st[3:6] = nav.v_l_mps
-        st[6:10] = nav.q_lc
-        st[10], st[11] = self.t_nav_s, self._acc_dt
-        st[12:15] = self._acc_dv
-        st[15:18] = self._acc_dth
-        st[18:21] = self._omega_c
+        sens = np.ascontiguousarray(self.sens, dtype=np.float64)
+        st = np.array((nav.lat_rad, nav.lon_rad, nav.h_m, *nav.v_l_mps.tolist(), *nav.q_lc.tolist(), self.t_nav_s,
+                       self._acc_dt, *self._acc_dv.tolist(), *self._acc_dth.tolist(), *self._omega_c.tolist()))
         body, mech = self.body, self.mech
         prm = np.array((body.a_m, body.e2, body.omega_radps, *g, *mech.deflection_rad, mech.dg_up_mps2,
                         TURN_RATE_RADPS, self.cfg.cov_dt_s - 1e-9))
         why = ctypes.c_int(0)
-        off = 24 * j  # bytes: row j of the n x 3 arrays, element j of the intervals
-        done = native.MECHANIZATION(st.ctypes.data, prm.ctypes.data, *(a.ctypes.data + off for a in rows[:4]),
-                                    rows[4].ctypes.data + 8 * j, len(rows[4]) - j, ctypes.byref(why))
+        done = native.MECHANIZATION(st.ctypes.data, prm.ctypes.data, sens.ctypes.data, _NATIVE_SENS_OFFSETS,
+                                    addr[0] + 24 * j, addr[1] + 24 * j, addr[2] + 8 * j, n - j, ctypes.byref(why))
         if done:
-            v = st.tolist()
-            self.nav = NavState(v[0], v[1], v[2], st[3:6].copy(), st[6:10].copy())
-            self.t_nav_s, self._acc_dt = v[10], v[11]
+            self.nav = NavState(float(st[0]), float(st[1]), float(st[2]), st[3:6].copy(), st[6:10].copy())
+            self.t_nav_s, self._acc_dt = float(st[10]), float(st[11])
             self._acc_dv = st[12:15].copy()
             self._acc_dth = st[15:18].copy()
             self._omega_c = st[18:21].copy()

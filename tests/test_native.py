@@ -113,7 +113,7 @@ def test_the_mechanization_kernel_gives_the_python_bits_over_rest_moves_and_turn
     calls = []
 
     def counted(*a):
-        calls.append(a[7])
+        calls.append(a[6])  # the intervals handed over
         return kernel(*a)
 
     a = _filter(body, grav, lat, lon, h)
@@ -135,7 +135,8 @@ def test_the_mechanization_kernel_gives_the_python_bits_over_rest_moves_and_turn
 
 def test_the_mechanization_kernel_gives_the_python_bits_for_random_single_intervals(monkeypatch):
     """5000 single intervals from random states (latitudes to 86 deg, heights +-5 km, velocities to
-    30 m/s, any attitude, a deflection estimate): the kernel's state is the Python step's, bit for bit.
+    30 m/s, any attitude, a deflection estimate, random instrument estimates to correct the increments
+    with): the kernel's state is the Python step's, bit for bit.
     The stationary runs above leave many roundings unseen (a last-bit change of a radius of curvature
     is far below a latitude's last bit); large rates and velocities make them count: a kernel built
     with GCC's builtins (pow(x, 2) taken as x * x, sin and cos fused into sincos) fails here."""
@@ -152,7 +153,10 @@ def test_the_mechanization_kernel_gives_the_python_bits_for_random_single_interv
         dt = np.array([rng.uniform(0.01, 0.2)])
         dv = rng.uniform(-0.5, 0.5, (1, 3))
         dth = rng.uniform(-0.9e-3, 0.9e-3, (1, 3)) * dt[0]  # below the turning rate
+        sens = a.sens.copy()
+        sens[:30] = rng.uniform(-2e-3, 2e-3, 30)  # biases, scale factors, nonorthogonalities: the corrections
         for ekf, kern in ((a, kernel), (b, None)):
+            ekf.sens, ekf._corr = sens.copy(), None
             ekf.nav = NavState(lat, lon, h, v.copy(), q.copy())
             ekf.mech._g.components(lat, lon, h)  # the gravity key here: the interval stays in its sphere
             monkeypatch.setattr(native, "MECHANIZATION", kern)

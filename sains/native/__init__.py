@@ -2,8 +2,8 @@
 
 Two C files, transcriptions of Python functions that stay the reference:
 
-* ``mechanization.c``: the filter's mechanization of a case at rest over the IMU intervals of a
-  communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
+* ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
+  rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
 * ``gravity_sh.c``: the spherical-harmonic gravitation of a field of low degree at a point
   (:func:`sains.gravity._sh_scalar`; the filter's gravity gradient takes seven a second).
 
@@ -29,7 +29,7 @@ __all__ = ["VERSION", "MECHANIZATION", "SH_SCALAR", "describe", "DONE", "COVARIA
 
 #: the kernels' interface version (``SAINS_NATIVE_VERSION`` in mechanization.c): a library of another
 #: version (a stale build) is not used
-VERSION = 1
+VERSION = 3
 #: why ``sains_mechanize`` returned (mechanization.c)
 DONE, COVARIANCE_DUE, TURNING, GRAVITY_MOVE = 0, 1, 2, 3
 #: the lengths of its state and parameter arrays (mechanization.c's ST_LAST and P_LAST)

@@ -1,6 +1,7 @@
 /* The filter's strapdown mechanization over the IMU intervals of a communication step, in C.
  *
- * A line-for-line transcription of the Python reference: sains.ins.Mechanization.step (without the
+ * A line-for-line transcription of the Python reference: the corrections of the increments
+ * (sains.ekf.SainsEkf.correct_increments, eqs. 3 and 6), sains.ins.Mechanization.step (without the
  * motion corrections), sains.ins._GravityCache.components (without the horizontal gradient) and the
  * bookkeeping of sains.ekf.SainsEkf._propagate_corrected for a case at rest (not turning).  Every
  * operation is the reference's, in its order, in IEEE double precision, and the library is compiled
@@ -16,7 +17,7 @@
  */
 #include <math.h>
 
-#define SAINS_NATIVE_VERSION 1
+#define SAINS_NATIVE_VERSION 3
 
 /* the navigation state and the accumulators (st), in this order */
 enum { ST_LAT, ST_LON, ST_H, ST_VE, ST_VN, ST_VU, ST_QX, ST_QY, ST_QZ, ST_QW, ST_T_NAV, ST_ACC_DT,
@@ -72,16 +73,39 @@ static void qrot(const double q[4], const double v[3], double out[3])
     out[2] = vz + w * tz + (x * ty - y * tx);
 }
 
-/* Runs intervals j = 0 .. n-1 (rows of the n x 3 arrays; dt n) from st, updating st in place.
- * Returns the number of intervals done; *why says why it stopped. */
-int sains_mechanize(double *st, const double *prm, const double *dv_meas, const double *dth_meas,
-                    const double *dv_c, const double *dth_c, const double *dt_s, int n, int *why)
+/* sains.ekf.SainsEkf._corrections: I - Y(nu) - diag(x), elementwise as numpy forms it, with
+ * Y(nu) = [[0, xz, -xy], [-yz, 0, yx], [zy, -zx, 0]] for nu = (xy, xz, yx, yz, zx, zy)
+ * (sains.instruments.nonorthogonality_matrix) */
+static void correction(const double *nu, const double *x, double m[9])
+{
+    const double y[9] = {0.0, nu[1], -nu[0], -nu[3], 0.0, nu[2], nu[5], -nu[4], 0.0};
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 3; k++)
+            m[3 * i + k] = ((i == k ? 1.0 : 0.0) - y[3 * i + k]) - (i == k ? x[i] : 0.0);
+}
+
+/* Runs intervals j = 0 .. n-1 (rows of the n x 3 measured increments; dt n) from st, updating st in
+ * place.  sens: the instrument estimates, with the accelerometers' bias, scale factors and
+ * nonorthogonalities and the gyros' at the offsets off[0..5] (ba, xa, na, bg, xg, ng).  Returns the
+ * number of intervals done; *why says why it stopped. */
+int sains_mechanize(double *st, const double *prm, const double *sens, const int *off, const double *dv_meas,
+                    const double *dth_meas, const double *dt_s, int n, int *why)
 {
     const double a = prm[P_A], e2 = prm[P_E2], om = prm[P_OMEGA];
+    const double *ba = sens + off[0], *bg = sens + off[3];
+    double ma[9], mg[9];
+    correction(sens + off[2], sens + off[1], ma);
+    correction(sens + off[5], sens + off[4], mg);
     *why = DONE;
     for (int j = 0; j < n; j++) {
         const double dt = dt_s[j];
-        const double *dvc = dv_c + 3 * j, *dthc = dth_c + 3 * j;
+        const double *x = dv_meas + 3 * j, *w = dth_meas + 3 * j;
+        /* correct_increments: (I - Y - Xi) d - b dt, as sains.geodesy.mat3_rows sums it */
+        double dvc[3], dthc[3];
+        for (int k = 0; k < 3; k++) {
+            dvc[k] = ((ma[3 * k] * x[0] + ma[3 * k + 1] * x[1]) + ma[3 * k + 2] * x[2]) - ba[k] * dt;
+            dthc[k] = ((mg[3 * k] * w[0] + mg[3 * k + 1] * w[1]) + mg[3 * k + 2] * w[2]) - bg[k] * dt;
+        }
         /* _propagate_corrected: the turning test */
         if (dthc[0] * dthc[0] + dthc[1] * dthc[1] + dthc[2] * dthc[2] > pow(prm[P_TURN_RATE] * dt, 2.0)) {
             *why = TURNING;
