@@ -159,6 +159,20 @@ def cmd_run(argv: list[str]) -> int:
         return 0
     if not args.scenario:
         _run_parser().error("a scenario is required (see --list)")
+    figures = None
+    if (not args.no_plot and args.hil is None and args.monte_carlo is None
+            and (args.backend == "fmu" or args.duration_s is None or args.duration_s >= FIGURE_HELPER_MIN_S)):
+        from .figures import FigureHelper  # matplotlib's import on another core, from the start of the run
+        figures = FigureHelper()
+    try:
+        return _run(args, figures)
+    finally:
+        if figures is not None:
+            figures.close()
+
+
+def _run(args, figures) -> int:
+    """:func:`cmd_run` once the arguments are parsed (``figures``: the figure helper, or None)."""
     from .run import prepare_out_dir, run_scenario
 
     scn = load_scenario(args.scenario)
@@ -172,6 +186,9 @@ def cmd_run(argv: list[str]) -> int:
         return _monte_carlo(scn, args)
     if args.workers or args.scheduler:
         _run_parser().error("--workers and --scheduler need --monte-carlo N")
+    if figures is not None and args.backend != "fmu" and scn["scenario"]["duration_s"] < FIGURE_HELPER_MIN_S:
+        figures.close()  # a short in-process run is over before the helper has matplotlib: drawn here
+        figures = None
     paths = None
     if args.backend == "fmu":  # build or check every FMU, and the swaps' parameters, before anything is written
         from .system import build_system, fmu_sources
@@ -180,8 +197,16 @@ def cmd_run(argv: list[str]) -> int:
     out = prepare_out_dir(args.out, scn.name)
     res = run_scenario(scn, out, backend=args.backend, progress=True, plot=not args.no_plot,
                        realtime_factor=args.realtime, checkpoint_every_s=args.checkpoint_every_s,
-                       record_sensors=args.record_sensors, fmu_paths=paths)  # checked once, not again
+                       record_sensors=args.record_sensors, fmu_paths=paths,  # checked once, not again
+                       figures=figures)
     return _report(res, out, not args.no_plot)
+
+
+#: the figure helper (orchestrator.figures) pays when the run's own work outlasts its set-up of matplotlib
+#: (about 0.6 s on 2 cores): always with FMUs, in-process from this much simulated time (a 1 s in-process
+#: run took 0.97 s drawing its figure itself and 1.10 s with the helper, medians of bench_startup.py);
+#: started before the scenario is read, and closed when an in-process scenario turns out shorter
+FIGURE_HELPER_MIN_S = 200.0
 
 
 def _monte_carlo(scn, args) -> int:

@@ -19,8 +19,9 @@ from .checkpoint import load_latest, rows_of, save_checkpoint
 from .master import ComponentError, Master, RunStatus, terminating
 from .outdir import prepare_out_dir, write_bytes_atomic
 from .signals import Interrupted, StopOnSignal
-from .results import Recorder, derive, plot_position_errors, versions, write_json
-from .stream import PLOT_MAX_ROWS, CsvTable, LastRow, SensorLog, SeriesStream, read_columns
+from .figures import PLOT_COLUMNS, draw_run_figures
+from .results import Recorder, derive, versions, write_json
+from .stream import CsvTable, LastRow, SensorLog, SeriesStream
 from .scenario import Scenario, imu_label, resolve, run_substeps
 from .ssp import read_ssd, write_ssd
 # the system assembly, also importable from here (tests, export and benchmarks import it from orchestrator.run)
@@ -116,6 +117,8 @@ class ScenarioRun:
         self.adapters_factory = adapters_factory
         self.realtime_factor = realtime_factor
         self.plot = plot
+        #: the helper process that draws the figures (orchestrator.figures.FigureHelper), or None: here
+        self.figures = None
         self.write = write and self.out_dir is not None
         self.checkpoint_every_s = checkpoint_every_s
         self.record_sensors = record_sensors
@@ -266,6 +269,18 @@ class ScenarioRun:
         return self
 
     # -- outputs ------------------------------------------------------------------------------
+    def _draw_figures(self, table: CsvTable, title: str) -> None:
+        """The run's figures from its written time series: by the figure helper when the run was
+        given one (:mod:`orchestrator.figures`), else (or when it fails) here."""
+        columns = [c for c in PLOT_COLUMNS if c in table]
+        if self.figures is not None:
+            why = self.figures.draw(self.out_dir, table.path, columns, title, self.scn.name)
+            if why is None:
+                return
+            print(f"orchestrate: note: the figure helper did not draw the figures ({why}); drawing them here",
+                  file=sys.stderr)
+        draw_run_figures(self.out_dir, table.path, columns, title, self.scn.name)
+
     def finish(self) -> RunResult:
         self.master.terminate()
         s = self.scn["scenario"]
@@ -298,35 +313,25 @@ class ScenarioRun:
             summary["error"]["phase"] = "initialisation" if self.failed_initialising else "step"
         if self.write:
             if table and self.plot:
-                ptab = _plot_table(table)
-                plot_position_errors(self.out_dir / "position_errors.png", ptab,
-                                     f"{self.scn.name}: {summary['description']}")
-                if ptab.get("distance_true_m", [0.0])[-1] > 0.0:  # a traverse: against distance too
-                    from .traverse import plot_vs_distance
-                    plot_vs_distance(self.out_dir / "error_vs_distance.png", ptab, self.scn.name)
+                self._draw_figures(table, f"{self.scn.name}: {summary['description']}")
             if self.sensor_log is not None:
                 self.sensor_log.write(self.out_dir / "sensor_log.csv")
             write_json(self.out_dir / "summary.json", summary)
         return RunResult(self.out_dir, summary, table, self.status)
 
 
-_PLOT_COLUMNS = ("time_s", "distance_true_m", "error_horizontal_m", "sigma_horizontal_m",
-                 *(f"{k}_{a}_m" for k in ("error", "sigma") for a in ("north", "east", "up")))
-
-
-def _plot_table(table) -> dict:
-    """The plotted columns of a written run, read back in one pass (a run longer than
-    :data:`~orchestrator.stream.PLOT_MAX_ROWS` records is drawn every k-th row)."""
-    return read_columns(table.path, [c for c in _PLOT_COLUMNS if c in table], PLOT_MAX_ROWS)
 
 
 def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
                  adapters_factory=None, realtime_factor: float | None = None, plot: bool = True,
                  write: bool = True, checkpoint_every_s: float | None = None,
-                 record_sensors: bool = False, fmu_paths: dict[str, str] | None = None) -> RunResult:
-    """Run a scenario end to end and (if ``write``) store its outputs in ``out_dir``."""
+                 record_sensors: bool = False, fmu_paths: dict[str, str] | None = None,
+                 figures=None) -> RunResult:
+    """Run a scenario end to end and (if ``write``) store its outputs in ``out_dir``; ``figures``: a
+    :class:`~orchestrator.figures.FigureHelper` to draw the figures (default: drawn here)."""
     run = ScenarioRun(scn, out_dir, backend, progress, adapters_factory, realtime_factor, plot, write,
                       checkpoint_every_s, record_sensors, fmu_paths)
+    run.figures = figures
     with terminating(run.adapters):
         run.start().advance()
     return run.finish()
