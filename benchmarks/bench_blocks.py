@@ -53,8 +53,10 @@ def main() -> None:
     names = list(runs[0][1])
     t = {n: med(r[1][n] for r in runs) for n in names}
     dur = a.duration_s
+    from sains import native
+
     print(f"{a.scenario}, {dur:g} s simulated, in-process; median of {a.repeat} runs; {os.cpu_count()} cores, "
-          f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}")
+          f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}; kernels: {native.describe()}")
     print(f"  run loop {loop:.3f} s, real-time factor {dur / loop:.0f}x")
     print(f"  {'component':14s} {'time':>8s} {'share':>7s}   real-time factor were it free")
     for n in sorted(names, key=lambda n: -t[n]):
