@@ -30,6 +30,7 @@ from bench_backends import timed_run  # benchmarks/bench_backends.py, beside thi
 
 from orchestrator.run import run_scenario
 from orchestrator.scenario import load_scenario
+from sains import native
 from sains.blocks import BLOCKS
 
 
@@ -53,8 +54,6 @@ def main() -> None:
     names = list(runs[0][1])
     t = {n: med(r[1][n] for r in runs) for n in names}
     dur = a.duration_s
-    from sains import native
-
     print(f"{a.scenario}, {dur:g} s simulated, in-process; median of {a.repeat} runs; {os.cpu_count()} cores, "
           f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}; kernels: {native.describe()}")
     print(f"  run loop {loop:.3f} s, real-time factor {dur / loop:.0f}x")

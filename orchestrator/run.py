@@ -107,7 +107,8 @@ class ScenarioRun:
     def __init__(self, scn: Scenario, out_dir: Path | None, backend: str = "inprocess", progress: bool = False,
                  adapters_factory=None, realtime_factor: float | None = None, plot: bool = True,
                  write: bool = True, checkpoint_every_s: float | None = None, record_sensors: bool = False,
-                 fmu_paths: dict[str, str] | None = None, keep_table: bool = True, substeps: int | None = None):
+                 fmu_paths: dict[str, str] | None = None, keep_table: bool = True, substeps: int | None = None,
+                 figures=None):
         self.scn = scn
         self.keep_table = keep_table  # False (and not written): only the last row is kept (the budget's run)
         self.fmu_paths = fmu_paths  # prebuilt FMUs (e.g. for Monte Carlo workers, which never build)
@@ -118,7 +119,7 @@ class ScenarioRun:
         self.realtime_factor = realtime_factor
         self.plot = plot
         #: the helper process that draws the figures (orchestrator.figures.FigureHelper), or None: here
-        self.figures = None
+        self.figures = figures
         self.write = write and self.out_dir is not None
         self.checkpoint_every_s = checkpoint_every_s
         self.record_sensors = record_sensors
@@ -330,8 +331,7 @@ def run_scenario(scn: Scenario, out_dir: Path | None, backend: str = "inprocess"
     """Run a scenario end to end and (if ``write``) store its outputs in ``out_dir``; ``figures``: a
     :class:`~orchestrator.figures.FigureHelper` to draw the figures (default: drawn here)."""
     run = ScenarioRun(scn, out_dir, backend, progress, adapters_factory, realtime_factor, plot, write,
-                      checkpoint_every_s, record_sensors, fmu_paths)
-    run.figures = figures
+                      checkpoint_every_s, record_sensors, fmu_paths, figures=figures)
     with terminating(run.adapters):
         run.start().advance()
     return run.finish()

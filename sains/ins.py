@@ -116,11 +116,8 @@ class _GravityCache:
 
     def components(self, lat: float, lon: float, h: float) -> tuple[float, float, float]:
         """The same value as Python floats (the mechanization's scalar arithmetic)."""
-        key = self.key
-        if key is not None:
-            if self._key_terms is None or self._key_terms[0] is not key:  # key or g0 set from outside
-                self._set_terms()
-            _, lat0, lon0, h0, r_m, r_p, cos0, g0, gn = self._key_terms
+        if self.key is not None:
+            _, lat0, lon0, h0, r_m, r_p, cos0, g0, gn = self._current_terms()
             dn = (lat - lat0) * r_m
             de = (lon - lon0) * r_p * cos0
             if dn * dn + de * de + (h - h0) ** 2 < self.move_m ** 2:
@@ -147,10 +144,14 @@ class _GravityCache:
         None before the first evaluation and with the horizontal gradient (which it does not transcribe)."""
         if self.key is None or self.horizontal_gradient:
             return None
+        _, lat0, lon0, h0, r_m, r_p, cos0, g0, _ = self._current_terms()
+        return (lat0, lon0, h0, r_m, r_p, cos0, g0[0], g0[1], g0[2], self.grad_up, self.move_m)
+
+    def _current_terms(self) -> tuple:
+        """The terms of the current key (made again when the key or g0 was set from outside)."""
         if self._key_terms is None or self._key_terms[0] is not self.key:
             self._set_terms()
-        _, lat0, lon0, h0, r_m, r_p, cos0, g0, _ = self._key_terms
-        return (lat0, lon0, h0, r_m, r_p, cos0, g0[0], g0[1], g0[2], self.grad_up, self.move_m)
+        return self._key_terms
 
     def _set_terms(self) -> None:
         """What the move test and the cached value need of the key, computed once per key (Python

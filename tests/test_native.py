@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 
 from sains import native
-from sains.attitude import rotvec_to_quat
-from sains.bodies import get_body
+from sains.attitude import quat_to_mat, rotvec_to_quat
 from sains.blocks.ekf import default_config
+from sains.bodies import get_body
 from sains.ekf import IDX, SainsEkf
 from sains.gravity import GravityModel, _coeff_rows, _sh_scalar, _sh_scalar_py, _tables, load_field
-from sains.instruments import IMU_GRADES
 from sains.ins import NavState, specific_force_l_stationary
+from sains.instruments import IMU_GRADES
 
 pytestmark = pytest.mark.skipif(os.environ.get("SAINS_NATIVE", "1").strip() == "0",
                                 reason="SAINS_NATIVE=0: the compiled kernels are off")
@@ -67,7 +67,6 @@ def _filter(body, grav, lat, lon, h, motion_corrections=False, cov_dt_s=0.7):
 
 def _at_rest(ekf, body, grav):
     """The case-frame specific force and rate of the filter's initial state held still."""
-    from sains.attitude import quat_to_mat
     lat, lon, h = ekf.nav.lat_rad, ekf.nav.lon_rad, ekf.nav.h_m
     f_l = specific_force_l_stationary(body, grav.gravitation_l(lat, lon, h), lat, h)
     w_l = np.array([0.0, body.omega_radps * math.cos(lat), body.omega_radps * math.sin(lat)])

@@ -188,7 +188,8 @@ class StarSensor(Block):
         fov = self.param("fov_half_angle_rad")
         mask = math.sin(self.param("elevation_mask_rad"))
         margin = 1e-3  # rad; the coarse places are good to ~25"
-        coarse = self.almanac.coarse_cosines(t_tdb_s, np.array([c_cm.T @ self.boresight, c_lm[2]]))
+        b_m = c_cm.T @ self.boresight
+        coarse = self.almanac.coarse_cosines(t_tdb_s, np.array([b_m, c_lm[2]]))
         cos = coarse.cos
         cand = np.flatnonzero((cos[:, 0] >= math.cos(min(fov + margin, np.pi))) & (cos[:, 1] >= mask - margin))
         if cand.size == 0:
@@ -198,7 +199,7 @@ class StarSensor(Block):
         s_m = self.almanac.star_directions_pf(t_tdb_s, site, index=coarse.rows[cand])
         sun = self.almanac.sun_pf(t_tdb_s, lat, lon, h)
         self.out("sun_elevation_rad")[0] = sun.elevation_rad
-        ok = ((s_m @ (c_cm.T @ self.boresight) >= math.cos(fov)) & (s_m @ c_lm[2] >= mask)
+        ok = ((s_m @ b_m >= math.cos(fov)) & (s_m @ c_lm[2] >= mask)
               & (s_m @ sun.s_m <= math.cos(self.param("sun_exclusion_rad"))))
         mag = coarse.mag[cand][ok]
         order = np.argsort(mag, kind="stable")
