@@ -233,15 +233,6 @@ def mat_lm_partials(lat_rad: float, lon_rad: float) -> tuple[np.ndarray, np.ndar
     return d_lat, d_lon
 
 
-def _psi_m(lat_rad: float, lon_rad: float) -> np.ndarray:
-    """``Psi`` (3 x 2): the first-order rotation of ``mat_lm^T`` (m components) per unit d lat and
-    d lon, ``vee(d mat_lm^T mat_lm)``.  In closed form: a change of latitude turns the level frame
-    about its east axis by ``-d lat`` (``e_m = (-sin lon, cos lon, 0)``), a change of longitude about
-    the planet's z axis by ``d lon``."""
-    so, co = math.sin(lon_rad), math.cos(lon_rad)
-    return np.array([[so, 0.0], [-co, 0.0], [0.0, 1.0]])
-
-
 def _left_jacobian(phi: np.ndarray) -> np.ndarray:
     """The left Jacobian of SO(3): ``exp(phi + d) = exp(J_l(phi) d) exp(phi)`` to first order.
 
@@ -272,18 +263,73 @@ def reset_rows(nav0: NavState, nav1: NavState, dx: np.ndarray) -> np.ndarray:
     moves the estimate by kilometres (after a 10 km start the first levelling update moves it by
     ~10 km) and are ~1e-9 for the metre-size corrections of a converged filter.
     """
-    return _reset_rows(mat_lm(nav0.lat_rad, nav0.lon_rad), _psi_m(nav0.lat_rad, nav0.lon_rad),
-                       mat_lm(nav1.lat_rad, nav1.lon_rad), nav1, dx)
-
-
-def _reset_rows(c0: np.ndarray, psi0: np.ndarray, c1: np.ndarray, nav1: NavState, dx: np.ndarray) -> np.ndarray:
-    """:func:`reset_rows` from the level frames ``c0``, ``c1`` and ``Psi0`` that :func:`_inject` made."""
-    dphi = c0.T @ dx[6:9] + psi0 @ dx[0:2]
-    jl = _left_jacobian(dphi)
     rows = np.zeros((3, 9))
-    rows[:, 0:2] = c1 @ (jl @ psi0 - _psi_m(nav1.lat_rad, nav1.lon_rad))
-    rows[:, 6:9] = c1 @ jl @ c0.T
+    rows[:, RESET_COLUMNS] = _reset_rows(nav0.lat_rad, nav0.lon_rad, nav1.lat_rad, nav1.lon_rad,
+                                         np.asarray(dx, dtype=float).tolist())
     return rows
+
+
+#: the columns of :func:`reset_rows` that are not zero (position lat, lon; attitude)
+RESET_COLUMNS = (0, 1, 6, 7, 8)
+
+
+def _lm_rows(lat_rad: float, lon_rad: float) -> tuple:
+    """:func:`sains.geodesy.mat_lm` as rows of Python floats (the same values)."""
+    sl, cl = math.sin(lat_rad), math.cos(lat_rad)
+    so, co = math.sin(lon_rad), math.cos(lon_rad)
+    return ((-so, co, 0.0), (-sl * co, -sl * so, cl), (cl * co, cl * so, sl))
+
+
+def _psi_times(lon_rad: float, d_lat: float, d_lon: float) -> tuple[float, float, float]:
+    """``Psi @ (d_lat, d_lon)``, its zero terms left out.  ``Psi`` (3 x 2) is the first-order rotation of
+    ``mat_lm^T`` (m components) per unit d lat and d lon, ``vee(d mat_lm^T mat_lm)``; in closed form
+    ``[[sin lon, 0], [-cos lon, 0], [0, 1]]``: a change of latitude turns the level frame about its
+    east axis by ``-d lat`` (``e_m = (-sin lon, cos lon, 0)``), a change of longitude about the
+    planet's z axis by ``d lon``."""
+    return math.sin(lon_rad) * d_lat, -math.cos(lon_rad) * d_lat, d_lon
+
+
+def _mat3_vec(m, x, y, z) -> tuple[float, float, float]:
+    """``m @ (x, y, z)`` for a 3 x 3 of rows of floats, each sum in column order (the order that
+    sains/native/update.c transcribes; numpy's small matrix products leave theirs to BLAS)."""
+    return (m[0][0] * x + m[0][1] * y + m[0][2] * z, m[1][0] * x + m[1][1] * y + m[1][2] * z,
+            m[2][0] * x + m[2][1] * y + m[2][2] * z)
+
+
+def _reset_rows(lat0: float, lon0: float, lat1: float, lon1: float, d: list) -> list:
+    """The columns :data:`RESET_COLUMNS` of :func:`reset_rows` (3 rows of 5 floats) for the move ``d``
+    (the error state as floats) from ``(lat0, lon0)`` to ``(lat1, lon1)``: every sum written out, in
+    the order sains/native/update.c follows."""
+    c0, c1 = _lm_rows(lat0, lon0), _lm_rows(lat1, lon1)
+    # dphi = c0^T dtheta + Psi0 (d lat, d lon)
+    t = (c0[0][0] * d[6] + c0[1][0] * d[7] + c0[2][0] * d[8], c0[0][1] * d[6] + c0[1][1] * d[7] + c0[2][1] * d[8],
+         c0[0][2] * d[6] + c0[1][2] * d[7] + c0[2][2] * d[8])
+    p = _psi_times(lon0, d[0], d[1])
+    jl = _left_jacobian((t[0] + p[0], t[1] + p[1], t[2] + p[2])).tolist()
+    so0, co0 = math.sin(lon0), math.cos(lon0)
+    so1, co1 = math.sin(lon1), math.cos(lon1)
+    # B = J_l Psi0 - Psi1, Psi = [[sin lon, 0], [-cos lon, 0], [0, 1]]
+    b = [(jl[i][0] * so0 - jl[i][1] * co0 - s1, jl[i][2] - e1)
+         for i, (s1, e1) in enumerate(((so1, 0.0), (-co1, 0.0), (0.0, 1.0)))]
+    rows = []
+    for i in range(3):
+        ci = c1[i]
+        cj = [ci[0] * jl[0][k] + ci[1] * jl[1][k] + ci[2] * jl[2][k] for k in range(3)]  # (c1 J_l)[i]
+        rows.append([ci[0] * b[0][0] + ci[1] * b[1][0] + ci[2] * b[2][0],
+                     ci[0] * b[0][1] + ci[1] * b[1][1] + ci[2] * b[2][1],
+                     *(cj[0] * c0[j][0] + cj[1] * c0[j][1] + cj[2] * c0[j][2] for j in range(3))])
+    return rows
+
+
+def _apply_reset(P: np.ndarray, rows: list) -> np.ndarray:
+    """``J P J^T`` (symmetrised) for the reset Jacobian whose rows 6-8 have the columns
+    :data:`RESET_COLUMNS` ``rows`` (:func:`_reset_rows`) and are the identity's elsewhere; ``P`` is
+    overwritten.  Each sum in the order of ``RESET_COLUMNS``."""
+    new = [r[0] * P[0] + r[1] * P[1] + r[2] * P[6] + r[3] * P[7] + r[4] * P[8] for r in rows]
+    P[6], P[7], P[8] = new
+    new = [r[0] * P[:, 0] + r[1] * P[:, 1] + r[2] * P[:, 6] + r[3] * P[:, 7] + r[4] * P[:, 8] for r in rows]
+    P[:, 6], P[:, 7], P[:, 8] = new
+    return 0.5 * (P + P.T)
 
 
 def _level_turn(lat0: float, lon0: float, lat1: float, lon1: float) -> np.ndarray:
@@ -315,30 +361,28 @@ def inject(nav: NavState, sens: np.ndarray, dx: np.ndarray) -> tuple[NavState, n
     several arcseconds against a 0.5" sigma, and the next star frame pulled the
     position along the direction the stars cannot see.)
     """
-    out, sens1, _ = _inject(nav, sens, dx)
-    return out, sens1
+    return _inject(nav, sens, dx)
 
 
 def _inject(nav: NavState, sens: np.ndarray, dx: np.ndarray):
-    """:func:`inject`, and the level frames it made (``mat_lm0``, ``Psi0``, ``mat_lm1``; None when the
-    position does not move), which :func:`_reset_rows` needs as well."""
+    """:func:`inject`, with ``dx``'s position-attitude turn written out (sains/native/update.c
+    transcribes this function)."""
     # Python floats, not numpy scalars: the scalar arithmetic downstream (mechanization, gravity)
     # is several times faster on them, with the same IEEE results
-    lat1, lon1 = float(nav.lat_rad + dx[0]), float(nav.lon_rad + dx[1])
-    dth = dx[6:9]
-    if dx[0] == 0.0 and dx[1] == 0.0:
+    d = dx.tolist()
+    lat0, lon0 = nav.lat_rad, nav.lon_rad
+    lat1, lon1 = float(lat0 + d[0]), float(lon0 + d[1])
+    dth = (d[6], d[7], d[8])
+    if d[0] == 0.0 and d[1] == 0.0:
         q = quat_normalize(quat_mult(rotvec_to_quat(dth), nav.q_lc))
-        frames = None
     else:
-        c_lm0 = mat_lm(nav.lat_rad, nav.lon_rad)
-        psi0 = _psi_m(nav.lat_rad, nav.lon_rad)
-        c_lm1 = mat_lm(lat1, lon1)
-        phi_l = dth + c_lm0 @ (psi0 @ dx[0:2])  # the turn of mat_mc, level axes
-        rho_l = _level_turn(nav.lat_rad, nav.lon_rad, lat1, lon1)  # old level frame to new
+        p = _psi_times(lon0, d[0], d[1])
+        cp = _mat3_vec(_lm_rows(lat0, lon0), *p)
+        phi_l = (dth[0] + cp[0], dth[1] + cp[1], dth[2] + cp[2])  # the turn of mat_mc, level axes
+        rho_l = _level_turn(lat0, lon0, lat1, lon1)  # old level frame to new
         q = quat_normalize(quat_mult(rotvec_to_quat(rho_l), quat_mult(rotvec_to_quat(phi_l), nav.q_lc)))
-        frames = (c_lm0, psi0, c_lm1)
-    out = NavState(lat1, lon1, float(nav.h_m + dx[2]), nav.v_l_mps + dx[3:6], q)
-    return out, sens + dx[9:], frames
+    out = NavState(lat1, lon1, float(nav.h_m + d[2]), nav.v_l_mps + dx[3:6], q)
+    return out, sens + dx[9:]
 
 
 def difference(nav: NavState, sens: np.ndarray, nav_true: NavState, sens_true: np.ndarray) -> np.ndarray:
@@ -351,10 +395,10 @@ def difference(nav: NavState, sens: np.ndarray, nav_true: NavState, sens_true: n
     if dx[0] == 0.0 and dx[1] == 0.0:
         dx[6:9] = quat_to_rotvec(turn)
         return dx
-    c_lm0 = mat_lm(nav.lat_rad, nav.lon_rad)
     rho_l = _level_turn(nav.lat_rad, nav.lon_rad, nav_true.lat_rad, nav_true.lon_rad)
     phi_l = quat_to_rotvec(quat_mult(quat_conj(rotvec_to_quat(rho_l)), turn))
-    dx[6:9] = phi_l - c_lm0 @ (_psi_m(nav.lat_rad, nav.lon_rad) @ dx[0:2])
+    dx[6:9] = phi_l - np.array(_mat3_vec(_lm_rows(nav.lat_rad, nav.lon_rad),
+                                         *_psi_times(nav.lon_rad, float(dx[0]), float(dx[1]))))
     return dx
 
 
@@ -525,6 +569,106 @@ def joseph_update(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray, PH
     KPHt = K @ PHt.T
     out = P - KPHt - KPHt.T + K @ (S @ K.T)
     return 0.5 * (out + out.T)
+
+
+#: the most rows of an update that :func:`small_update` takes (sains/native/update.c's SMALL_M)
+SMALL_UPDATE_ROWS = 3
+
+
+def _small_inverse(S: list) -> list | None:
+    """The inverse of an m x m (m <= 3) matrix of floats by its cofactors, written out (None when
+    the determinant is zero: singular)."""
+    m = len(S)
+    if m == 1:
+        return None if S[0][0] == 0.0 else [[1.0 / S[0][0]]]
+    if m == 2:
+        det = S[0][0] * S[1][1] - S[0][1] * S[1][0]
+        if det == 0.0:
+            return None
+        return [[S[1][1] / det, -S[0][1] / det], [-S[1][0] / det, S[0][0] / det]]
+    (a, b, c), (d, e, f), (g, h, k) = S
+    C = ((e * k - f * h, f * g - d * k, d * h - e * g),
+         (c * h - b * k, a * k - c * g, b * g - a * h),
+         (b * f - c * e, c * d - a * f, a * e - b * d))
+    det = a * C[0][0] + b * C[0][1] + c * C[0][2]
+    if det == 0.0:
+        return None
+    return [[C[j][i] / det for j in range(3)] for i in range(3)]
+
+
+def small_update(P: np.ndarray, H: np.ndarray, R: np.ndarray, innov: np.ndarray, gate: float):
+    """The gated Schmidt-Kalman update of at most :data:`SMALL_UPDATE_ROWS` rows, with every sum
+    written out in the order that sains/native/update.c transcribes: ``(accepted, nis, P1, K, dx)``
+    (``P1``, ``K``, ``dx`` None when not accepted).
+
+    ``P H^T`` sums over the non-zero entries of each row of ``H`` only (a selection, as the
+    altimeter's and the ZUPT's rows, is then exact); ``S = H P H^T + R`` is inverted by its
+    cofactors; the gain, the correction and the Joseph form
+    (``P - K PHt^T - PHt K^T + K S K^T``, :func:`joseph_update`) sum over the m rows in order.
+    For one row this is the arithmetic of numpy's products (single products); for three it reorders
+    their sums (measured with ``benchmarks/compare_results.py``)."""
+    m = len(innov)
+    inn = np.asarray(innov, dtype=float).tolist()
+    Hl = np.asarray(H, dtype=float).tolist()
+    Rl = np.asarray(R, dtype=float).tolist()
+    cols = []
+    for j in range(m):
+        col = None
+        for k, hjk in enumerate(Hl[j]):
+            if hjk != 0.0:
+                col = P[:, k] * hjk if col is None else col + P[:, k] * hjk
+        cols.append(np.zeros(P.shape[0]) if col is None else col)
+    PHt = np.array(cols).T
+    S = []
+    for i in range(m):
+        row = []
+        for j in range(m):
+            acc = None
+            for k, hik in enumerate(Hl[i]):
+                if hik != 0.0:
+                    acc = hik * float(PHt[k, j]) if acc is None else acc + hik * float(PHt[k, j])
+            row.append((0.0 if acc is None else acc) + Rl[i][j])
+        S.append(row)
+    Sinv = _small_inverse(S)
+    if Sinv is None:
+        return False, float("nan"), None, None, None
+    t = [sum_in_order(inn[i] * Sinv[i][j] for i in range(m)) for j in range(m)]
+    nis = sum_in_order(t[j] * inn[j] for j in range(m))
+    if not math.isfinite(nis) or nis > gate:
+        return False, nis, None, None, None
+    K = np.array([sum_in_order(PHt[:, i] * Sinv[i][j] for i in range(m)) for j in range(m)]).T
+    K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
+    dx = sum_in_order(K[:, j] * inn[j] for j in range(m))
+    kpht = sum_in_order(np.multiply.outer(K[:, j], PHt[:, j]) for j in range(m))
+    skt = [sum_in_order(S[i][j] * K[:, j] for j in range(m)) for i in range(m)]
+    ksk = sum_in_order(np.multiply.outer(K[:, i], skt[i]) for i in range(m))
+    out = P - kpht - kpht.T + ksk
+    return True, nis, 0.5 * (out + out.T), K, dx
+
+
+def sum_in_order(terms):
+    """``t0 + t1 + ...`` left to right (``sum`` starts from 0, which turns a -0.0 into 0.0)."""
+    it = iter(terms)
+    acc = next(it)
+    for x in it:
+        acc = acc + x
+    return acc
+
+
+def _nav_array(nav: NavState) -> np.ndarray:
+    """The estimate as the compiled update's state array ``(lat, lon, h, v_l, q_lc)``."""
+    return np.array([nav.lat_rad, nav.lon_rad, nav.h_m, *nav.v_l_mps.tolist(), *nav.q_lc.tolist()])
+
+
+def _nav_from_state(st: np.ndarray) -> NavState:
+    """The estimate from the compiled update's state array (:func:`_nav_array`)."""
+    v = st.tolist()
+    return NavState(v[0], v[1], v[2], st[3:6].copy(), st[6:10].copy())
+
+
+#: the consider states as a byte mask, for the compiled update
+_CONSIDER_MASK = np.zeros(N_ERR, dtype=np.uint8)
+_CONSIDER_MASK[CONSIDER] = 1
 
 
 def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -872,18 +1016,19 @@ class SainsEkf:
 
     # -- updates ---------------------------------------------------------------------
     def _apply(self, innov: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float, kind: str = ""):
-        """Gate, then Joseph-form update and injection.  Returns (accepted, nis)."""
+        """Gate, then Joseph-form update and injection.  Returns (accepted, nis).
+
+        An update of at most :data:`SMALL_UPDATE_ROWS` rows (the altimeter, the ZUPT, the odometer, a
+        star alone) is :func:`small_update`, compiled when the kernels are (the same bits); a
+        stacked star frame takes numpy's matrix products."""
+        if len(innov) <= SMALL_UPDATE_ROWS:
+            return self._apply_small(innov, H, R, gate, kind)
         PHt = self.P @ H.T
         S = H @ PHt + R
-        if S.shape == (1, 1):  # a scalar measurement: 1 / s, what LAPACK's inverse gives bit for bit
-            if S[0, 0] == 0.0:
-                return False, float("nan")
-            Sinv = 1.0 / S
-        else:
-            try:
-                Sinv = np.linalg.inv(S)
-            except np.linalg.LinAlgError:
-                return False, float("nan")
+        try:
+            Sinv = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            return False, float("nan")
         nis = float(innov @ Sinv @ innov)
         if not math.isfinite(nis) or nis > gate:
             return False, nis
@@ -891,20 +1036,63 @@ class SainsEkf:
         K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
         dx = K @ innov
         self.P = joseph_update(self.P, K, H, R, PHt, S)
-        self.p_version += 1
         if self.recorder is not None:
             self.recorder.append(("update", kind, H, R, K))
+        self._inject_and_reset(dx)
+        return True, nis
+
+    def _inject_and_reset(self, dx: np.ndarray) -> None:
+        """Move the estimate by ``dx`` (zero on the consider states) and re-express the covariance
+        about it: ``P <- J P J^T``, ``J`` the identity but for rows 6-8 (:func:`reset_rows`); compiled
+        when the kernels are (the same bits) and there is no recorder."""
+        if native.INJECT_RESET is not None and self.recorder is None:
+            st = _nav_array(self.nav)
+            sens = np.array(self.sens, dtype=float)
+            P = np.array(self.P, dtype=float, order="C")
+            dx = np.ascontiguousarray(dx, dtype=float)
+            native.INJECT_RESET(P.ctypes.data, st.ctypes.data, sens.ctypes.data, dx.ctypes.data)
+            self.nav, self.sens, self.P = _nav_from_state(st), sens, P
+            self.p_version += 1
+            self._corr = None
+            return
         nav0 = self.nav
-        self.nav, self.sens, frames = _inject(self.nav, self.sens, dx)  # dx is zero on the consider states
-        # the covariance follows the estimate: P <- J P J^T, J the identity but for rows 6-8
-        a = (reset_rows(nav0, self.nav, dx) if frames is None else _reset_rows(*frames, self.nav, dx))
-        P = self.P
-        P[6:9, :] = a @ P[0:9, :]
-        P[:, 6:9] = P[:, 0:9] @ a.T
-        self.P = 0.5 * (P + P.T)
+        self.nav, self.sens = _inject(self.nav, self.sens, dx)
+        rows = _reset_rows(nav0.lat_rad, nav0.lon_rad, self.nav.lat_rad, self.nav.lon_rad, dx.tolist())
+        self.P = _apply_reset(self.P, rows)
+        self.p_version += 1
         if self.recorder is not None:
+            a = np.zeros((3, 9))
+            a[:, RESET_COLUMNS] = rows
             self.recorder.append(("reset", a))
         self._corr = None
+
+    def _apply_small(self, innov, H, R, gate: float, kind: str):
+        """:meth:`_apply` of an update of at most :data:`SMALL_UPDATE_ROWS` rows: the compiled kernel
+        when there is one (and no recorder), else :func:`small_update` and the injection in Python."""
+        kernel = native.UPDATE_SMALL
+        if kernel is not None and self.recorder is None:
+            innov = np.ascontiguousarray(innov, dtype=float)
+            H = np.ascontiguousarray(H, dtype=float)
+            R = np.ascontiguousarray(R, dtype=float)
+            P = np.array(self.P, dtype=float, order="C")
+            st = _nav_array(self.nav)
+            sens = np.array(self.sens, dtype=float)
+            nis = ctypes.c_double()
+            status = kernel(P.ctypes.data, H.ctypes.data, R.ctypes.data, innov.ctypes.data, len(innov), gate,
+                            _CONSIDER_MASK.ctypes.data, st.ctypes.data, sens.ctypes.data, ctypes.byref(nis))
+            if status != native.ACCEPTED:
+                return False, nis.value
+            self.nav, self.sens, self.P = _nav_from_state(st), sens, P
+            self.p_version += 1
+            self._corr = None
+            return True, nis.value
+        ok, nis, P, K, dx = small_update(self.P, H, R, innov, gate)
+        if not ok:
+            return False, nis
+        self.P = P
+        if self.recorder is not None:
+            self.recorder.append(("update", kind, H, R, K))
+        self._inject_and_reset(dx)
         return True, nis
 
     def update_stars(self, t_tdb_s: float, hips, s_meas: np.ndarray) -> tuple[int, int]:

@@ -334,9 +334,9 @@ def test_state_round_trip_keeps_the_gravity_gradient_of_a_moving_filter(mars):
 
 
 def test_psi_is_the_rotation_of_the_level_frame_per_unit_lat_and_lon():
-    """``Psi`` (the closed form in ``sains.ekf._psi_m``) against its definition ``vee(d mat_lm^T mat_lm)``
-    by central differences of ``mat_lm``: a rotation rate per radian, to 1e-9."""
-    from sains.ekf import _psi_m
+    """``Psi`` (the closed form that ``sains.ekf._psi_times`` multiplies by) against its definition
+    ``vee(d mat_lm^T mat_lm)`` by central differences of ``mat_lm``: a rotation rate per radian, to 1e-9."""
+    from sains.ekf import _psi_times
 
     rng = np.random.default_rng(7)
     for lat, lon in zip(rng.uniform(-1.5, 1.5, 20), rng.uniform(-math.pi, math.pi, 20)):
@@ -346,4 +346,38 @@ def test_psi_is_the_rotation_of_the_level_frame_per_unit_lat_and_lon():
             d = (mat_lm(lat + dlat, lon + dlon) - mat_lm(lat - dlat, lon - dlon)).T / (2 * eps)
             a = d @ c
             vee = 0.5 * np.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
-            np.testing.assert_allclose(_psi_m(lat, lon)[:, j], vee, atol=1e-9)
+            np.testing.assert_allclose(_psi_times(lon, dlat / eps, dlon / eps), vee, atol=1e-9)
+
+
+def test_the_small_update_is_the_textbook_update_to_rounding():
+    """``small_update`` (every sum written out, the order the compiled kernel follows) against the
+    update in matrix form: ``K = P H^T S^-1`` with LAPACK's inverse, the Joseph form with its products,
+    for 1-3 rows of selections and dense rows: the gain, the correction and the covariance agree to
+    1e-12 of their scale, the NIS to 1e-12 relative, and a gate between two NIS values decides
+    as the NIS says."""
+    from sains.ekf import CONSIDER, joseph_update, small_update
+
+    rng = np.random.default_rng(3)
+    for i in range(300):
+        m = 1 + i % 3
+        a = rng.standard_normal((N_ERR, N_ERR)) * 10.0 ** rng.uniform(-4, 1, N_ERR)[:, None]
+        P = a @ a.T / N_ERR + 1e-9 * np.eye(N_ERR)
+        H = np.zeros((m, N_ERR))
+        if i % 2:
+            H[:, rng.choice(N_ERR, 12, replace=False)] = rng.standard_normal((m, 12))
+        else:
+            H[np.arange(m), rng.choice(9, m, replace=False)] = 1.0
+        R = np.diag(rng.uniform(0.1, 2.0, m)) * float(np.trace(H @ P @ H.T)) / m
+        innov = rng.standard_normal(m) * math.sqrt(float(np.trace(R)))
+        ok, nis, P1, K, dx = small_update(P, H, R, innov, math.inf)
+        S = H @ P @ H.T + R
+        K0 = P @ H.T @ np.linalg.inv(S)
+        K0[CONSIDER] = 0.0
+        nis0 = float(innov @ np.linalg.solve(S, innov))
+        P0 = joseph_update(P, K0, H, R, P @ H.T, S)
+        assert ok and nis == pytest.approx(nis0, rel=1e-12)
+        np.testing.assert_allclose(K, K0, rtol=0, atol=1e-12 * np.abs(K0).max())
+        np.testing.assert_allclose(dx, K0 @ innov, rtol=0, atol=1e-12 * np.abs(K0 @ innov).max())
+        np.testing.assert_allclose(P1, P0, rtol=0, atol=1e-12 * np.abs(P).max())
+        ok_gated, nis_gated, *_ = small_update(P, H, R, innov, 0.5 * nis0)
+        assert not ok_gated and nis_gated == nis

@@ -31,7 +31,8 @@ pytestmark = pytest.mark.skipif(os.environ.get("SAINS_NATIVE", "1").strip() == "
 def test_the_kernels_are_built_and_loaded():
     """pip install compiled them (a C compiler is required by the FMU build anyway): a missing or
     stale library would leave every comparison below comparing the Python code with itself."""
-    assert native.MECHANIZATION is not None and native.SH_SCALAR is not None, native.describe()
+    assert None not in (native.MECHANIZATION, native.SH_SCALAR, native.UPDATE_SMALL, native.INJECT_RESET), \
+        native.describe()
     assert native.describe().startswith("compiled")
 
 
@@ -102,9 +103,10 @@ def _state(ekf):
 
 @pytest.mark.parametrize("site", [(0.3, 1.1, 1500.0), (-1.2, -2.5, -3000.0)])
 def test_the_mechanization_kernel_gives_the_python_bits_over_rest_moves_and_turns(site, monkeypatch):
-    """Two filters from one state, one with the compiled mechanization and one without, through 20
-    communication steps of rest, acceleration, a turn and updates: the navigation state, the
-    accumulators, the covariance and the counts are identical at every step's end."""
+    """Two filters from one state, one with the compiled mechanization and updates and one without,
+    through 20 communication steps of rest, acceleration, a turn and updates (ZUPT, altimeter): the
+    navigation state, the accumulators, the covariance and the counts are identical at every step's
+    end."""
     body = get_body("mars")
     grav = GravityModel(body, "gmm3", 5)
     lat, lon, h = site
@@ -120,10 +122,13 @@ def test_the_mechanization_kernel_gives_the_python_bits_over_rest_moves_and_turn
     rest = _at_rest(a, body, grav)
     rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
     keys = set()
+    update = native.UPDATE_SMALL
     for k in range(20):
         monkeypatch.setattr(native, "MECHANIZATION", counted)
+        monkeypatch.setattr(native, "UPDATE_SMALL", update)
         _step(a, rest, rng_a, k, True)
         monkeypatch.setattr(native, "MECHANIZATION", None)
+        monkeypatch.setattr(native, "UPDATE_SMALL", None)  # the updates in Python too
         _step(b, rest, rng_b, k, True)
         assert _state(a) == _state(b), f"step {k}"
         keys.add(a.mech._g.key)
@@ -184,3 +189,85 @@ def test_sains_native_0_turns_the_kernels_off_and_the_record_says_so():
     out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "SAINS_NATIVE": "0"},
                          capture_output=True, text=True, check=True).stdout.split(" ", 2)
     assert out[:2] == ["True", "True"] and out[2].startswith("off (SAINS_NATIVE=0)")
+
+
+def _random_covariance(rng, n=53):
+    """A covariance of the filter's size with the spread of its scales (1e-12 to 1e2) and correlations."""
+    a = rng.standard_normal((n, n)) * 10.0 ** rng.uniform(-6, 1, n)[:, None]
+    return a @ a.T / n + np.diag(10.0 ** rng.uniform(-12, 0, n))
+
+
+def _update_case(rng, kind):
+    """(H, R, innovation) of one update: the altimeter's and the ZUPT's selections, and dense rows as
+    the odometer's and a star's, of 1-3 rows."""
+    n = 53
+    if kind == "alt":
+        H = np.zeros((1, n))
+        H[0, 2] = 1.0
+        return H, np.array([[rng.uniform(0.1, 100.0)]]), rng.normal(0.0, 30.0, 1)
+    if kind == "zupt":
+        H = np.zeros((3, n))
+        H[:, 3:6] = np.eye(3)
+        return H, rng.uniform(1e-6, 1e-2) * np.eye(3), rng.normal(0.0, 0.05, 3)
+    m = int(rng.integers(1, 4))
+    H = np.zeros((m, n))
+    cols = rng.choice(n, size=int(rng.integers(2, 20)), replace=False)
+    H[:, cols] = rng.standard_normal((m, len(cols))) * 10.0 ** rng.uniform(-3, 3, len(cols))
+    L = rng.standard_normal((m, m)) * 1e-3
+    return H, L @ L.T + 1e-6 * np.eye(m), rng.normal(0.0, 1e-3, m) * 10.0 ** rng.uniform(-1, 3)
+
+
+def test_the_update_kernel_gives_the_python_bits_for_random_updates(monkeypatch):
+    """3000 updates of 1-3 rows (the altimeter's and the ZUPT's selections, dense rows as the odometer's
+    and a star's) from random states: latitudes to 86 deg, any longitude and attitude, random instrument
+    estimates and covariances, innovations that move the estimate by up to kilometres (the position-
+    attitude turn and the reset at their largest), gates that pass and that reject: whether the update
+    is taken, its NIS, and the state and covariance after it are the Python reference's, bit for bit."""
+    body = get_body("mars")
+    grav = GravityModel(body, "gmm3", 5)
+    rng = np.random.default_rng(20261222)
+    a = _filter(body, grav, 0.3, 1.1, 0.0)
+    b = _filter(body, grav, 0.3, 1.1, 0.0)
+    kernel, taken = native.UPDATE_SMALL, 0
+    for i in range(3000):
+        kind = ("alt", "zupt", "dense")[i % 3]
+        H, R, innov = _update_case(rng, kind)
+        P = _random_covariance(rng)
+        nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3),
+                       rng.uniform(-3.0, 3.0, 3), rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)))
+        sens = rng.uniform(-1e-3, 1e-3, a.sens.shape)
+        gate = float(rng.choice([np.inf, 3.0, 30.0]))
+        got = []
+        for ekf, kern in ((a, kernel), (b, None)):
+            ekf.nav, ekf.sens, ekf.P = NavState(nav.lat_rad, nav.lon_rad, nav.h_m, nav.v_l_mps.copy(),
+                                                nav.q_lc.copy()), sens.copy(), P.copy()
+            monkeypatch.setattr(native, "UPDATE_SMALL", kern)
+            ok, nis = ekf._apply(innov, H, R, gate, kind)
+            got.append((ok, np.float64(nis).tobytes(), _state(ekf)))
+        assert got[0] == got[1], f"update {i} ({kind})"
+        taken += got[0][0]
+    assert 1000 < taken < 2900  # both outcomes were compared
+
+
+def test_the_inject_reset_kernel_gives_the_python_bits_for_a_star_frames_correction(monkeypatch):
+    """The injection and reset that a star frame's stacked update ends with (any size of correction,
+    with and without a position change): the kernel's state and covariance are the Python's."""
+    body = get_body("mars")
+    grav = GravityModel(body, "gmm3", 5)
+    rng = np.random.default_rng(5)
+    a = _filter(body, grav, 0.3, 1.1, 0.0)
+    b = _filter(body, grav, 0.3, 1.1, 0.0)
+    kernel = native.INJECT_RESET
+    for i in range(1000):
+        P = _random_covariance(rng)
+        nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3),
+                       rng.uniform(-3.0, 3.0, 3), rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)))
+        dx = rng.standard_normal(53) * 10.0 ** rng.uniform(-9, -2, 53)
+        if i % 4 == 0:
+            dx[0:2] = 0.0  # no position change: the attitude turn alone
+        for ekf, kern in ((a, kernel), (b, None)):
+            ekf.nav, ekf.sens, ekf.P = NavState(nav.lat_rad, nav.lon_rad, nav.h_m, nav.v_l_mps.copy(),
+                                                nav.q_lc.copy()), a.sens * 0.0 + 1e-4, P.copy()
+            monkeypatch.setattr(native, "INJECT_RESET", kern)
+            ekf._inject_and_reset(dx)
+        assert _state(a) == _state(b), f"correction {i}"

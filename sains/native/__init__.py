@@ -1,11 +1,15 @@
 """Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
 
-Two C files, transcriptions of Python functions that stay the reference:
+Three C files, transcriptions of Python functions that stay the reference:
 
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
 * ``gravity_sh.c``: the spherical-harmonic gravitation of a field of low degree at a point
-  (:func:`sains.gravity._sh_scalar`; the filter's gravity gradient takes seven a second).
+  (:func:`sains.gravity._sh_scalar`; the filter's gravity gradient takes seven a second);
+* ``update.c``: the filter's measurement update of at most three rows (the altimeter, the ZUPT, the
+  odometer, a star alone) with its injection and covariance reset (:func:`sains.ekf.small_update`,
+  ``SainsEkf._inject_and_reset``), and the injection and reset alone for a star frame's stacked
+  update.
 
 ``pip install`` compiles them into ``_kernels*.so`` beside this file (``[tool.setuptools]
 ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
@@ -24,16 +28,22 @@ import ctypes
 import os
 from pathlib import Path
 
-__all__ = ["VERSION", "MECHANIZATION", "SH_SCALAR", "describe", "DONE", "COVARIANCE_DUE", "TURNING",
-           "GRAVITY_MOVE", "STATE_SIZE", "PARAM_SIZE", "SH_MAX_DEGREE"]
+__all__ = ["VERSION", "MECHANIZATION", "SH_SCALAR", "UPDATE_SMALL", "INJECT_RESET", "describe", "DONE", "COVARIANCE_DUE",
+           "TURNING", "GRAVITY_MOVE", "ACCEPTED", "STATE_SIZE", "PARAM_SIZE", "SH_MAX_DEGREE", "UPDATE_SIZE",
+           "UPDATE_MAX_ROWS"]
 
 #: the kernels' interface version (``SAINS_NATIVE_VERSION`` in mechanization.c): a library of another
 #: version (a stale build) is not used
-VERSION = 3
+VERSION = 4
 #: why ``sains_mechanize`` returned (mechanization.c)
 DONE, COVARIANCE_DUE, TURNING, GRAVITY_MOVE = 0, 1, 2, 3
 #: the lengths of its state and parameter arrays (mechanization.c's ST_LAST and P_LAST)
 STATE_SIZE, PARAM_SIZE = 21, 19
+#: what ``sains_update_small`` returns for an accepted update (update.c)
+ACCEPTED = 1
+#: the error-state size and the most rows of ``sains_update_small`` (update.c's N_ERR and SMALL_M;
+#: sains.ekf.N_ERR and SMALL_UPDATE_ROWS)
+UPDATE_SIZE, UPDATE_MAX_ROWS = 53, 3
 #: the highest degree of ``sains_sh_scalar`` (gravity_sh.c's SH_MAX, sains.gravity._SCALAR_MAX_DEGREE)
 SH_MAX_DEGREE = 14
 
@@ -41,15 +51,16 @@ _HERE = Path(__file__).resolve().parent
 
 
 def _load():
-    """The library's two kernels, ready to call, and what was loaded; (None, None, why) when the
-    kernels are off, missing or of another version."""
+    """The library's kernels, ready to call, and what was loaded; Nones and why when the kernels are
+    off, missing or of another version."""
     if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
-        return None, None, "off (SAINS_NATIVE=0): the Python kernels"
+        return None, None, None, None, "off (SAINS_NATIVE=0): the Python kernels"
     for path in sorted(_HERE.glob("_kernels*.so")):
         try:
             lib = ctypes.CDLL(str(path))
             if (lib.sains_native_version() != VERSION or lib.sains_native_state_size() != STATE_SIZE
-                    or lib.sains_native_param_size() != PARAM_SIZE or lib.sains_sh_max_degree() != SH_MAX_DEGREE):
+                    or lib.sains_native_param_size() != PARAM_SIZE or lib.sains_sh_max_degree() != SH_MAX_DEGREE
+                    or lib.sains_update_size() != UPDATE_SIZE or lib.sains_update_max_rows() != UPDATE_MAX_ROWS):
                 continue
         except (OSError, AttributeError):
             continue
@@ -59,11 +70,17 @@ def _load():
         sh = lib.sains_sh_scalar
         sh.restype = ctypes.c_int
         sh.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_double] * 7 + [ctypes.c_void_p]
-        return mech, sh, f"compiled ({path.name}, interface {VERSION})"
-    return None, None, "not built: the Python kernels"
+        upd = lib.sains_update_small
+        upd.restype = ctypes.c_int
+        upd.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_double] + [ctypes.c_void_p] * 4
+        inj = lib.sains_inject_reset
+        inj.restype = None
+        inj.argtypes = [ctypes.c_void_p] * 4
+        return mech, sh, upd, inj, f"compiled ({path.name}, interface {VERSION})"
+    return None, None, None, None, "not built: the Python kernels"
 
 
-MECHANIZATION, SH_SCALAR, _STATUS = _load()
+MECHANIZATION, SH_SCALAR, UPDATE_SMALL, INJECT_RESET, _STATUS = _load()
 
 
 def describe() -> str:
