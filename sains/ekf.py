@@ -73,7 +73,7 @@ from .bodies import Body
 from .chi2 import chi2_quantile
 from .constants import ARCSEC
 from .gravity import check_geodetic
-from .geodesy import geodetic_to_pf, mat3_rows, mat_lm, omega_im_l, omega_ml_l, radii_of_curvature, skew
+from .geodesy import geodetic_to_pf, mat3_rows, mat_lm, radii_of_curvature, skew
 from .indexing import star_smear_variances
 from .ins import Mechanization, NavState
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
@@ -424,12 +424,6 @@ def _total_gravity_floats(body: Body, gravity, lat: float, lon: float, h: float)
     return (ge + -(w1 * x2 - w2 * x1), gn + -(w2 * x0 - 0.0 * x2), gu + -(0.0 * x1 - w1 * x0))
 
 
-def _central(plus, minus, eps: float) -> np.ndarray:
-    """The central difference ``(plus - minus) / (2 eps)`` of two triples of floats."""
-    d = 2 * eps
-    return np.array([(plus[0] - minus[0]) / d, (plus[1] - minus[1]) / d, (plus[2] - minus[2]) / d])
-
-
 def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_c_mps2: np.ndarray,
                    omega_meas_c_radps: np.ndarray) -> np.ndarray:
     """``F = d(d dx/dt)/d dx`` (N_ERR x N_ERR) of the error dynamics.
@@ -439,12 +433,45 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
     Derivation: position from eq. (13); velocity from eq. (16) with
     ``mat_lc_true a_true = mat_lc a + dtheta x f_l + mat_lc da``; attitude from
     ``d dtheta/dt = -w_il x dtheta + mat_lc d omega_ic_c - d w_il``; the
-    gravity gradient by central differences of the filter's own model.
+    gravity gradient by central differences of the filter's own model.  Only the first
+    :data:`N_DYN` rows are not zero (:func:`dynamics_rows`).
     """
-    a_meas, w_meas = f_meas_c_mps2, omega_meas_c_radps
-    lat, lon, h = nav.lat_rad, nav.lon_rad, nav.h_m
-    ve, vn, vu = nav.v_l_mps
-    v = nav.v_l_mps
+    F = np.zeros((N_ERR, N_ERR))
+    F[:N_DYN] = dynamics_rows(body, nav, sens, f_meas_c_mps2, omega_meas_c_radps,
+                              gravity_samples(body, gravity, nav))
+    return F
+
+
+#: the steps of the gravity gradient's central differences: latitude, longitude (rad), height (m)
+GRADIENT_STEPS = (1e-7, 1e-7, 1.0)
+
+
+def gravity_samples(body: Body, gravity, nav: NavState) -> list:
+    """The filter's gravity (gravitation plus centrifugal, ENU, :func:`_total_gravity_floats`) at the
+    seven points of :func:`dynamics_rows`: latitude + and -, longitude + and -, height + and - the
+    :data:`GRADIENT_STEPS`, and the point itself (21 floats)."""
+    lat, lon, h = float(nav.lat_rad), float(nav.lon_rad), float(nav.h_m)
+    e_lat, e_lon, e_h = GRADIENT_STEPS
+    check_geodetic(body, lat - e_lat, lon, h - e_h)  # the points below: checked once
+    check_geodetic(body, lat + e_lat, lon, h)
+    out = []
+    for x in ((lat + e_lat, lon, h), (lat - e_lat, lon, h), (lat, lon + e_lon, h), (lat, lon - e_lon, h),
+              (lat, lon, h + e_h), (lat, lon, h - e_h), (lat, lon, h)):
+        out.extend(_total_gravity_floats(body, gravity, *x))
+    return out
+
+
+def dynamics_rows(body: Body, nav: NavState, sens: np.ndarray, f_meas_c_mps2, omega_meas_c_radps,
+                  g: list) -> np.ndarray:
+    """The first :data:`N_DYN` rows of :func:`error_jacobian` (9 x N_ERR) from the gravity samples
+    ``g`` (:func:`gravity_samples`), in Python floats with every product of small matrices written
+    out in the order sains/native/propagate.c transcribes (each sum over the inner index, zeros
+    included, left to right)."""
+    a0, a1, a2 = np.asarray(f_meas_c_mps2, dtype=float).tolist()
+    w0, w1, w2m = np.asarray(omega_meas_c_radps, dtype=float).tolist()
+    sv_ = np.asarray(sens, dtype=float).tolist()
+    lat, h = float(nav.lat_rad), float(nav.h_m)
+    ve, vn, vu = np.asarray(nav.v_l_mps, dtype=float).tolist()
     e2, a = body.e2, body.a_m
     sl, cl = math.sin(lat), math.cos(lat)
     tl = sl / cl
@@ -454,62 +481,78 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
     rp_d = a * e2 * sl * cl / w2 ** 1.5
     RM, RN = rm + h, rp + h
     om = body.omega_radps
-    c_lc = quat_to_mat(nav.q_lc)
-    ups_a = nonorthogonality_matrix(sens[_S["na"]]) + np.diag(sens[_S["xa"]])
-    a_c = a_meas - ups_a @ a_meas - sens[_S["ba"]]
-    f_l = c_lc @ a_c
-    w_im = omega_im_l(body, lat)
-    w_ml = omega_ml_l(body, lat, h, v)
-    w_il = w_im + w_ml
-
-    F = np.zeros((N_ERR, N_ERR))
+    c = quat_to_mat(nav.q_lc).tolist()
+    i_ba, i_xa, i_na = IDX["ba"].start - 9, IDX["xa"].start - 9, IDX["na"].start - 9
+    ba, xa = sv_[i_ba:i_ba + 3], sv_[i_xa:i_xa + 3]
+    xy, xz, yx, yz, zx, zy = sv_[i_na:i_na + 6]
+    # a_c = a - (Y(na) + diag(xa)) a - ba, Y = [[0, xz, -xy], [-yz, 0, yx], [zy, -zx, 0]]
+    ups = ((0.0 + xa[0], xz + 0.0, -xy + 0.0), (-yz + 0.0, 0.0 + xa[1], yx + 0.0), (zy + 0.0, -zx + 0.0, 0.0 + xa[2]))
+    am, wm = (a0, a1, a2), (w0, w1, w2m)
+    a_c = [am[i] - (ups[i][0] * a0 + ups[i][1] * a1 + ups[i][2] * a2) - ba[i] for i in range(3)]
+    f_l = [c[i][0] * a_c[0] + c[i][1] * a_c[1] + c[i][2] * a_c[2] for i in range(3)]
+    w_im = (0.0, om * math.cos(lat), om * math.sin(lat))  # omega_im_l
+    w_ml = (-vn / (rm + h), ve / (rp + h), ve * math.tan(lat) / (rp + h))  # omega_ml_l
+    w_il = [w_im[i] + w_ml[i] for i in range(3)]
+    F = [[0.0] * N_ERR for _ in range(N_DYN)]
     # --- position (eq. 13)
-    F[0, 0] = -vn * rm_d / RM**2
-    F[0, 2] = -vn / RM**2
-    F[0, 4] = 1.0 / RM
-    F[1, 0] = ve / (RN * cl) * (tl - rp_d / RN)
-    F[1, 2] = -ve / (RN**2 * cl)
-    F[1, 3] = 1.0 / (RN * cl)
-    F[2, 5] = 1.0
+    F[0][0] = -vn * rm_d / RM**2
+    F[0][2] = -vn / RM**2
+    F[0][4] = 1.0 / RM
+    F[1][0] = ve / (RN * cl) * (tl - rp_d / RN)
+    F[1][2] = -ve / (RN**2 * cl)
+    F[1][3] = 1.0 / (RN * cl)
+    F[2][5] = 1.0
     # --- rates and their partials
-    dwim_dlat = np.array([0.0, -om * sl, om * cl])
-    dwml_dlat = np.array([vn * rm_d / RM**2, -ve * rp_d / RN**2, ve * (1.0 / (cl * cl) / RN - tl * rp_d / RN**2)])
-    dwml_dh = np.array([vn / RM**2, -ve / RN**2, -ve * tl / RN**2])
-    dwml_dv = np.array([[0.0, -1.0 / RM, 0.0], [1.0 / RN, 0.0, 0.0], [tl / RN, 0.0, 0.0]])
-    # --- velocity (eq. 16)
-    sv = skew(v)
-    eps_lat, eps_lon, eps_h = 1e-7, 1e-7, 1.0
-    check_geodetic(body, lat - eps_lat, lon, h - eps_h)  # the points below: checked once
-    check_geodetic(body, lat + eps_lat, lon, h)
-    g_lat = _central(_total_gravity_floats(body, gravity, lat + eps_lat, lon, h),
-                     _total_gravity_floats(body, gravity, lat - eps_lat, lon, h), eps_lat)
-    g_lon = _central(_total_gravity_floats(body, gravity, lat, lon + eps_lon, h),
-                     _total_gravity_floats(body, gravity, lat, lon - eps_lon, h), eps_lon)
-    g_h = _central(_total_gravity_floats(body, gravity, lat, lon, h + eps_h),
-                   _total_gravity_floats(body, gravity, lat, lon, h - eps_h), eps_h)
-    F[3:6, 0] = g_lat + sv @ (dwml_dlat + 2.0 * dwim_dlat)
-    F[3:6, 1] = g_lon
-    F[3:6, 2] = g_h + sv @ dwml_dh
-    wsum = w_ml + 2.0 * w_im
-    F[3:6, 3:6] = -skew(wsum) + sv @ dwml_dv
-    F[3:6, 6:9] = -skew(f_l)
-    F[3:6, IDX["ba"]] = -c_lc
-    F[3:6, IDX["xa"]] = -c_lc * a_meas  # -c_lc @ diag(a_meas)
-    F[3:6, IDX["na"]] = -c_lc @ nonorthogonality_jacobian(a_meas)
+    dwim_dlat = (0.0, -om * sl, om * cl)
+    dwml_dlat = (vn * rm_d / RM**2, -ve * rp_d / RN**2, ve * (1.0 / (cl * cl) / RN - tl * rp_d / RN**2))
+    dwml_dh = (vn / RM**2, -ve / RN**2, -ve * tl / RN**2)
+    dwml_dv = ((0.0, -1.0 / RM, 0.0), (1.0 / RN, 0.0, 0.0), (tl / RN, 0.0, 0.0))
+    # --- velocity (eq. 16): [v x] (dwml_dlat + 2 dwim_dlat) and the like, the gravity gradient
+    sv = ((0.0, -vu, vn), (vu, 0.0, -ve), (-vn, ve, 0.0))
+    x = [dwml_dlat[i] + 2.0 * dwim_dlat[i] for i in range(3)]
+    wsum = [w_ml[i] + 2.0 * w_im[i] for i in range(3)]
+    sk_w = ((0.0, -wsum[2], wsum[1]), (wsum[2], 0.0, -wsum[0]), (-wsum[1], wsum[0], 0.0))
+    sk_f = ((0.0, -f_l[2], f_l[1]), (f_l[2], 0.0, -f_l[0]), (-f_l[1], f_l[0], 0.0))
+    sk_il = ((0.0, -w_il[2], w_il[1]), (w_il[2], 0.0, -w_il[0]), (-w_il[1], w_il[0], 0.0))
+    # nonorthogonality_jacobian of the measured force and rate
+    nj_a = ((-a2, a1, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, a2, -a0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0, -a1, a0))
+    nj_w = ((-w2m, w1, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, w2m, -w0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0, -w1, w0))
+    e_lat, e_lon, e_h = GRADIENT_STEPS
+    d_lat, d_lon, d_h = 2.0 * e_lat, 2.0 * e_lon, 2.0 * e_h
+    j_ba, j_xa, j_na = IDX["ba"].start, IDX["xa"].start, IDX["na"].start
+    j_bg, j_xg, j_ng = IDX["bg"].start, IDX["xg"].start, IDX["ng"].start
+    for i in range(3):
+        r = F[3 + i]
+        s0, s1, s2 = sv[i]
+        r[0] = (g[i] - g[3 + i]) / d_lat + (s0 * x[0] + s1 * x[1] + s2 * x[2])
+        r[1] = (g[6 + i] - g[9 + i]) / d_lon
+        r[2] = (g[12 + i] - g[15 + i]) / d_h + (s0 * dwml_dh[0] + s1 * dwml_dh[1] + s2 * dwml_dh[2])
+        for j in range(3):
+            r[3 + j] = -sk_w[i][j] + (s0 * dwml_dv[0][j] + s1 * dwml_dv[1][j] + s2 * dwml_dv[2][j])
+            r[6 + j] = -sk_f[i][j]
+            r[j_ba + j] = -c[i][j]
+            r[j_xa + j] = -c[i][j] * am[j]
+        n0, n1, n2 = -c[i][0], -c[i][1], -c[i][2]
+        for j in range(6):
+            r[j_na + j] = n0 * nj_a[0][j] + n1 * nj_a[1][j] + n2 * nj_a[2][j]
     # omitted deflection: the horizontal gravity the filter's field lacks is g_up * [eta, xi]
-    g_up = _total_gravity_floats(body, gravity, lat, lon, h)[2]
-    F[3, IDX["dfl"].start + 1] = g_up
-    F[4, IDX["dfl"].start] = g_up
-    F[5, IDX["dgu"].start] = 1.0
+    F[3][IDX["dfl"].start + 1] = g[20]
+    F[4][IDX["dfl"].start] = g[20]
+    F[5][IDX["dgu"].start] = 1.0
     # --- attitude (eq. 20)
-    F[6:9, 0] = -(dwim_dlat + dwml_dlat)
-    F[6:9, 2] = -dwml_dh
-    F[6:9, 3:6] = -dwml_dv
-    F[6:9, 6:9] = -skew(w_il)
-    F[6:9, IDX["bg"]] = -c_lc
-    F[6:9, IDX["xg"]] = -c_lc * w_meas
-    F[6:9, IDX["ng"]] = -c_lc @ nonorthogonality_jacobian(w_meas)
-    return F
+    for i in range(3):
+        r = F[6 + i]
+        r[0] = -(dwim_dlat[i] + dwml_dlat[i])
+        r[2] = -dwml_dh[i]
+        for j in range(3):
+            r[3 + j] = -dwml_dv[i][j]
+            r[6 + j] = -sk_il[i][j]
+            r[j_bg + j] = -c[i][j]
+            r[j_xg + j] = -c[i][j] * wm[j]
+        n0, n1, n2 = -c[i][0], -c[i][1], -c[i][2]
+        for j in range(6):
+            r[j_ng + j] = n0 * nj_w[0][j] + n1 * nj_w[1][j] + n2 * nj_w[2][j]
+    return np.array(F)
 
 
 #: the error states with dynamics (position, velocity, attitude): ``error_jacobian`` has no
@@ -517,14 +560,21 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
 N_DYN = 9
 
 
+def matmul_in_order(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` with each sum over the inner index from its first term, left to right
+    (``np.add.accumulate`` is sequential by definition; BLAS, which ``@`` calls, chooses its own order
+    and fused multiply-adds by CPU): the order sains/native/propagate.c transcribes."""
+    return np.add.accumulate(A.T[:, :, None] * B[:, None, :], axis=0)[-1]
+
+
 def transition_rows(F: np.ndarray, dt_s: float) -> np.ndarray:
     """The first :data:`N_DYN` rows of ``Phi = I + F dt + (F dt)^2 / 2`` (the others are those of I).
 
     ``F``'s rows beyond ``N_DYN`` are zero, so ``(F dt)^2`` has rows only there:
-    ``(F dt)[:9] @ (F dt)`` reduces to ``(F dt)[:9, :9] @ (F dt)[:9]``.
+    ``(F dt)[:9] @ (F dt)`` reduces to ``(F dt)[:9, :9] @ (F dt)[:9]`` (:func:`matmul_in_order`).
     """
     top = F[:N_DYN] * dt_s
-    phi_top = top + 0.5 * (top[:, :N_DYN] @ top)
+    phi_top = top + 0.5 * matmul_in_order(top[:, :N_DYN], top[:N_DYN])
     phi_top[:, :N_DYN] += np.eye(N_DYN)
     return phi_top
 
@@ -537,15 +587,17 @@ def propagate_blocked(P: np.ndarray, phi_top: np.ndarray, qc_diag: np.ndarray, d
     states' block is unchanged but for its noise; 9 x 51 x 51 multiplications instead of
     four 51 x 51 x 51 products.  Exact zeros and ones of the full form are skipped, which
     reorders the sums of the dot products: the change is at rounding level (measured in
-    ``benchmarks/bench_kernels.py``).
+    ``benchmarks/bench_kernels.py``).  The products are :func:`matmul_in_order`'s, which
+    sains/native/propagate.c transcribes.
     """
     n = N_DYN
-    M = phi_top @ P
+    M = matmul_in_order(phi_top, P)
     phi_q = phi_top * qc_diag  # Phi_top diag(q)
     out = P.copy()
-    top_left = M @ phi_top.T + 0.5 * dt_s * (phi_q @ phi_top.T)
-    top_left[np.diag_indices(n)] += 0.5 * dt_s * qc_diag[:n]
-    cross = M[:, n:] + 0.5 * dt_s * phi_q[:, n:]
+    hdt = 0.5 * dt_s
+    top_left = matmul_in_order(M, phi_top.T) + hdt * matmul_in_order(phi_q, phi_top.T)
+    top_left[np.diag_indices(n)] += hdt * qc_diag[:n]
+    cross = M[:, n:] + hdt * phi_q[:, n:]
     out[:n, :n] = 0.5 * (top_left + top_left.T)
     out[:n, n:] = cross
     out[n:, :n] = cross.T
@@ -991,6 +1043,9 @@ class SainsEkf:
         f_meas = self._acc_dv / dt
         omega_meas = self._acc_dth / dt
         self._last_f_meas, self._last_omega_meas = f_meas, omega_meas
+        if native.PROPAGATE is not None and self._turn is None and self.recorder is None:
+            self._propagate_native(f_meas, omega_meas, dt)
+            return
         F = error_jacobian(self.body, self.gravity, self.nav, self.sens, f_meas, omega_meas)
         if self._turn is not None:  # interval means of the attitude-dependent terms
             t = {k: v / dt for k, v in self._turn.items()}
@@ -1010,6 +1065,25 @@ class SainsEkf:
             phi[:N_DYN] = phi_top
             self.recorder.append(("propagate", phi, self._qc_diag, dt, self.t_nav_s,
                                   (self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)))
+        self._acc_dt = 0.0
+        self._acc_dv[:] = 0.0
+        self._acc_dth[:] = 0.0
+
+    def _propagate_native(self, f_meas: np.ndarray, omega_meas: np.ndarray, dt: float) -> None:
+        """:meth:`propagate_covariance` without a turn, by sains/native/propagate.c (the same bits):
+        the gravity samples in Python, the rest in C."""
+        g = np.array(gravity_samples(self.body, self.gravity, self.nav))
+        nav, b = self.nav, self.body
+        prm = np.array([b.a_m, b.e2, b.omega_radps, float(nav.lat_rad), float(nav.h_m), *nav.v_l_mps.tolist(),
+                        *nav.q_lc.tolist(), dt, *GRADIENT_STEPS])
+        P = np.array(self.P, dtype=float, order="C")
+        sens = np.ascontiguousarray(self.sens, dtype=float)
+        f_meas = np.ascontiguousarray(f_meas, dtype=float)
+        omega_meas = np.ascontiguousarray(omega_meas, dtype=float)
+        native.PROPAGATE(P.ctypes.data, prm.ctypes.data, sens.ctypes.data, f_meas.ctypes.data,
+                         omega_meas.ctypes.data, g.ctypes.data, self._qc_diag.ctypes.data, None)
+        self.P = P
+        self.p_version += 1
         self._acc_dt = 0.0
         self._acc_dv[:] = 0.0
         self._acc_dth[:] = 0.0

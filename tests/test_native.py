@@ -31,8 +31,8 @@ pytestmark = pytest.mark.skipif(os.environ.get("SAINS_NATIVE", "1").strip() == "
 def test_the_kernels_are_built_and_loaded():
     """pip install compiled them (a C compiler is required by the FMU build anyway): a missing or
     stale library would leave every comparison below comparing the Python code with itself."""
-    assert None not in (native.MECHANIZATION, native.SH_SCALAR, native.UPDATE_SMALL, native.INJECT_RESET), \
-        native.describe()
+    assert None not in (native.MECHANIZATION, native.SH_SCALAR, native.UPDATE_SMALL, native.INJECT_RESET,
+                        native.PROPAGATE), native.describe()
     assert native.describe().startswith("compiled")
 
 
@@ -185,10 +185,11 @@ def test_the_motion_corrections_keep_the_python_mechanization(monkeypatch):
 
 
 def test_sains_native_0_turns_the_kernels_off_and_the_record_says_so():
-    code = "import sains.native as n; print(n.MECHANIZATION is None, n.SH_SCALAR is None, n.describe())"
+    code = ("import sains.native as n; print(all(k is None for k in (n.MECHANIZATION, n.SH_SCALAR, n.UPDATE_SMALL, "
+            "n.INJECT_RESET, n.PROPAGATE)), n.describe())")
     out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "SAINS_NATIVE": "0"},
-                         capture_output=True, text=True, check=True).stdout.split(" ", 2)
-    assert out[:2] == ["True", "True"] and out[2].startswith("off (SAINS_NATIVE=0)")
+                         capture_output=True, text=True, check=True).stdout.split(" ", 1)
+    assert out[0] == "True" and out[1].startswith("off (SAINS_NATIVE=0)")
 
 
 def _random_covariance(rng, n=53):
@@ -271,3 +272,65 @@ def test_the_inject_reset_kernel_gives_the_python_bits_for_a_star_frames_correct
             monkeypatch.setattr(native, "INJECT_RESET", kern)
             ekf._inject_and_reset(dx)
         assert _state(a) == _state(b), f"correction {i}"
+
+
+@pytest.mark.parametrize("field", [("gmm3", 5), ("gmm3", 14)])
+def test_the_propagation_kernel_gives_the_python_bits_for_random_intervals(field, monkeypatch):
+    """1000 covariance intervals from random states (latitudes to 86 deg, heights +-5 km, velocities to
+    30 m/s, any attitude, random instrument estimates, mean force and rate, covariances and interval
+    lengths): the covariance after the compiled propagation is the Python reference's
+    (error_jacobian, transition_rows, propagate_blocked), bit for bit."""
+    body = get_body("mars")
+    grav = GravityModel(body, *field)
+    rng = np.random.default_rng(99)
+    a = _filter(body, grav, 0.3, 1.1, 0.0)
+    b = _filter(body, grav, 0.3, 1.1, 0.0)
+    kernel, calls = native.PROPAGATE, []
+
+    def counted(*args):
+        calls.append(1)
+        return kernel(*args)
+
+    for i in range(500):
+        P = _random_covariance(rng)
+        nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3),
+                       rng.uniform(-30.0, 30.0, 3), rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)))
+        sens = rng.uniform(-2e-3, 2e-3, a.sens.shape)
+        dt = rng.uniform(0.05, 2.0)
+        dv, dth = rng.uniform(-5.0, 5.0, 3) * dt, rng.uniform(-1e-3, 1e-3, 3) * dt
+        for ekf, kern in ((a, counted), (b, None)):
+            ekf.nav, ekf.sens, ekf.P = NavState(nav.lat_rad, nav.lon_rad, nav.h_m, nav.v_l_mps.copy(),
+                                                nav.q_lc.copy()), sens.copy(), P.copy()
+            ekf._acc_dt, ekf._acc_dv, ekf._acc_dth = dt, dv.copy(), dth.copy()
+            monkeypatch.setattr(native, "PROPAGATE", kern)
+            ekf.propagate_covariance()
+        assert a.P.tobytes() == b.P.tobytes(), f"interval {i}"
+        assert _state(a) == _state(b)
+    assert len(calls) == 500
+
+
+def test_the_propagation_kernel_forms_the_python_error_dynamics_bit_for_bit():
+    """The rows of F that the compiled propagation forms (handed back for this test) against
+    dynamics_rows, at 5000 random states with random instrument estimates and mean force and rate:
+    identical.  The covariance comparison above cannot see every last bit of F (a last-bit change of
+    one entry is often lost in Phi = I + F dt); this one can: a kernel with RM * RM in place of the
+    reference's RM ** 2 (glibc's pow) fails it."""
+    from sains.ekf import GRADIENT_STEPS, N_DYN, dynamics_rows, gravity_samples
+
+    body = get_body("mars")
+    grav = GravityModel(body, "gmm3", 5)
+    rng = np.random.default_rng(4)
+    a = _filter(body, grav, 0.3, 1.1, 0.0)
+    for i in range(5000):
+        nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3),
+                       rng.uniform(-30.0, 30.0, 3), rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)))
+        sens = rng.uniform(-2e-3, 2e-3, a.sens.shape)
+        f, w = rng.uniform(-5.0, 5.0, 3), rng.uniform(-1e-3, 1e-3, 3)
+        g = gravity_samples(body, grav, nav)
+        want = dynamics_rows(body, nav, sens, f, w, g)
+        prm = np.array([body.a_m, body.e2, body.omega_radps, nav.lat_rad, nav.h_m, *nav.v_l_mps.tolist(),
+                        *nav.q_lc.tolist(), 1.0, *GRADIENT_STEPS])
+        P, got = _random_covariance(rng), np.empty((N_DYN, 53))
+        native.PROPAGATE(P.ctypes.data, prm.ctypes.data, sens.ctypes.data, f.ctypes.data, w.ctypes.data,
+                         np.array(g).ctypes.data, a._qc_diag.ctypes.data, got.ctypes.data)
+        assert got.tobytes() == want.tobytes(), f"state {i}"

@@ -1,6 +1,6 @@
 """Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
 
-Three C files, transcriptions of Python functions that stay the reference:
+Four C files, transcriptions of Python functions that stay the reference:
 
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
@@ -9,7 +9,10 @@ Three C files, transcriptions of Python functions that stay the reference:
 * ``update.c``: the filter's measurement update of at most three rows (the altimeter, the ZUPT, the
   odometer, a star alone) with its injection and covariance reset (:func:`sains.ekf.small_update`,
   ``SainsEkf._inject_and_reset``), and the injection and reset alone for a star frame's stacked
-  update.
+  update;
+* ``propagate.c``: the filter's covariance propagation over a covariance interval, the error dynamics'
+  rows from the gravity samples Python takes, the transition's rows and the blocked product
+  (:func:`sains.ekf.dynamics_rows`, :func:`sains.ekf.transition_rows`, :func:`sains.ekf.propagate_blocked`).
 
 ``pip install`` compiles them into ``_kernels*.so`` beside this file (``[tool.setuptools]
 ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
@@ -28,9 +31,26 @@ import ctypes
 import os
 from pathlib import Path
 
-__all__ = ["VERSION", "MECHANIZATION", "SH_SCALAR", "UPDATE_SMALL", "INJECT_RESET", "describe", "DONE", "COVARIANCE_DUE",
-           "TURNING", "GRAVITY_MOVE", "ACCEPTED", "STATE_SIZE", "PARAM_SIZE", "SH_MAX_DEGREE", "UPDATE_SIZE",
-           "UPDATE_MAX_ROWS"]
+__all__ = [
+    "ACCEPTED",
+    "COVARIANCE_DUE",
+    "DONE",
+    "GRAVITY_MOVE",
+    "INJECT_RESET",
+    "MECHANIZATION",
+    "PARAM_SIZE",
+    "PROPAGATE",
+    "PROPAGATE_SIZE",
+    "SH_MAX_DEGREE",
+    "SH_SCALAR",
+    "STATE_SIZE",
+    "TURNING",
+    "UPDATE_MAX_ROWS",
+    "UPDATE_SIZE",
+    "UPDATE_SMALL",
+    "VERSION",
+    "describe",
+]
 
 #: the kernels' interface version (``SAINS_NATIVE_VERSION`` in mechanization.c): a library of another
 #: version (a stale build) is not used
@@ -44,6 +64,8 @@ ACCEPTED = 1
 #: the error-state size and the most rows of ``sains_update_small`` (update.c's N_ERR and SMALL_M;
 #: sains.ekf.N_ERR and SMALL_UPDATE_ROWS)
 UPDATE_SIZE, UPDATE_MAX_ROWS = 53, 3
+#: ``sains_propagate_size()``: 100 N_ERR plus the length of its parameter array (propagate.c's PR_LAST)
+PROPAGATE_SIZE = 53 * 100 + 16
 #: the highest degree of ``sains_sh_scalar`` (gravity_sh.c's SH_MAX, sains.gravity._SCALAR_MAX_DEGREE)
 SH_MAX_DEGREE = 14
 
@@ -54,13 +76,14 @@ def _load():
     """The library's kernels, ready to call, and what was loaded; Nones and why when the kernels are
     off, missing or of another version."""
     if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
-        return None, None, None, None, "off (SAINS_NATIVE=0): the Python kernels"
+        return None, None, None, None, None, "off (SAINS_NATIVE=0): the Python kernels"
     for path in sorted(_HERE.glob("_kernels*.so")):
         try:
             lib = ctypes.CDLL(str(path))
             if (lib.sains_native_version() != VERSION or lib.sains_native_state_size() != STATE_SIZE
                     or lib.sains_native_param_size() != PARAM_SIZE or lib.sains_sh_max_degree() != SH_MAX_DEGREE
-                    or lib.sains_update_size() != UPDATE_SIZE or lib.sains_update_max_rows() != UPDATE_MAX_ROWS):
+                    or lib.sains_update_size() != UPDATE_SIZE or lib.sains_update_max_rows() != UPDATE_MAX_ROWS
+                    or lib.sains_propagate_size() != PROPAGATE_SIZE):
                 continue
         except (OSError, AttributeError):
             continue
@@ -76,11 +99,14 @@ def _load():
         inj = lib.sains_inject_reset
         inj.restype = None
         inj.argtypes = [ctypes.c_void_p] * 4
-        return mech, sh, upd, inj, f"compiled ({path.name}, interface {VERSION})"
-    return None, None, None, None, "not built: the Python kernels"
+        prop = lib.sains_propagate
+        prop.restype = None
+        prop.argtypes = [ctypes.c_void_p] * 8
+        return mech, sh, upd, inj, prop, f"compiled ({path.name}, interface {VERSION})"
+    return None, None, None, None, None, "not built: the Python kernels"
 
 
-MECHANIZATION, SH_SCALAR, UPDATE_SMALL, INJECT_RESET, _STATUS = _load()
+MECHANIZATION, SH_SCALAR, UPDATE_SMALL, INJECT_RESET, PROPAGATE, _STATUS = _load()
 
 
 def describe() -> str:
