@@ -32,7 +32,7 @@ def test_the_kernels_are_built_and_loaded():
     """pip install compiled them (a C compiler is required by the FMU build anyway): a missing or
     stale library would leave every comparison below comparing the Python code with itself."""
     assert None not in (native.MECHANIZATION, native.SH_SCALAR, native.UPDATE_SMALL, native.INJECT_RESET,
-                        native.PROPAGATE), native.describe()
+                        native.PROPAGATE, native.SENSE_STATIC), native.describe()
     assert native.describe().startswith("compiled")
 
 
@@ -186,7 +186,7 @@ def test_the_motion_corrections_keep_the_python_mechanization(monkeypatch):
 
 def test_sains_native_0_turns_the_kernels_off_and_the_record_says_so():
     code = ("import sains.native as n; print(all(k is None for k in (n.MECHANIZATION, n.SH_SCALAR, n.UPDATE_SMALL, "
-            "n.INJECT_RESET, n.PROPAGATE)), n.describe())")
+            "n.INJECT_RESET, n.PROPAGATE, n.SENSE_STATIC)), n.describe())")
     out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "SAINS_NATIVE": "0"},
                          capture_output=True, text=True, check=True).stdout.split(" ", 1)
     assert out[0] == "True" and out[1].startswith("off (SAINS_NATIVE=0)")
@@ -334,3 +334,39 @@ def test_the_propagation_kernel_forms_the_python_error_dynamics_bit_for_bit():
         native.PROPAGATE(P.ctypes.data, prm.ctypes.data, sens.ctypes.data, f.ctypes.data, w.ctypes.data,
                          np.array(g).ctypes.data, a._qc_diag.ctypes.data, got.ctypes.data)
         assert got.tobytes() == want.tobytes(), f"state {i}"
+
+
+@pytest.mark.parametrize("body", ["mars", "moon"])
+def test_the_sensing_kernel_gives_the_vehicles_python_bits_at_rest(body, monkeypatch):
+    """The simulated vehicle at rest (the truth, not the filter): its step's sub-interval means of the
+    specific force and rate with the kernel and with the Python, at random sites, attitudes and times
+    (10 sub-intervals in one second of the planet's rate nodes), identical."""
+    from sains.blocks.vehicle import Vehicle
+
+    rng = np.random.default_rng(8 if body == "mars" else 9)
+    kernel, calls = native.SENSE_STATIC, []
+
+    def counted(*args):
+        calls.append(1)
+        return kernel(*args)
+
+    for i in range(40):
+        v = Vehicle("vehicle")
+        v.set("body", body)
+        v.set("lat_rad", float(rng.uniform(-1.5, 1.5)))
+        v.set("lon_rad", float(rng.uniform(-np.pi, np.pi)))
+        v.set("h_m", float(rng.uniform(-3e3, 3e3)))
+        v.set("q_lc", rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)).tolist())
+        v.initialize(0.0)
+        assert v._static_frames is not None
+        for _ in range(20):
+            t0 = float(rng.integers(0, 10**6)) + rng.uniform(0.0, 0.05)
+            t = t0 + (np.arange(10) + 0.5) * 0.095
+            got = []
+            for kern in (counted, None):
+                monkeypatch.setattr(native, "SENSE_STATIC", kern)
+                v._w_nodes = None
+                f, w = v._sense_static(t)
+                got.append((f.tobytes(), w.tobytes()))
+            assert got[0] == got[1], f"site {i}, t {t0}"
+    assert len(calls) == 800

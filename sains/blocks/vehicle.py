@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from .. import native
 from ..attitude import quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
 from ..geodesy import cross3, cross_rows, mat3_rows, mat_lm, omega_ml_l, r_l
 from ..block import Block
@@ -187,6 +188,9 @@ class Vehicle(Block):
             q, w_lc_c = self.attitude_profile(0.0)
             self._static_frames = (quat_to_mat(q), mat_lm(self.lat, self.lon), r_l(self.body, self.lat, self.h),
                                    self._gravitation_l(self.lat, self.lon, self.h), w_lc_c)
+            c_lc, m_lm, r, g, _ = self._static_frames
+            # the same frames packed for sains/native/sensing.c
+            self._static_packed = np.concatenate([np.ravel(m_lm), r, g, np.ravel(c_lc.T), w_lc_c]).astype(float)
         self._substeps = int(self.param("substeps"))  # in [1, SUB_MAX]: Block.validate
         self._f_sub = self.out("f_sub_ic_c_mps2")
         self._w_sub = self.out("omega_sub_ic_c_radps")
@@ -347,6 +351,13 @@ class Vehicle(Block):
             if math.floor(t_s[-1]) == k:  # one second's rate nodes (the usual: a step within a second)
                 self._omega_m(float(t_s[0]))
                 _, w0, w1 = self._w_nodes
+                if native.SENSE_STATIC is not None:  # the rest in C, the same bits
+                    t = np.ascontiguousarray(t_s, dtype=float)
+                    w0, w1 = np.ascontiguousarray(w0, dtype=float), np.ascontiguousarray(w1, dtype=float)
+                    f, w = np.empty((len(t), 3)), np.empty((len(t), 3))
+                    native.SENSE_STATIC(len(t), t.ctypes.data, float(k), w0.ctypes.data, w1.ctypes.data,
+                                        self._static_packed.ctypes.data, f.ctypes.data, w.ctypes.data)
+                    return f, w
                 w_m = w0 + (t_s - k)[:, None] * (w1 - w0)
             else:
                 w_m = np.array([self._omega_m(t) for t in t_s.tolist()])

@@ -1,6 +1,6 @@
 """Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
 
-Four C files, transcriptions of Python functions that stay the reference:
+Five C files, transcriptions of Python functions that stay the reference:
 
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
@@ -12,7 +12,10 @@ Four C files, transcriptions of Python functions that stay the reference:
   update;
 * ``propagate.c``: the filter's covariance propagation over a covariance interval, the error dynamics'
   rows from the gravity samples Python takes, the transition's rows and the blocked product
-  (:func:`sains.ekf.dynamics_rows`, :func:`sains.ekf.transition_rows`, :func:`sains.ekf.propagate_blocked`).
+  (:func:`sains.ekf.dynamics_rows`, :func:`sains.ekf.transition_rows`, :func:`sains.ekf.propagate_blocked`);
+* ``sensing.c``: the simulated vehicle's true specific force and rate of a case at rest over a step's
+  sub-intervals (``sains.blocks.vehicle.Vehicle._sense_static``): the truth's model, which shares only
+  the library with the filter's.
 
 ``pip install`` compiles them into ``_kernels*.so`` beside this file (``[tool.setuptools]
 ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
@@ -41,6 +44,8 @@ __all__ = [
     "PARAM_SIZE",
     "PROPAGATE",
     "PROPAGATE_SIZE",
+    "SENSE_STATIC",
+    "SENSING_SIZE",
     "SH_MAX_DEGREE",
     "SH_SCALAR",
     "STATE_SIZE",
@@ -66,6 +71,8 @@ ACCEPTED = 1
 UPDATE_SIZE, UPDATE_MAX_ROWS = 53, 3
 #: ``sains_propagate_size()``: 100 N_ERR plus the length of its parameter array (propagate.c's PR_LAST)
 PROPAGATE_SIZE = 53 * 100 + 16
+#: the length of ``sains_sense_static``'s array of constant frames (sensing.c's FR_LAST)
+SENSING_SIZE = 27
 #: the highest degree of ``sains_sh_scalar`` (gravity_sh.c's SH_MAX, sains.gravity._SCALAR_MAX_DEGREE)
 SH_MAX_DEGREE = 14
 
@@ -76,14 +83,14 @@ def _load():
     """The library's kernels, ready to call, and what was loaded; Nones and why when the kernels are
     off, missing or of another version."""
     if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
-        return None, None, None, None, None, "off (SAINS_NATIVE=0): the Python kernels"
+        return None, None, None, None, None, None, "off (SAINS_NATIVE=0): the Python kernels"
     for path in sorted(_HERE.glob("_kernels*.so")):
         try:
             lib = ctypes.CDLL(str(path))
             if (lib.sains_native_version() != VERSION or lib.sains_native_state_size() != STATE_SIZE
                     or lib.sains_native_param_size() != PARAM_SIZE or lib.sains_sh_max_degree() != SH_MAX_DEGREE
                     or lib.sains_update_size() != UPDATE_SIZE or lib.sains_update_max_rows() != UPDATE_MAX_ROWS
-                    or lib.sains_propagate_size() != PROPAGATE_SIZE):
+                    or lib.sains_propagate_size() != PROPAGATE_SIZE or lib.sains_sensing_size() != SENSING_SIZE):
                 continue
         except (OSError, AttributeError):
             continue
@@ -102,11 +109,14 @@ def _load():
         prop = lib.sains_propagate
         prop.restype = None
         prop.argtypes = [ctypes.c_void_p] * 8
-        return mech, sh, upd, inj, prop, f"compiled ({path.name}, interface {VERSION})"
-    return None, None, None, None, None, "not built: the Python kernels"
+        sense = lib.sains_sense_static
+        sense.restype = None
+        sense.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double] + [ctypes.c_void_p] * 5
+        return mech, sh, upd, inj, prop, sense, f"compiled ({path.name}, interface {VERSION})"
+    return None, None, None, None, None, None, "not built: the Python kernels"
 
 
-MECHANIZATION, SH_SCALAR, UPDATE_SMALL, INJECT_RESET, PROPAGATE, _STATUS = _load()
+MECHANIZATION, SH_SCALAR, UPDATE_SMALL, INJECT_RESET, PROPAGATE, SENSE_STATIC, _STATUS = _load()
 
 
 def describe() -> str:
