@@ -17,6 +17,8 @@
  */
 #include <math.h>
 
+#include "quaternion.h"
+
 #define SAINS_NATIVE_VERSION 4
 
 /* the navigation state and the accumulators (st), in this order */
@@ -49,16 +51,6 @@ static void rv2q(double x, double y, double z, double q[4])
     q[1] = y * s;
     q[2] = z * s;
     q[3] = c;
-}
-
-static void qmul(const double a[4], const double b[4], double out[4])
-{
-    double ax = a[0], ay = a[1], az = a[2], aw = a[3];
-    double bx = b[0], by = b[1], bz = b[2], bw = b[3];
-    out[0] = aw * bx + ax * bw + ay * bz - az * by;
-    out[1] = aw * by - ax * bz + ay * bw + az * bx;
-    out[2] = aw * bz + ax * by - ay * bx + az * bw;
-    out[3] = aw * bw - ax * bx - ay * by - az * bz;
 }
 
 static void qrot(const double q[4], const double v[3], double out[3])

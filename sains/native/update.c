@@ -11,6 +11,8 @@
  */
 #include <math.h>
 
+#include "quaternion.h"
+
 #ifndef M_PI
 #define M_PI 3.14159265358979323846 /* the double nearest pi, as math.pi */
 #endif
@@ -21,17 +23,6 @@
 
 int sains_update_size(void) { return N_ERR; }
 int sains_update_max_rows(void) { return SMALL_M; }
-
-/* sains.attitude.quat_mult, scalar last */
-static void u_qmul(const double a[4], const double b[4], double out[4])
-{
-    double ax = a[0], ay = a[1], az = a[2], aw = a[3];
-    double bx = b[0], by = b[1], bz = b[2], bw = b[3];
-    out[0] = aw * bx + ax * bw + ay * bz - az * by;
-    out[1] = aw * by - ax * bz + ay * bw + az * bx;
-    out[2] = aw * bz + ax * by - ay * bx + az * bw;
-    out[3] = aw * bw - ax * bx - ay * by - az * bz;
-}
 
 /* sains.attitude.quat_normalize (in place) */
 static void u_qnormalize(double q[4])
@@ -94,8 +85,8 @@ static void u_level_turn(double lat0, double lon0, double lat1, double lon1, dou
     double s0 = sin(0.5 * lat0 - 0.25 * M_PI), c0 = cos(0.5 * lat0 - 0.25 * M_PI);
     const double qa[4] = {-s1, 0.0, 0.0, c1}, qb[4] = {0.0, 0.0, -sz, cz}, qc[4] = {-s0, 0.0, 0.0, c0};
     double t[4], q[4];
-    u_qmul(qb, qc, t);
-    u_qmul(qa, t, q);
+    qmul(qb, qc, t);
+    qmul(qa, t, q);
     if (!(q[3] >= 0.0))
         for (int i = 0; i < 4; i++)
             q[i] = -q[i];
@@ -126,7 +117,7 @@ static void u_inject(double *nav, double *sens, const double *d)
     const double *q_lc = nav + 6;
     if (d[0] == 0.0 && d[1] == 0.0) {
         u_rv2q(d + 6, r);
-        u_qmul(r, q_lc, q);
+        qmul(r, q_lc, q);
     } else {
         double c[3][3], phi[3], rho[3];
         double p0 = sin(lon0) * d[0], p1 = -cos(lon0) * d[0], p2 = d[1];
@@ -135,9 +126,9 @@ static void u_inject(double *nav, double *sens, const double *d)
             phi[i] = d[6 + i] + (c[i][0] * p0 + c[i][1] * p1 + c[i][2] * p2);
         u_level_turn(lat0, lon0, lat1, lon1, rho);
         u_rv2q(phi, r);
-        u_qmul(r, q_lc, t);
+        qmul(r, q_lc, t);
         u_rv2q(rho, r);
-        u_qmul(r, t, q);
+        qmul(r, t, q);
     }
     u_qnormalize(q);
     nav[0] = lat1;
