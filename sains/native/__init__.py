@@ -23,8 +23,11 @@ it).  The library is loaded with ctypes: plain C, no Python API, so one build se
 interpreter and every FMU that carries this package (``fmus/build.py`` copies the package whole).
 
 Each kernel does only what it transcribes and hands the rest back (a turning case, a gravity
-refresh, the covariance propagation), and ``tests/test_native.py`` checks that the two give the same
-bits.  ``SAINS_NATIVE=0`` in the environment turns the kernels off (read at import); the functions
+refresh, the end of a covariance interval), and ``tests/test_native.py`` checks that the two give the
+same bits.  The Python references of ``update.c`` and ``propagate.c`` write their sums out in one
+order (scalar sums, :func:`sains.ekf.matmul_in_order`) where they used numpy's matrix products, whose
+order BLAS chooses by CPU: a reordering against the code before them, bounded in README ("Measured
+speed") with ``benchmarks/compare_results.py``.  ``SAINS_NATIVE=0`` in the environment turns the kernels off (read at import); the functions
 below are then None, as when the library is missing or of another interface version.
 """
 
