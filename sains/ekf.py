@@ -718,6 +718,12 @@ def _nav_from_state(st: np.ndarray) -> NavState:
     return NavState(v[0], v[1], v[2], st[3:6].copy(), st[6:10].copy())
 
 
+#: the compiled update and propagation (sains/native) are written for this error state: its size, the
+#: most rows of a small update and the indices of the model states they touch; else they are not used
+_NATIVE_FITS = (native.UPDATE_SIZE == N_ERR and native.UPDATE_MAX_ROWS == SMALL_UPDATE_ROWS
+                and bool(native.PROPAGATE_LAYOUT)
+                and all(IDX[k].start == i for k, i in native.PROPAGATE_LAYOUT.items()))
+
 #: the consider states as a byte mask, for the compiled update
 _CONSIDER_MASK = np.zeros(N_ERR, dtype=np.uint8)
 _CONSIDER_MASK[CONSIDER] = 1
@@ -1043,7 +1049,7 @@ class SainsEkf:
         f_meas = self._acc_dv / dt
         omega_meas = self._acc_dth / dt
         self._last_f_meas, self._last_omega_meas = f_meas, omega_meas
-        if native.PROPAGATE is not None and self._turn is None and self.recorder is None:
+        if native.PROPAGATE is not None and _NATIVE_FITS and self._turn is None and self.recorder is None:
             self._propagate_native(f_meas, omega_meas, dt)
             return
         F = error_jacobian(self.body, self.gravity, self.nav, self.sens, f_meas, omega_meas)
@@ -1119,7 +1125,7 @@ class SainsEkf:
         """Move the estimate by ``dx`` (zero on the consider states) and re-express the covariance
         about it: ``P <- J P J^T``, ``J`` the identity but for rows 6-8 (:func:`reset_rows`); compiled
         when the kernels are (the same bits) and there is no recorder."""
-        if native.INJECT_RESET is not None and self.recorder is None:
+        if native.INJECT_RESET is not None and _NATIVE_FITS and self.recorder is None:
             st = _nav_array(self.nav)
             sens = np.array(self.sens, dtype=float)
             P = np.array(self.P, dtype=float, order="C")
@@ -1144,7 +1150,7 @@ class SainsEkf:
         """:meth:`_apply` of an update of at most :data:`SMALL_UPDATE_ROWS` rows: the compiled kernel
         when there is one (and no recorder), else :func:`small_update` and the injection in Python."""
         kernel = native.UPDATE_SMALL
-        if kernel is not None and self.recorder is None:
+        if kernel is not None and _NATIVE_FITS and self.recorder is None:
             innov = np.ascontiguousarray(innov, dtype=float)
             H = np.ascontiguousarray(H, dtype=float)
             R = np.ascontiguousarray(R, dtype=float)

@@ -34,6 +34,8 @@ def test_the_kernels_are_built_and_loaded():
     assert None not in (native.MECHANIZATION, native.SH_SCALAR, native.UPDATE_SMALL, native.INJECT_RESET,
                         native.PROPAGATE, native.SENSE_STATIC), native.describe()
     assert native.describe().startswith("compiled")
+    from sains.ekf import _NATIVE_FITS
+    assert _NATIVE_FITS  # the compiled update and propagation are written for this error state
 
 
 def test_the_gravity_kernel_gives_the_python_bits_at_every_low_degree():

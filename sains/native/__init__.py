@@ -46,6 +46,7 @@ __all__ = [
     "MECHANIZATION",
     "PARAM_SIZE",
     "PROPAGATE",
+    "PROPAGATE_LAYOUT",
     "PROPAGATE_SIZE",
     "SENSE_STATIC",
     "SENSING_SIZE",
@@ -74,6 +75,9 @@ ACCEPTED = 1
 UPDATE_SIZE, UPDATE_MAX_ROWS = 53, 3
 #: ``sains_propagate_size()``: 100 N_ERR plus the length of its parameter array (propagate.c's PR_LAST)
 PROPAGATE_SIZE = 53 * 100 + 16
+#: the error-state indices ``propagate.c`` was written for (its I_BA ... I_DGU), read from the library
+#: (empty without it): sains.ekf uses the compiled update and propagation only when they are its own
+PROPAGATE_LAYOUT: dict[str, int] = {}
 #: the length of ``sains_sense_static``'s array of constant frames (sensing.c's FR_LAST)
 SENSING_SIZE = 27
 #: the highest degree of ``sains_sh_scalar`` (gravity_sh.c's SH_MAX, sains.gravity._SCALAR_MAX_DEGREE)
@@ -112,6 +116,9 @@ def _load():
         prop = lib.sains_propagate
         prop.restype = None
         prop.argtypes = [ctypes.c_void_p] * 8
+        layout = (ctypes.c_int * 8)()
+        lib.sains_propagate_layout(layout)
+        PROPAGATE_LAYOUT.update(zip(("ba", "bg", "xa", "xg", "na", "ng", "dfl", "dgu"), list(layout)))
         sense = lib.sains_sense_static
         sense.restype = None
         sense.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double] + [ctypes.c_void_p] * 5

@@ -24,6 +24,15 @@ enum { PR_A, PR_E2, PR_OMEGA, PR_LAT, PR_H, PR_VE, PR_VN, PR_VU, PR_QX, PR_QY, P
 
 int sains_propagate_size(void) { return N_ERR * 100 + PR_LAST; }
 
+/* the error-state indices this file was written for (ba, bg, xa, xg, na, ng, dfl, dgu), for the
+ * loader to compare with sains.ekf.IDX */
+void sains_propagate_layout(int out[8])
+{
+    const int idx[8] = {I_BA, I_BG, I_XA, I_XG, I_NA, I_NG, I_DFL, I_DGU};
+    for (int i = 0; i < 8; i++)
+        out[i] = idx[i];
+}
+
 /* sains.ekf.dynamics_rows: F's first N_DYN rows.  sens: the N_ERR - 9 model parameters; f, w: the
  * interval's mean measured specific force and rate; g: the 21 gravity samples. */
 static void dynamics_rows(const double *prm, const double *sens, const double *f, const double *w,
