@@ -468,7 +468,7 @@ def dynamics_rows(body: Body, nav: NavState, sens: np.ndarray, f_meas_c_mps2, om
     out in the order sains/native/propagate.c transcribes (each sum over the inner index, zeros
     included, left to right)."""
     a0, a1, a2 = np.asarray(f_meas_c_mps2, dtype=float).tolist()
-    w0, w1, w2m = np.asarray(omega_meas_c_radps, dtype=float).tolist()
+    wm = tuple(np.asarray(omega_meas_c_radps, dtype=float).tolist())
     sv_ = np.asarray(sens, dtype=float).tolist()
     lat, h = float(nav.lat_rad), float(nav.h_m)
     ve, vn, vu = np.asarray(nav.v_l_mps, dtype=float).tolist()
@@ -487,7 +487,7 @@ def dynamics_rows(body: Body, nav: NavState, sens: np.ndarray, f_meas_c_mps2, om
     xy, xz, yx, yz, zx, zy = sv_[i_na:i_na + 6]
     # a_c = a - (Y(na) + diag(xa)) a - ba, Y = [[0, xz, -xy], [-yz, 0, yx], [zy, -zx, 0]]
     ups = ((0.0 + xa[0], xz + 0.0, -xy + 0.0), (-yz + 0.0, 0.0 + xa[1], yx + 0.0), (zy + 0.0, -zx + 0.0, 0.0 + xa[2]))
-    am, wm = (a0, a1, a2), (w0, w1, w2m)
+    am = (a0, a1, a2)
     a_c = [am[i] - (ups[i][0] * a0 + ups[i][1] * a1 + ups[i][2] * a2) - ba[i] for i in range(3)]
     f_l = [c[i][0] * a_c[0] + c[i][1] * a_c[1] + c[i][2] * a_c[2] for i in range(3)]
     w_im = (0.0, om * math.cos(lat), om * math.sin(lat))  # omega_im_l
@@ -514,13 +514,8 @@ def dynamics_rows(body: Body, nav: NavState, sens: np.ndarray, f_meas_c_mps2, om
     sk_w = ((0.0, -wsum[2], wsum[1]), (wsum[2], 0.0, -wsum[0]), (-wsum[1], wsum[0], 0.0))
     sk_f = ((0.0, -f_l[2], f_l[1]), (f_l[2], 0.0, -f_l[0]), (-f_l[1], f_l[0], 0.0))
     sk_il = ((0.0, -w_il[2], w_il[1]), (w_il[2], 0.0, -w_il[0]), (-w_il[1], w_il[0], 0.0))
-    # nonorthogonality_jacobian of the measured force and rate
-    nj_a = ((-a2, a1, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, a2, -a0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0, -a1, a0))
-    nj_w = ((-w2m, w1, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, w2m, -w0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0, -w1, w0))
     e_lat, e_lon, e_h = GRADIENT_STEPS
     d_lat, d_lon, d_h = 2.0 * e_lat, 2.0 * e_lon, 2.0 * e_h
-    j_ba, j_xa, j_na = IDX["ba"].start, IDX["xa"].start, IDX["na"].start
-    j_bg, j_xg, j_ng = IDX["bg"].start, IDX["xg"].start, IDX["ng"].start
     for i in range(3):
         r = F[3 + i]
         s0, s1, s2 = sv[i]
@@ -530,11 +525,7 @@ def dynamics_rows(body: Body, nav: NavState, sens: np.ndarray, f_meas_c_mps2, om
         for j in range(3):
             r[3 + j] = -sk_w[i][j] + (s0 * dwml_dv[0][j] + s1 * dwml_dv[1][j] + s2 * dwml_dv[2][j])
             r[6 + j] = -sk_f[i][j]
-            r[j_ba + j] = -c[i][j]
-            r[j_xa + j] = -c[i][j] * am[j]
-        n0, n1, n2 = -c[i][0], -c[i][1], -c[i][2]
-        for j in range(6):
-            r[j_na + j] = n0 * nj_a[0][j] + n1 * nj_a[1][j] + n2 * nj_a[2][j]
+        _triad_columns(r, c[i], am, IDX["ba"].start, IDX["xa"].start, IDX["na"].start)
     # omitted deflection: the horizontal gravity the filter's field lacks is g_up * [eta, xi]
     F[3][IDX["dfl"].start + 1] = g[20]
     F[4][IDX["dfl"].start] = g[20]
@@ -547,12 +538,22 @@ def dynamics_rows(body: Body, nav: NavState, sens: np.ndarray, f_meas_c_mps2, om
         for j in range(3):
             r[3 + j] = -dwml_dv[i][j]
             r[6 + j] = -sk_il[i][j]
-            r[j_bg + j] = -c[i][j]
-            r[j_xg + j] = -c[i][j] * wm[j]
-        n0, n1, n2 = -c[i][0], -c[i][1], -c[i][2]
-        for j in range(6):
-            r[j_ng + j] = n0 * nj_w[0][j] + n1 * nj_w[1][j] + n2 * nj_w[2][j]
+        _triad_columns(r, c[i], wm, IDX["bg"].start, IDX["xg"].start, IDX["ng"].start)
     return np.array(F)
+
+
+def _triad_columns(r: list, c_i, m, j_b: int, j_x: int, j_n: int) -> None:
+    """Row ``r`` of F on one triad's bias, scale and nonorthogonality states (from ``j_b``, ``j_x``,
+    ``j_n``): ``-mat_lc``, ``-mat_lc diag(m)`` and ``-mat_lc Y'(m)`` (:func:`nonorthogonality_jacobian`
+    of the measured ``m``), for ``c_i`` the row of ``mat_lc``; the sums written out."""
+    x, y, z = m
+    nj = ((-z, y, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, z, -x, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0, -y, x))
+    for j in range(3):
+        r[j_b + j] = -c_i[j]
+        r[j_x + j] = -c_i[j] * m[j]
+    n0, n1, n2 = -c_i[0], -c_i[1], -c_i[2]
+    for j in range(6):
+        r[j_n + j] = n0 * nj[0][j] + n1 * nj[1][j] + n2 * nj[2][j]
 
 
 #: the error states with dynamics (position, velocity, attitude): ``error_jacobian`` has no
@@ -708,12 +709,13 @@ def sum_in_order(terms):
 
 
 def _nav_array(nav: NavState) -> np.ndarray:
-    """The estimate as the compiled update's state array ``(lat, lon, h, v_l, q_lc)``."""
+    """The estimate as the compiled kernels' state array ``(lat, lon, h, v_l, q_lc)`` (the first ten
+    entries of the mechanization's)."""
     return np.array([nav.lat_rad, nav.lon_rad, nav.h_m, *nav.v_l_mps.tolist(), *nav.q_lc.tolist()])
 
 
 def _nav_from_state(st: np.ndarray) -> NavState:
-    """The estimate from the compiled update's state array (:func:`_nav_array`)."""
+    """The estimate from the first ten entries of a compiled kernel's state array (:func:`_nav_array`)."""
     v = st.tolist()
     return NavState(v[0], v[1], v[2], st[3:6].copy(), st[6:10].copy())
 
@@ -994,10 +996,9 @@ class SainsEkf:
         g = self.mech._g.native_terms()
         if g is None:
             return 0, native.GRAVITY_MOVE  # no gravity key yet: the Python path makes it
-        nav = self.nav
         sens = np.ascontiguousarray(self.sens, dtype=np.float64)
-        st = np.array((nav.lat_rad, nav.lon_rad, nav.h_m, *nav.v_l_mps.tolist(), *nav.q_lc.tolist(), self.t_nav_s,
-                       self._acc_dt, *self._acc_dv.tolist(), *self._acc_dth.tolist(), *self._omega_c.tolist()))
+        st = np.concatenate((_nav_array(self.nav), (self.t_nav_s, self._acc_dt, *self._acc_dv.tolist(),
+                                                    *self._acc_dth.tolist(), *self._omega_c.tolist())))
         body, mech = self.body, self.mech
         prm = np.array((body.a_m, body.e2, body.omega_radps, *g, *mech.deflection_rad, mech.dg_up_mps2,
                         TURN_RATE_RADPS, self.cfg.cov_dt_s - 1e-9))
@@ -1005,7 +1006,7 @@ class SainsEkf:
         done = native.MECHANIZATION(st.ctypes.data, prm.ctypes.data, sens.ctypes.data, _NATIVE_SENS_OFFSETS,
                                     addr[0] + 24 * j, addr[1] + 24 * j, addr[2] + 8 * j, n - j, ctypes.byref(why))
         if done:
-            self.nav = NavState(float(st[0]), float(st[1]), float(st[2]), st[3:6].copy(), st[6:10].copy())
+            self.nav = _nav_from_state(st)
             self.t_nav_s, self._acc_dt = float(st[10]), float(st[11])
             self._acc_dv = st[12:15].copy()
             self._acc_dth = st[15:18].copy()
@@ -1050,34 +1051,34 @@ class SainsEkf:
         omega_meas = self._acc_dth / dt
         self._last_f_meas, self._last_omega_meas = f_meas, omega_meas
         if native.PROPAGATE is not None and _NATIVE_FITS and self._turn is None and self.recorder is None:
-            self._propagate_native(f_meas, omega_meas, dt)
-            return
-        F = error_jacobian(self.body, self.gravity, self.nav, self.sens, f_meas, omega_meas)
-        if self._turn is not None:  # interval means of the attitude-dependent terms
-            t = {k: v / dt for k, v in self._turn.items()}
-            F[3:6, 6:9] = -skew(t["f_l"])
-            F[3:6, IDX["ba"]] = -t["c"]
-            F[3:6, IDX["xa"]] = -t["ca"]
-            F[3:6, IDX["na"]] = -t["cna"]
-            F[6:9, IDX["bg"]] = -t["c"]
-            F[6:9, IDX["xg"]] = -t["cw"]
-            F[6:9, IDX["ng"]] = -t["cnw"]
-            self._turn = None
-        phi_top = transition_rows(F, dt)
-        self.P = propagate_blocked(self.P, phi_top, self._qc_diag, dt)
+            self.P = self._propagated_native(f_meas, omega_meas, dt)
+        else:
+            F = error_jacobian(self.body, self.gravity, self.nav, self.sens, f_meas, omega_meas)
+            if self._turn is not None:  # interval means of the attitude-dependent terms
+                t = {k: v / dt for k, v in self._turn.items()}
+                F[3:6, 6:9] = -skew(t["f_l"])
+                F[3:6, IDX["ba"]] = -t["c"]
+                F[3:6, IDX["xa"]] = -t["ca"]
+                F[3:6, IDX["na"]] = -t["cna"]
+                F[6:9, IDX["bg"]] = -t["c"]
+                F[6:9, IDX["xg"]] = -t["cw"]
+                F[6:9, IDX["ng"]] = -t["cnw"]
+                self._turn = None
+            phi_top = transition_rows(F, dt)
+            self.P = propagate_blocked(self.P, phi_top, self._qc_diag, dt)
+            if self.recorder is not None:
+                phi = np.eye(N_ERR)
+                phi[:N_DYN] = phi_top
+                self.recorder.append(("propagate", phi, self._qc_diag, dt, self.t_nav_s,
+                                      (self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)))
         self.p_version += 1
-        if self.recorder is not None:
-            phi = np.eye(N_ERR)
-            phi[:N_DYN] = phi_top
-            self.recorder.append(("propagate", phi, self._qc_diag, dt, self.t_nav_s,
-                                  (self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)))
         self._acc_dt = 0.0
         self._acc_dv[:] = 0.0
         self._acc_dth[:] = 0.0
 
-    def _propagate_native(self, f_meas: np.ndarray, omega_meas: np.ndarray, dt: float) -> None:
-        """:meth:`propagate_covariance` without a turn, by sains/native/propagate.c (the same bits):
-        the gravity samples in Python, the rest in C."""
+    def _propagated_native(self, f_meas: np.ndarray, omega_meas: np.ndarray, dt: float) -> np.ndarray:
+        """The covariance :meth:`propagate_covariance` makes without a turn, by sains/native/propagate.c
+        (the same bits): the gravity samples in Python, the rest in C."""
         g = np.array(gravity_samples(self.body, self.gravity, self.nav))
         nav, b = self.nav, self.body
         prm = np.array([b.a_m, b.e2, b.omega_radps, float(nav.lat_rad), float(nav.h_m), *nav.v_l_mps.tolist(),
@@ -1088,11 +1089,7 @@ class SainsEkf:
         omega_meas = np.ascontiguousarray(omega_meas, dtype=float)
         native.PROPAGATE(P.ctypes.data, prm.ctypes.data, sens.ctypes.data, f_meas.ctypes.data,
                          omega_meas.ctypes.data, g.ctypes.data, self._qc_diag.ctypes.data, None)
-        self.P = P
-        self.p_version += 1
-        self._acc_dt = 0.0
-        self._acc_dv[:] = 0.0
-        self._acc_dth[:] = 0.0
+        return P
 
     # -- updates ---------------------------------------------------------------------
     def _apply(self, innov: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float, kind: str = ""):
@@ -1131,19 +1128,21 @@ class SainsEkf:
             P = np.array(self.P, dtype=float, order="C")
             dx = np.ascontiguousarray(dx, dtype=float)
             native.INJECT_RESET(P.ctypes.data, st.ctypes.data, sens.ctypes.data, dx.ctypes.data)
-            self.nav, self.sens, self.P = _nav_from_state(st), sens, P
-            self.p_version += 1
-            self._corr = None
+            self._take_estimate(_nav_from_state(st), sens, P)
             return
         nav0 = self.nav
-        self.nav, self.sens = _inject(self.nav, self.sens, dx)
-        rows = _reset_rows(nav0.lat_rad, nav0.lon_rad, self.nav.lat_rad, self.nav.lon_rad, dx.tolist())
-        self.P = _apply_reset(self.P, rows)
-        self.p_version += 1
+        nav1, sens1 = _inject(nav0, self.sens, dx)
+        rows = _reset_rows(nav0.lat_rad, nav0.lon_rad, nav1.lat_rad, nav1.lon_rad, dx.tolist())
         if self.recorder is not None:
             a = np.zeros((3, 9))
             a[:, RESET_COLUMNS] = rows
             self.recorder.append(("reset", a))
+        self._take_estimate(nav1, sens1, _apply_reset(self.P, rows))
+
+    def _take_estimate(self, nav: NavState, sens: np.ndarray, P: np.ndarray) -> None:
+        """An update's estimate and covariance; the corrections of the increments follow the estimates."""
+        self.nav, self.sens, self.P = nav, sens, P
+        self.p_version += 1
         self._corr = None
 
     def _apply_small(self, innov, H, R, gate: float, kind: str):
@@ -1162,9 +1161,7 @@ class SainsEkf:
                             _CONSIDER_MASK.ctypes.data, st.ctypes.data, sens.ctypes.data, ctypes.byref(nis))
             if status != native.ACCEPTED:
                 return False, nis.value
-            self.nav, self.sens, self.P = _nav_from_state(st), sens, P
-            self.p_version += 1
-            self._corr = None
+            self._take_estimate(_nav_from_state(st), sens, P)
             return True, nis.value
         ok, nis, P, K, dx = small_update(self.P, H, R, innov, gate)
         if not ok:

@@ -200,6 +200,16 @@ def _random_covariance(rng, n=53):
     return a @ a.T / n + np.diag(10.0 ** rng.uniform(-12, 0, n))
 
 
+def _random_nav(rng, v_max_mps: float) -> NavState:
+    """An estimate anywhere to 86 deg of latitude, heights +-5 km, velocities to ``v_max_mps``, any attitude."""
+    return NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3),
+                    rng.uniform(-v_max_mps, v_max_mps, 3), rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)))
+
+
+def _copy_nav(nav: NavState) -> NavState:
+    return NavState(nav.lat_rad, nav.lon_rad, nav.h_m, nav.v_l_mps.copy(), nav.q_lc.copy())
+
+
 def _update_case(rng, kind):
     """(H, R, innovation) of one update: the altimeter's and the ZUPT's selections, and dense rows as
     the odometer's and a star's, of 1-3 rows."""
@@ -236,14 +246,12 @@ def test_the_update_kernel_gives_the_python_bits_for_random_updates(monkeypatch)
         kind = ("alt", "zupt", "dense")[i % 3]
         H, R, innov = _update_case(rng, kind)
         P = _random_covariance(rng)
-        nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3),
-                       rng.uniform(-3.0, 3.0, 3), rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)))
+        nav = _random_nav(rng, 3.0)
         sens = rng.uniform(-1e-3, 1e-3, a.sens.shape)
         gate = float(rng.choice([np.inf, 3.0, 30.0]))
         got = []
         for ekf, kern in ((a, kernel), (b, None)):
-            ekf.nav, ekf.sens, ekf.P = NavState(nav.lat_rad, nav.lon_rad, nav.h_m, nav.v_l_mps.copy(),
-                                                nav.q_lc.copy()), sens.copy(), P.copy()
+            ekf.nav, ekf.sens, ekf.P = _copy_nav(nav), sens.copy(), P.copy()
             monkeypatch.setattr(native, "UPDATE_SMALL", kern)
             ok, nis = ekf._apply(innov, H, R, gate, kind)
             got.append((ok, np.float64(nis).tobytes(), _state(ekf)))
@@ -263,14 +271,12 @@ def test_the_inject_reset_kernel_gives_the_python_bits_for_a_star_frames_correct
     kernel = native.INJECT_RESET
     for i in range(1000):
         P = _random_covariance(rng)
-        nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3),
-                       rng.uniform(-3.0, 3.0, 3), rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)))
+        nav = _random_nav(rng, 3.0)
         dx = rng.standard_normal(53) * 10.0 ** rng.uniform(-9, -2, 53)
         if i % 4 == 0:
             dx[0:2] = 0.0  # no position change: the attitude turn alone
         for ekf, kern in ((a, kernel), (b, None)):
-            ekf.nav, ekf.sens, ekf.P = NavState(nav.lat_rad, nav.lon_rad, nav.h_m, nav.v_l_mps.copy(),
-                                                nav.q_lc.copy()), a.sens * 0.0 + 1e-4, P.copy()
+            ekf.nav, ekf.sens, ekf.P = _copy_nav(nav), a.sens * 0.0 + 1e-4, P.copy()
             monkeypatch.setattr(native, "INJECT_RESET", kern)
             ekf._inject_and_reset(dx)
         assert _state(a) == _state(b), f"correction {i}"
@@ -295,14 +301,12 @@ def test_the_propagation_kernel_gives_the_python_bits_for_random_intervals(field
 
     for i in range(500):
         P = _random_covariance(rng)
-        nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3),
-                       rng.uniform(-30.0, 30.0, 3), rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)))
+        nav = _random_nav(rng, 30.0)
         sens = rng.uniform(-2e-3, 2e-3, a.sens.shape)
         dt = rng.uniform(0.05, 2.0)
         dv, dth = rng.uniform(-5.0, 5.0, 3) * dt, rng.uniform(-1e-3, 1e-3, 3) * dt
         for ekf, kern in ((a, counted), (b, None)):
-            ekf.nav, ekf.sens, ekf.P = NavState(nav.lat_rad, nav.lon_rad, nav.h_m, nav.v_l_mps.copy(),
-                                                nav.q_lc.copy()), sens.copy(), P.copy()
+            ekf.nav, ekf.sens, ekf.P = _copy_nav(nav), sens.copy(), P.copy()
             ekf._acc_dt, ekf._acc_dv, ekf._acc_dth = dt, dv.copy(), dth.copy()
             monkeypatch.setattr(native, "PROPAGATE", kern)
             ekf.propagate_covariance()
@@ -324,8 +328,7 @@ def test_the_propagation_kernel_forms_the_python_error_dynamics_bit_for_bit():
     rng = np.random.default_rng(4)
     a = _filter(body, grav, 0.3, 1.1, 0.0)
     for i in range(5000):
-        nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 5e3),
-                       rng.uniform(-30.0, 30.0, 3), rotvec_to_quat(rng.uniform(-3.0, 3.0, 3)))
+        nav = _random_nav(rng, 30.0)
         sens = rng.uniform(-2e-3, 2e-3, a.sens.shape)
         f, w = rng.uniform(-5.0, 5.0, 3), rng.uniform(-1e-3, 1e-3, 3)
         g = gravity_samples(body, grav, nav)

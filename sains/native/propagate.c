@@ -33,6 +33,20 @@ void sains_propagate_layout(int out[8])
         out[i] = idx[i];
 }
 
+/* sains.ekf._triad_columns: row r of F on one triad's bias, scale and nonorthogonality states */
+static void triad_columns(double *r, const double c_i[3], const double m[3], int j_b, int j_x, int j_n)
+{
+    const double x = m[0], y = m[1], z = m[2];
+    const double nj[3][6] = {{-z, y, 0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, z, -x, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0, -y, x}};
+    for (int j = 0; j < 3; j++) {
+        r[j_b + j] = -c_i[j];
+        r[j_x + j] = -c_i[j] * m[j];
+    }
+    double n0 = -c_i[0], n1 = -c_i[1], n2 = -c_i[2];
+    for (int j = 0; j < 6; j++)
+        r[j_n + j] = n0 * nj[0][j] + n1 * nj[1][j] + n2 * nj[2][j];
+}
+
 /* sains.ekf.dynamics_rows: F's first N_DYN rows.  sens: the N_ERR - 9 model parameters; f, w: the
  * interval's mean measured specific force and rate; g: the 21 gravity samples. */
 static void dynamics_rows(const double *prm, const double *sens, const double *f, const double *w,
@@ -41,7 +55,7 @@ static void dynamics_rows(const double *prm, const double *sens, const double *f
     const double a = prm[PR_A], e2 = prm[PR_E2], om = prm[PR_OMEGA], lat = prm[PR_LAT], h = prm[PR_H];
     const double ve = prm[PR_VE], vn = prm[PR_VN], vu = prm[PR_VU];
     const double x = prm[PR_QX], y = prm[PR_QY], z = prm[PR_QZ], qw = prm[PR_QW];
-    const double a0 = f[0], a1 = f[1], a2 = f[2], w0 = w[0], w1 = w[1], w2m = w[2];
+    const double a0 = f[0], a1 = f[1], a2 = f[2];
     double sl = sin(lat), cl = cos(lat);
     double tl = sl / cl;
     double w2 = 1.0 - e2 * sl * sl;
@@ -61,7 +75,7 @@ static void dynamics_rows(const double *prm, const double *sens, const double *f
     const double ups[3][3] = {{0.0 + xa[0], xz + 0.0, -xy + 0.0},
                               {-yz + 0.0, 0.0 + xa[1], yx + 0.0},
                               {zy + 0.0, -zx + 0.0, 0.0 + xa[2]}};
-    const double am[3] = {a0, a1, a2}, wm[3] = {w0, w1, w2m};
+    const double am[3] = {a0, a1, a2};
     double a_c[3], f_l[3], w_il[3];
     for (int i = 0; i < 3; i++)
         a_c[i] = am[i] - (ups[i][0] * a0 + ups[i][1] * a1 + ups[i][2] * a2) - ba[i];
@@ -96,10 +110,6 @@ static void dynamics_rows(const double *prm, const double *sens, const double *f
     const double sk_w[3][3] = {{0.0, -wsum[2], wsum[1]}, {wsum[2], 0.0, -wsum[0]}, {-wsum[1], wsum[0], 0.0}};
     const double sk_f[3][3] = {{0.0, -f_l[2], f_l[1]}, {f_l[2], 0.0, -f_l[0]}, {-f_l[1], f_l[0], 0.0}};
     const double sk_il[3][3] = {{0.0, -w_il[2], w_il[1]}, {w_il[2], 0.0, -w_il[0]}, {-w_il[1], w_il[0], 0.0}};
-    const double nj_a[3][6] = {{-a2, a1, 0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, a2, -a0, 0.0, 0.0},
-                               {0.0, 0.0, 0.0, 0.0, -a1, a0}};
-    const double nj_w[3][6] = {{-w2m, w1, 0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, w2m, -w0, 0.0, 0.0},
-                               {0.0, 0.0, 0.0, 0.0, -w1, w0}};
     const double d_lat = 2.0 * prm[PR_GRAD_LAT], d_lon = 2.0 * prm[PR_GRAD_LON], d_h = 2.0 * prm[PR_GRAD_H];
     for (int i = 0; i < 3; i++) {
         double *r = F[3 + i];
@@ -110,12 +120,8 @@ static void dynamics_rows(const double *prm, const double *sens, const double *f
         for (int j = 0; j < 3; j++) {
             r[3 + j] = -sk_w[i][j] + (s0 * dwml_dv[0][j] + s1 * dwml_dv[1][j] + s2 * dwml_dv[2][j]);
             r[6 + j] = -sk_f[i][j];
-            r[I_BA + j] = -c[i][j];
-            r[I_XA + j] = -c[i][j] * am[j];
         }
-        double n0 = -c[i][0], n1 = -c[i][1], n2 = -c[i][2];
-        for (int j = 0; j < 6; j++)
-            r[I_NA + j] = n0 * nj_a[0][j] + n1 * nj_a[1][j] + n2 * nj_a[2][j];
+        triad_columns(r, c[i], am, I_BA, I_XA, I_NA);
     }
     F[3][I_DFL + 1] = g[20];
     F[4][I_DFL] = g[20];
@@ -128,12 +134,8 @@ static void dynamics_rows(const double *prm, const double *sens, const double *f
         for (int j = 0; j < 3; j++) {
             r[3 + j] = -dwml_dv[i][j];
             r[6 + j] = -sk_il[i][j];
-            r[I_BG + j] = -c[i][j];
-            r[I_XG + j] = -c[i][j] * wm[j];
         }
-        double n0 = -c[i][0], n1 = -c[i][1], n2 = -c[i][2];
-        for (int j = 0; j < 6; j++)
-            r[I_NG + j] = n0 * nj_w[0][j] + n1 * nj_w[1][j] + n2 * nj_w[2][j];
+        triad_columns(r, c[i], w, I_BG, I_XG, I_NG);
     }
 }
 

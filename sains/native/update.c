@@ -237,6 +237,16 @@ static int u_small_inverse(int m, double S[SMALL_M][SMALL_M], double inv[SMALL_M
     return 1;
 }
 
+/* a[0] b[0] + a[sa] b[sb] + ... (n terms) from the first term, left to right: sains.ekf.sum_in_order
+ * of the products, the order of every sum over the rows of small_update */
+static inline double dot_in_order(const double *a, int sa, const double *b, int sb, int n)
+{
+    double s = a[0] * b[0];
+    for (int i = 1; i < n; i++)
+        s = s + a[i * sa] * b[i * sb];
+    return s;
+}
+
 /* sains.ekf.small_update followed by SainsEkf._inject_and_reset.  P (N_ERR x N_ERR, row-major), nav
  * (lat, lon, h, v_l[3], q_lc[4]) and sens (N_SENS) are updated in place when the update is
  * accepted and left as they were otherwise.  H: m x N_ERR, R: m x m, innov: m, consider: N_ERR bytes
@@ -280,53 +290,27 @@ int sains_update_small(double *P_, const double *H, const double *R, const doubl
         *nis_out = NAN;
         return 0;
     }
-    for (int j = 0; j < m; j++) {
-        double s = innov[0] * Si[0][j];
-        for (int i = 1; i < m; i++)
-            s = s + innov[i] * Si[i][j];
-        t[j] = s;
-    }
-    double nis = t[0] * innov[0];
-    for (int j = 1; j < m; j++)
-        nis = nis + t[j] * innov[j];
+    for (int j = 0; j < m; j++)
+        t[j] = dot_in_order(innov, 1, &Si[0][j], SMALL_M, m);
+    double nis = dot_in_order(t, 1, innov, 1, m);
     *nis_out = nis;
     if (!isfinite(nis) || nis > gate)
         return 0;
     for (int a = 0; a < N_ERR; a++)
-        for (int j = 0; j < m; j++) {
-            double s = pht[a][0] * Si[0][j];
-            for (int i = 1; i < m; i++)
-                s = s + pht[a][i] * Si[i][j];
-            K[a][j] = consider[a] ? 0.0 : s;
-        }
-    for (int a = 0; a < N_ERR; a++) {
-        double s = K[a][0] * innov[0];
-        for (int j = 1; j < m; j++)
-            s = s + K[a][j] * innov[j];
-        dx[a] = s;
-    }
+        for (int j = 0; j < m; j++)
+            K[a][j] = consider[a] ? 0.0 : dot_in_order(pht[a], 1, &Si[0][j], SMALL_M, m);
     for (int a = 0; a < N_ERR; a++)
-        for (int b = 0; b < N_ERR; b++) {
-            double s = K[a][0] * pht[b][0];
-            for (int j = 1; j < m; j++)
-                s = s + K[a][j] * pht[b][j];
-            kpht[a][b] = s;
-        }
+        dx[a] = dot_in_order(K[a], 1, innov, 1, m);
+    for (int a = 0; a < N_ERR; a++)
+        for (int b = 0; b < N_ERR; b++)
+            kpht[a][b] = dot_in_order(K[a], 1, pht[b], 1, m);
     for (int i = 0; i < m; i++)
-        for (int b = 0; b < N_ERR; b++) {
-            double s = S[i][0] * K[b][0];
-            for (int j = 1; j < m; j++)
-                s = s + S[i][j] * K[b][j];
-            skt[i][b] = s;
-        }
+        for (int b = 0; b < N_ERR; b++)
+            skt[i][b] = dot_in_order(S[i], 1, K[b], 1, m);
     /* out = P - KPHt - KPHt^T + K S K^T, then P = (out + out^T) / 2: out overwrites P */
     for (int a = 0; a < N_ERR; a++)
-        for (int b = 0; b < N_ERR; b++) {
-            double s = K[a][0] * skt[0][b];
-            for (int i = 1; i < m; i++)
-                s = s + K[a][i] * skt[i][b];
-            P[a][b] = P[a][b] - kpht[a][b] - kpht[b][a] + s;
-        }
+        for (int b = 0; b < N_ERR; b++)
+            P[a][b] = P[a][b] - kpht[a][b] - kpht[b][a] + dot_in_order(K[a], 1, &skt[0][b], N_ERR, m);
     for (int a = 0; a < N_ERR; a++)
         for (int b = a; b < N_ERR; b++) {
             double s = 0.5 * (P[a][b] + P[b][a]);
