@@ -64,6 +64,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import native
 from .bodies import Body
 from .constants import (AU_M, C_MPS, GM_SUN_M3PS2, J2000_JD_TDB, JULIAN_YEAR_S, MAS,
                         SCHWARZSCHILD_SUN_M, SECONDS_PER_DAY)
@@ -484,17 +485,17 @@ def star_vectors(cat: Catalogue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 _VECTORS: dict[int, tuple] = {}
 
 
-def _star_vectors_of(cat: Catalogue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`star_vectors` once per catalogue object in this process (read-only results; the
-    entry holds the catalogue, so its ``id`` is not reused while cached)."""
+def _star_table_of(cat: Catalogue) -> np.ndarray:
+    """:func:`star_vectors` once per catalogue object in this process, as one read-only table (n x 7: u0,
+    dist_m, vel_mps; the rows ``sains/native/apparent.c`` reads); the entry holds the catalogue, so its
+    ``id`` is not reused while cached."""
     hit = _VECTORS.get(id(cat))
     if hit is None or hit[0] is not cat:
-        vecs = star_vectors(cat)
-        for v in vecs:
-            v.flags.writeable = False
+        table = np.concatenate([v.reshape(len(cat), -1) for v in star_vectors(cat)], axis=1)
+        table.flags.writeable = False
         if len(_VECTORS) >= 4:
             _VECTORS.clear()
-        hit = _VECTORS[id(cat)] = (cat, vecs)
+        hit = _VECTORS[id(cat)] = (cat, table)
     return hit[1]
 
 
@@ -503,6 +504,20 @@ if hasattr(np, "vecdot"):  # numpy >= 2.0: the fastest row-wise dot product
 else:  # pragma: no cover - numpy 1.26
     def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.einsum("ij,ij->i", a, b)
+
+
+def _dot3(a: np.ndarray, b) -> np.ndarray:
+    """Row-wise dot products over the last axis (3) in one order, ``(a0 b0 + a1 b1) + a2 b2``: the
+    order ``sains/native/apparent.c`` sums in (numpy's ``vecdot`` and ``@`` leave theirs to BLAS)."""
+    return (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]) + a[..., 2] * b[..., 2]
+
+
+def _sum_columns(x: np.ndarray) -> np.ndarray:
+    """The sum over the last axis, first to last (the order of apparent.c)."""
+    s = x[..., 0]
+    for j in range(1, x.shape[-1]):
+        s = s + x[..., j]
+    return s
 
 
 def deflect(u: np.ndarray, obs_pos_m: np.ndarray, deflector_pos_m: np.ndarray,
@@ -530,19 +545,20 @@ def deflect(u: np.ndarray, obs_pos_m: np.ndarray, deflector_pos_m: np.ndarray,
     ``_compute_deflector_position``), to first order in its velocity.  The
     k deflections (8.5 micro-radians at most, at the Sun's limb) are summed,
     the cross terms being below 1e-12 rad.  Stars behind a deflector's disc get a finite
-    (meaningless) value.
+    (meaningless) value.  Every sum runs in one order (:func:`_dot3`, :func:`_sum_columns`), that of
+    ``sains/native/apparent.c``.
     """
     d_pos = np.atleast_2d(deflector_pos_m)
     d_vel = np.atleast_2d(deflector_vel_mps)
     rs = np.atleast_1d(schwarzschild_m)
     b_lim = np.atleast_1d(limit_radius_m)
     g = d_pos - obs_pos_m  # (k,3) deflectors seen from the observer
-    dlt_s = np.maximum(u @ g.T, 0.0) * (1.0 / C_MPS)  # (n,k)
+    dlt_s = np.maximum(_dot3(u[:, None, :], g[None, :, :]), 0.0) * (1.0 / C_MPS)  # (n,k)
     e = dlt_s[:, :, None] * d_vel - g  # (n,k,3) observer minus deflector at closest approach
-    em = np.sqrt(_dot(e, e))  # (n,k)
-    ep = _dot(e, u[:, None, :]) / em
-    w = (rs / em) / np.maximum(1.0 + ep, 0.5 * (b_lim / em) ** 2)  # (n,k)
-    return u * (1.0 - (w * ep).sum(axis=1))[:, None] + np.matmul((w / em)[:, None, :], e)[:, 0, :]
+    em = np.sqrt(_dot3(e, e))  # (n,k)
+    ep = _dot3(e, u[:, None, :]) / em
+    w = (rs / em) / np.maximum(1.0 + ep, 0.5 * ((b_lim / em) * (b_lim / em)))  # (n,k)
+    return u * (1.0 - _sum_columns(w * ep))[:, None] + _sum_columns(((w / em)[:, :, None] * e).swapaxes(1, 2))
 
 
 def aberrate(u: np.ndarray, obs_vel_mps: np.ndarray) -> np.ndarray:
@@ -550,19 +566,20 @@ def aberrate(u: np.ndarray, obs_vel_mps: np.ndarray) -> np.ndarray:
 
     NOVAS ``aberration`` / skyfield ``add_aberration`` / SOFA ``eraAb``:
     ``u' ~ sqrt(1 - b^2) u + (1 + u.b / (1 + sqrt(1 - b^2))) b``, ``b = v/c``,
-    normalised.  Returns unit vectors.
+    normalised.  Returns unit vectors; the sums in the order of ``sains/native/apparent.c``.
     """
     b = np.asarray(obs_vel_mps, dtype=float) / C_MPS
-    bm1 = np.sqrt(1.0 - b @ b)
-    f = 1.0 + (u @ b) / (1.0 + bm1)
+    b0, b1, b2 = b.tolist()
+    bm1 = math.sqrt(1.0 - ((b0 * b0 + b1 * b1) + b2 * b2))
+    f = 1.0 + _dot3(u, b) / (1.0 + bm1)
     out = bm1 * u + f[:, None] * b
-    return out / np.sqrt(_dot(out, out))[:, None]
+    return out / np.sqrt(_dot3(out, out))[:, None]
 
 
 def apparent_directions_j(u0: np.ndarray, dist_m: np.ndarray, vel_mps: np.ndarray, dt_epoch_s: float,
                           obs_pos_m: np.ndarray, obs_vel_mps: np.ndarray, deflectors=None, *,
                           proper_motion: bool = True, parallax: bool = True,
-                          aberration: bool = True) -> np.ndarray:
+                          aberration: bool = True, mat: np.ndarray | None = None) -> np.ndarray:
     """Apparent ICRF unit vectors (n,3) of stars for an observer at barycentric ``obs_pos_m``.
 
     Parameters
@@ -573,21 +590,59 @@ def apparent_directions_j(u0: np.ndarray, dist_m: np.ndarray, vel_mps: np.ndarra
     deflectors : ``(pos_m (k,3), vel_mps (k,3), schwarzschild_m (k,), limit_radius_m (k,))`` of the
         deflecting bodies at ``t``, see :func:`deflect` (None: no light deflection).
     proper_motion, parallax, aberration : switches (for tests).
+    mat : a rotation (3x3) the directions are then turned by (``mat_mj``: the planet-fixed frame).
 
-    Steps 1-4 of the module docstring.
+    Steps 1-4 of the module docstring.  The sums run in one order, the one ``sains/native/apparent.c``
+    transcribes; :func:`apparent_directions` calls it when it is built (the same bits).
     """
     obs_pos_m = np.asarray(obs_pos_m, dtype=float)
     pos = u0 * dist_m[:, None]
     if proper_motion:
-        dt_s = dt_epoch_s + (u0 @ obs_pos_m) / C_MPS  # with the Roemer term of skyfield's Star
+        dt_s = dt_epoch_s + _dot3(u0, obs_pos_m) / C_MPS  # with the Roemer term of skyfield's Star
         pos = pos + vel_mps * dt_s[:, None]
     p = pos - obs_pos_m if parallax else pos
-    u = p / np.sqrt(_dot(p, p))[:, None]
+    u = p / np.sqrt(_dot3(p, p))[:, None]
     if deflectors is not None:
         u = deflect(u, obs_pos_m, *deflectors)
-    if aberration:
-        return aberrate(u, obs_vel_mps)
-    return u / np.sqrt(_dot(u, u))[:, None]
+    u = aberrate(u, obs_vel_mps) if aberration else u / np.sqrt(_dot3(u, u))[:, None]
+    if mat is None:
+        return u
+    return _dot3(u[:, None, :], np.asarray(mat, dtype=float)[None, :, :])
+
+
+def apparent_directions(u0: np.ndarray, dist_m: np.ndarray, vel_mps: np.ndarray, dt_epoch_s: float,
+                        obs_pos_m: np.ndarray, obs_vel_mps: np.ndarray, deflectors=None, *,
+                        proper_motion: bool = True, parallax: bool = True, aberration: bool = True,
+                        mat: np.ndarray | None = None) -> np.ndarray:
+    """:func:`apparent_directions_j`, compiled when the kernels are (``sains/native/apparent.c``, the
+    same bits)."""
+    if native.APPARENT is None:
+        return apparent_directions_j(u0, dist_m, vel_mps, dt_epoch_s, obs_pos_m, obs_vel_mps, deflectors,
+                                     proper_motion=proper_motion, parallax=parallax, aberration=aberration,
+                                     mat=mat)
+    n = len(dist_m)
+    table = np.concatenate([np.reshape(u0, (n, 3)), np.reshape(dist_m, (n, 1)), np.reshape(vel_mps, (n, 3))], axis=1)
+    turn = mat is not None
+    frame = np.concatenate([np.ravel(obs_pos_m), np.ravel(obs_vel_mps),
+                            _frame_tail(mat if turn else np.eye(3), deflectors)])
+    k = 0 if deflectors is None else len(np.atleast_1d(deflectors[2]))
+    flags = (native.APPARENT_PROPER_MOTION * bool(proper_motion) + native.APPARENT_PARALLAX * bool(parallax)
+             + native.APPARENT_ABERRATION * bool(aberration) + native.APPARENT_TURN * turn)
+    return _apparent_compiled(table, dt_epoch_s, frame, k, flags)
+
+
+def _apparent_compiled(table: np.ndarray, dt_epoch_s: float, frame: np.ndarray, k: int, flags: int) -> np.ndarray:
+    """``sains_apparent`` of apparent.c: the stars of ``table`` (n x 7) seen in ``frame``."""
+    table = np.ascontiguousarray(table, dtype=float)
+    frame = np.ascontiguousarray(frame, dtype=float)
+    if k > native.APPARENT_MAX_DEFLECTORS or len(frame) != native.APPARENT_FRAME + native.APPARENT_DEFLECTOR * k:
+        raise ValueError(f"apparent.c's frame: {len(frame)} numbers for {k} deflectors")
+    out = np.empty((len(table), 3))
+    native.APPARENT(len(table), table.ctypes.data, float(dt_epoch_s), C_MPS, frame.ctypes.data, k, flags,
+                    out.ctypes.data)
+    return out
+
+
 
 
 # ----------------------------------------------------------------------------------------------
@@ -638,24 +693,45 @@ class _EpochState(NamedTuple):
     sun_pos_m: np.ndarray
     sun_vel_mps: np.ndarray
     deflectors: tuple | None  # arguments 3-6 of deflect(), or None
+    frame_tail: np.ndarray  # the epoch's part of apparent.c's frame: mat_mj by rows, then the deflectors
 
 
 @dataclass(frozen=True, eq=False)
 class _StarBlock:
-    """Precomputed vectors of a set of catalogue rows."""
+    """Precomputed vectors of a set of catalogue rows: their rows of the star table (n x 7)."""
 
     rows: np.ndarray  # indices into the almanac's catalogue
-    u0: np.ndarray
-    dist_m: np.ndarray
-    vel_mps: np.ndarray
-    pm_radps: np.ndarray = field(repr=False)  # (n,3) d(u)/dt at the epoch, for the coarse place
+    table: np.ndarray = field(repr=False)  # u0, dist_m, vel_mps by star (contiguous)
+    pm_radps: np.ndarray | None = field(default=None, repr=False)  # (n,3) d(u)/dt at the epoch, for the coarse place
+
+    @property
+    def u0(self) -> np.ndarray:
+        return self.table[:, 0:3]
+
+    @property
+    def dist_m(self) -> np.ndarray:
+        return self.table[:, 3]
+
+    @property
+    def vel_mps(self) -> np.ndarray:
+        return self.table[:, 4:7]
 
 
-def _block(rows, u0, dist_m, vel_mps) -> _StarBlock:
+def _block(rows, table: np.ndarray, coarse: bool = False) -> _StarBlock:
     rows = np.asarray(rows)
-    d = dist_m[rows]
-    return _StarBlock(rows, np.ascontiguousarray(u0[rows]), d, np.ascontiguousarray(vel_mps[rows]),
-                      vel_mps[rows] / d[:, None])
+    t = table[rows]
+    return _StarBlock(rows, t, t[:, 4:7] / t[:, 3:4] if coarse else None)
+
+
+def _frame_tail(mat_mj: np.ndarray, deflectors: tuple | None) -> np.ndarray:
+    """The part of apparent.c's frame that is the epoch's: the rotation by rows, then per deflector its
+    position, velocity, 2GM/c^2 and limiting radius."""
+    parts = [np.ravel(mat_mj)]
+    if deflectors is not None:
+        pos, vel, rs, b_lim = (np.asarray(a, dtype=float) for a in deflectors)
+        parts.append(np.concatenate([pos.reshape(-1, 3), vel.reshape(-1, 3), rs.reshape(-1, 1),
+                                     b_lim.reshape(-1, 1)], axis=1).ravel())
+    return np.concatenate(parts)
 
 
 class Almanac:
@@ -700,10 +776,12 @@ class Almanac:
         from .timescales import load_leap_seconds  # TDB - TT at the epoch (1.6 ms at most)
         t_tt = (self.catalogue.epoch_jd_tt - J2000_JD_TDB) * SECONDS_PER_DAY
         self.epoch_tdb_s = t_tt + load_leap_seconds().tdb_minus_tt_s(t_tt)
-        self._u0, self._dist_m, self._vel_mps = _star_vectors_of(self.catalogue)
+        self._table = _star_table_of(self.catalogue)
         self._bright_hip_mag: tuple | None = None  # coarse_pf's HIP numbers and magnitudes of self._bright
-        self._bright = _block(np.flatnonzero(self.catalogue.hp_mag <= self.mag_max),
-                              self._u0, self._dist_m, self._vel_mps)
+        self._bright = _block(np.flatnonzero(self.catalogue.hp_mag <= self.mag_max), self._table, coarse=True)
+        c = self.corrections  # apparent.c's switches
+        self._flags = (native.APPARENT_PROPER_MOTION * c.proper_motion + native.APPARENT_PARALLAX * c.parallax
+                       + native.APPARENT_ABERRATION * c.aberration)
         self._last_state: _EpochState | None = None
         #: the bright stars' coarse catalogue directions of one proper-motion cell: (cell, u (n,3))
         self._coarse_cell: tuple[int, np.ndarray] | None = None
@@ -756,7 +834,7 @@ class Almanac:
         defl = None
         if self.corrections.deflection and self.deflectors:
             defl = (pos[2:], vel[2:], self._rs_m, self._b_lim_m)
-        state = _EpochState(t, mat_mj, omega_m, pos[0], vel[0], pos[1], vel[1], defl)
+        state = _EpochState(t, mat_mj, omega_m, pos[0], vel[0], pos[1], vel[1], defl, _frame_tail(mat_mj, defl))
         self._last_state = state
         return state
 
@@ -788,12 +866,18 @@ class Almanac:
 
     # -- rigorous places -----------------------------------------------------------------------
 
-    def _directions_j(self, st: _EpochState, r_m: np.ndarray, blk: _StarBlock) -> np.ndarray:
-        c = self.corrections
+    def _directions(self, st: _EpochState, r_m: np.ndarray, blk: _StarBlock, pf: bool) -> np.ndarray:
+        """The apparent directions of ``blk``'s stars from ``r_m``: ICRF, or planet-fixed with ``pf``."""
         pos, vel = self._observer(st, r_m)
-        return apparent_directions_j(blk.u0, blk.dist_m, blk.vel_mps, st.t_tdb_s - self.epoch_tdb_s,
-                                     pos, vel, st.deflectors, proper_motion=c.proper_motion,
-                                     parallax=c.parallax, aberration=c.aberration)
+        dt_s = st.t_tdb_s - self.epoch_tdb_s
+        if native.APPARENT is not None:  # apparent_directions_j compiled (the same bits)
+            k = 0 if st.deflectors is None else len(st.deflectors[2])
+            flags = self._flags + (native.APPARENT_TURN if pf else 0)
+            return _apparent_compiled(blk.table, dt_s, np.concatenate((pos, vel, st.frame_tail)), k, flags)
+        c = self.corrections
+        return apparent_directions_j(blk.u0, blk.dist_m, blk.vel_mps, dt_s, pos, vel, st.deflectors,
+                                     proper_motion=c.proper_motion, parallax=c.parallax, aberration=c.aberration,
+                                     mat=st.mat_mj if pf else None)
 
     def _rows(self, hip, index) -> np.ndarray:
         if (hip is None) == (index is None):
@@ -809,8 +893,8 @@ class Almanac:
     def star_directions_j(self, t_tdb_s: float, site_r_m, hip=None, *, index=None) -> np.ndarray:
         """Apparent ICRF (J2000) unit vectors (n,3) of stars seen from a planet-fixed site."""
         rows = self._rows(hip, index)
-        blk = _StarBlock(rows, self._u0[rows], self._dist_m[rows], self._vel_mps[rows], None)
-        return self._directions_j(self._state(t_tdb_s), self._site(site_r_m), blk)
+        blk = _StarBlock(rows, self._table[rows])
+        return self._directions(self._state(t_tdb_s), self._site(site_r_m), blk, pf=False)
 
     def star_directions_pf(self, t_tdb_s: float, site_r_m, hip=None, *, index=None) -> np.ndarray:
         """Fast path: apparent planet-fixed unit vectors (n,3) of a few stars.
@@ -823,9 +907,9 @@ class Almanac:
         index : catalogue rows from :meth:`index_of` (skips the look-up).
         """
         rows = self._rows(hip, index)
-        blk = _StarBlock(rows, self._u0[rows], self._dist_m[rows], self._vel_mps[rows], None)
+        blk = _StarBlock(rows, self._table[rows])
         st = self._state(t_tdb_s)
-        return self._directions_j(st, self._site(site_r_m), blk) @ st.mat_mj.T
+        return self._directions(st, self._site(site_r_m), blk, pf=True)
 
     def stars_pf(self, t_tdb_s: float, lat_rad: float, lon_rad: float, h_m: float, hip=None,
                  above_horizon: bool = True) -> StarsPF:
@@ -841,9 +925,9 @@ class Almanac:
             blk = self._bright
         else:
             rows = self.catalogue.index_of(hip)
-            blk = _StarBlock(rows, self._u0[rows], self._dist_m[rows], self._vel_mps[rows], None)
+            blk = _StarBlock(rows, self._table[rows])
         st = self._state(t_tdb_s)
-        s_m = self._directions_j(st, r_m, blk) @ st.mat_mj.T
+        s_m = self._directions(st, r_m, blk, pf=True)
         az, el = azimuth_elevation(s_m @ mat_lm(lat, lon).T)
         rows = blk.rows
         if hip is None and above_horizon:
@@ -896,7 +980,7 @@ class Almanac:
             blk = self._bright
         else:
             rows = self.catalogue.index_of(hip)
-            blk = _block(rows, self._u0, self._dist_m, self._vel_mps)
+            blk = _block(rows, self._table, coarse=True)
         s_m = self._coarse_u(blk, t) @ self._coarse_mat_mj(t).T
         if blk is self._bright:
             return CoarsePF(*self._bright_columns(), s_m)

@@ -20,6 +20,7 @@ from sains.attitude import quat_to_mat, rotvec_to_quat
 from sains.blocks.ekf import default_config
 from sains.bodies import get_body
 from sains.ekf import IDX, SainsEkf
+from sains.geodesy import geodetic_to_pf
 from sains.gravity import GravityModel, _coeff_rows, _sh_scalar, _sh_scalar_py, _tables, load_field
 from sains.ins import NavState, specific_force_l_stationary
 from sains.instruments import IMU_GRADES
@@ -32,7 +33,7 @@ def test_the_kernels_are_built_and_loaded():
     """pip install compiled them (a C compiler is required by the FMU build anyway): a missing or
     stale library would leave every comparison below comparing the Python code with itself."""
     assert None not in (native.MECHANIZATION, native.SH_SCALAR, native.UPDATE_SMALL, native.INJECT_RESET,
-                        native.PROPAGATE, native.SENSE_STATIC), native.describe()
+                        native.PROPAGATE, native.SENSE_STATIC, native.APPARENT), native.describe()
     assert native.describe().startswith("compiled")
     from sains.ekf import _NATIVE_FITS
     assert _NATIVE_FITS  # the compiled update and propagation are written for this error state
@@ -188,7 +189,7 @@ def test_the_motion_corrections_keep_the_python_mechanization(monkeypatch):
 
 def test_sains_native_0_turns_the_kernels_off_and_the_record_says_so():
     code = ("import sains.native as n; print(all(k is None for k in (n.MECHANIZATION, n.SH_SCALAR, n.UPDATE_SMALL, "
-            "n.INJECT_RESET, n.PROPAGATE, n.SENSE_STATIC)), n.describe())")
+            "n.INJECT_RESET, n.PROPAGATE, n.SENSE_STATIC, n.APPARENT)), n.describe())")
     out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "SAINS_NATIVE": "0"},
                          capture_output=True, text=True, check=True).stdout.split(" ", 1)
     assert out[0] == "True" and out[1].startswith("off (SAINS_NATIVE=0)")
@@ -375,3 +376,47 @@ def test_the_sensing_kernel_gives_the_vehicles_python_bits_at_rest(body, monkeyp
                 got.append((f.tobytes(), w.tobytes()))
             assert got[0] == got[1], f"site {i}, t {t0}"
     assert len(calls) == 800
+
+
+@pytest.mark.parametrize("body", ["mars", "moon"])
+def test_the_apparent_places_kernel_gives_the_almanacs_python_bits(body, monkeypatch):
+    """sains_apparent against apparent_directions_j: the catalogue's stars of every magnitude (Proxima's
+    parallax and Barnard's proper motion among them) at random epochs over +-10 years and sites to 20 km
+    up, with each correction switched on and off, with and without the deflectors and the turn into the
+    planet-fixed frame, and through the almanac's own paths: every component bit for bit."""
+    from sains import almanac as A
+
+    alm = A.Almanac(get_body(body), mag_max=6.0)
+    rng = np.random.default_rng(20 if body == "mars" else 21)
+    special = alm.index_of([70890, 87937])  # Proxima Centauri, Barnard's star
+    calls = []
+    kernel = native.APPARENT
+
+    def counted(*args):
+        calls.append(1)
+        return kernel(*args)
+
+    for trial in range(60):
+        t = float(rng.uniform(-3e8, 3e8))
+        r = geodetic_to_pf(alm.body, rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 2e4))
+        rows = np.concatenate([special, rng.choice(len(alm.catalogue), size=int(rng.integers(1, 30)), replace=False)])
+        st = alm._state(t)
+        pos, vel = alm._observer(st, r)
+        T = alm._table[rows]
+        for pm, plx, ab in ((1, 1, 1), (0, 1, 1), (1, 0, 1), (1, 1, 0), (0, 0, 0)):
+            for defl in (st.deflectors, None):
+                for mat in (st.mat_mj, None):
+                    kw = dict(proper_motion=bool(pm), parallax=bool(plx), aberration=bool(ab), mat=mat)
+                    args = (T[:, :3], T[:, 3], T[:, 4:], t - alm.epoch_tdb_s, pos, vel, defl)
+                    monkeypatch.setattr(native, "APPARENT", counted)
+                    got = A.apparent_directions(*args, **kw)
+                    monkeypatch.setattr(native, "APPARENT", None)
+                    want = A.apparent_directions(*args, **kw)
+                    assert got.tobytes() == want.tobytes(), (trial, pm, plx, ab, defl is None, mat is None)
+        for kern in (counted, None):
+            monkeypatch.setattr(native, "APPARENT", kern)
+            out = (alm.star_directions_pf(t, r, index=rows), alm.star_directions_j(t, r, index=rows))
+            if kern is not None:
+                got = out
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(got, out)), trial
+    assert len(calls) == 60 * 20 + 60 * 2

@@ -1,6 +1,6 @@
 """Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
 
-Five C files, transcriptions of Python functions that stay the reference:
+Six C files, transcriptions of Python functions that stay the reference:
 
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
@@ -15,7 +15,9 @@ Five C files, transcriptions of Python functions that stay the reference:
   (:func:`sains.ekf.dynamics_rows`, :func:`sains.ekf.transition_rows`, :func:`sains.ekf.propagate_blocked`);
 * ``sensing.c``: the simulated vehicle's true specific force and rate of a case at rest over a step's
   sub-intervals (``sains.blocks.vehicle.Vehicle._sense_static``): the truth's model, which shares only
-  the library with the filter's.
+  the library with the filter's;
+* ``apparent.c``: the almanac's apparent places of stars (:func:`sains.almanac.apparent_directions_j`),
+  for the camera's almanac and the filter's, each with its own catalogue, ephemeris and rotation.
 
 ``pip install`` compiles them into ``_kernels*.so`` beside this file (``[tool.setuptools]
 ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
@@ -25,7 +27,8 @@ interpreter and every FMU that carries this package (``fmus/build.py`` copies th
 Each kernel does only what it transcribes and hands the rest back (a turning case, a gravity
 refresh, the end of a covariance interval), and ``tests/test_native.py`` checks that the two give the
 same bits.  The Python references of ``update.c`` and ``propagate.c`` write their sums out in one
-order (scalar sums, :func:`sains.ekf.matmul_in_order`) where they used numpy's matrix products, whose
+order (scalar sums, :func:`sains.ekf.matmul_in_order`), and so do the almanac's
+(``sains.almanac._dot3``), where they used numpy's matrix products, whose
 order BLAS chooses by CPU: a reordering against the code before them, bounded in README ("Measured
 speed") with ``benchmarks/compare_results.py``.  ``SAINS_NATIVE=0`` in the environment turns the kernels off (read at import); the functions
 below are then None, as when the library is missing or of another interface version.
@@ -39,6 +42,14 @@ from pathlib import Path
 
 __all__ = [
     "ACCEPTED",
+    "APPARENT",
+    "APPARENT_ABERRATION",
+    "APPARENT_DEFLECTOR",
+    "APPARENT_FRAME",
+    "APPARENT_MAX_DEFLECTORS",
+    "APPARENT_PARALLAX",
+    "APPARENT_PROPER_MOTION",
+    "APPARENT_TURN",
     "COVARIANCE_DUE",
     "DONE",
     "GRAVITY_MOVE",
@@ -63,7 +74,7 @@ __all__ = [
 
 #: the kernels' interface version (``SAINS_NATIVE_VERSION`` in mechanization.c): a library of another
 #: version (a stale build) is not used
-VERSION = 4
+VERSION = 5
 #: why ``sains_mechanize`` returned (mechanization.c)
 DONE, COVARIANCE_DUE, TURNING, GRAVITY_MOVE = 0, 1, 2, 3
 #: the lengths of its state and parameter arrays (mechanization.c's ST_LAST and P_LAST)
@@ -82,6 +93,13 @@ PROPAGATE_LAYOUT: dict[str, int] = {}
 SENSING_SIZE = 27
 #: the highest degree of ``sains_sh_scalar`` (gravity_sh.c's SH_MAX, sains.gravity._SCALAR_MAX_DEGREE)
 SH_MAX_DEGREE = 14
+#: the switches of ``sains_apparent`` (apparent.c's AP_*), read from the library (0 without it)
+APPARENT_PROPER_MOTION = APPARENT_PARALLAX = APPARENT_ABERRATION = APPARENT_TURN = 0
+#: the length of apparent.c's frame before the deflectors (FM_DEFL), of a deflector's part (DF_LAST) and the
+#: most deflectors (MAX_DEFLECTORS), read from the library; its star table has the rows of
+#: ``sains.almanac._star_table_of`` (SR_LAST = 7)
+APPARENT_FRAME = APPARENT_DEFLECTOR = APPARENT_MAX_DEFLECTORS = 0
+_APPARENT_ROW = 7
 
 _HERE = Path(__file__).resolve().parent
 
@@ -90,14 +108,15 @@ def _load():
     """The library's kernels, ready to call, and what was loaded; Nones and why when the kernels are
     off, missing or of another version."""
     if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
-        return None, None, None, None, None, None, "off (SAINS_NATIVE=0): the Python kernels"
+        return (None,) * 7 + ("off (SAINS_NATIVE=0): the Python kernels",)
     for path in sorted(_HERE.glob("_kernels*.so")):
         try:
             lib = ctypes.CDLL(str(path))
             if (lib.sains_native_version() != VERSION or lib.sains_native_state_size() != STATE_SIZE
                     or lib.sains_native_param_size() != PARAM_SIZE or lib.sains_sh_max_degree() != SH_MAX_DEGREE
                     or lib.sains_update_size() != UPDATE_SIZE or lib.sains_update_max_rows() != UPDATE_MAX_ROWS
-                    or lib.sains_propagate_size() != PROPAGATE_SIZE or lib.sains_sensing_size() != SENSING_SIZE):
+                    or lib.sains_propagate_size() != PROPAGATE_SIZE or lib.sains_sensing_size() != SENSING_SIZE
+                    or lib.sains_apparent_layout(4) != _APPARENT_ROW):
                 continue
         except (OSError, AttributeError):
             continue
@@ -122,11 +141,20 @@ def _load():
         sense = lib.sains_sense_static
         sense.restype = None
         sense.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double] + [ctypes.c_void_p] * 5
-        return mech, sh, upd, inj, prop, sense, f"compiled ({path.name}, interface {VERSION})"
-    return None, None, None, None, None, None, "not built: the Python kernels"
+        app = lib.sains_apparent
+        app.restype = ctypes.c_int
+        app.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
+                        ctypes.c_int, ctypes.c_int, ctypes.c_void_p]
+        layout = [lib.sains_apparent_layout(i) for i in range(8)]
+        global APPARENT_PROPER_MOTION, APPARENT_PARALLAX, APPARENT_ABERRATION, APPARENT_TURN
+        global APPARENT_FRAME, APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS
+        (APPARENT_PROPER_MOTION, APPARENT_PARALLAX, APPARENT_ABERRATION, APPARENT_TURN, _, APPARENT_FRAME,
+         APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS) = layout
+        return mech, sh, upd, inj, prop, sense, app, f"compiled ({path.name}, interface {VERSION})"
+    return (None,) * 7 + ("not built: the Python kernels",)
 
 
-MECHANIZATION, SH_SCALAR, UPDATE_SMALL, INJECT_RESET, PROPAGATE, SENSE_STATIC, _STATUS = _load()
+MECHANIZATION, SH_SCALAR, UPDATE_SMALL, INJECT_RESET, PROPAGATE, SENSE_STATIC, APPARENT, _STATUS = _load()
 
 
 def describe() -> str:
