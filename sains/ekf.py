@@ -699,6 +699,91 @@ def small_update(P: np.ndarray, H: np.ndarray, R: np.ndarray, innov: np.ndarray,
     return True, nis, 0.5 * (out + out.T), K, dx
 
 
+#: the most stars of one frame the compiled stacked update takes (sains/native/update.c's STACK_STARS;
+#: sains.blocks.star_sensor.N_SLOTS reports ten)
+STACKED_MAX_STARS = 10
+
+
+def _star_gates(S: np.ndarray, innov: np.ndarray) -> np.ndarray:
+    """Each star's normalised innovation against its own 3x3 block of the frame's ``S`` (3n x 3n), with
+    the block inverted by its cofactors and the sums of :func:`small_update` (NaN for a singular block)."""
+    n = len(innov) // 3
+    out = np.empty(n)
+    for j in range(n):
+        rows = slice(3 * j, 3 * j + 3)
+        inn = innov[rows].tolist()
+        Sinv = _small_inverse(S[rows, rows].tolist())
+        if Sinv is None:
+            out[j] = math.nan
+            continue
+        t = [sum_in_order(inn[i] * Sinv[i][k] for i in range(3)) for k in range(3)]
+        out[j] = sum_in_order(t[k] * inn[k] for k in range(3))
+    return out
+
+
+def _cholesky_in_order(S: np.ndarray) -> np.ndarray | None:
+    """The lower Cholesky factor of ``S`` with every sum from its first term, left to right (None when a
+    pivot is not positive: ``S`` is not positive definite)."""
+    m = len(S)
+    L = np.zeros((m, m))
+    for j in range(m):
+        d = float(S[j, j])
+        col = S[j + 1:, j]
+        if j:
+            d = d - sum_in_order((L[j, :j] * L[j, :j]).tolist())
+            col = col - np.add.accumulate(L[j + 1:, :j] * L[j, :j], axis=1)[:, -1]
+        if not d > 0.0:
+            return None
+        L[j, j] = math.sqrt(d)
+        L[j + 1:, j] = col / L[j, j]
+    return L
+
+
+def _solve_cholesky_in_order(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``(L L^T)^-1 B`` for ``B`` (m x k) by forward and back substitution, the sums in order."""
+    m = len(L)
+    Z = np.empty_like(B)
+    for i in range(m):
+        acc = B[i] if i == 0 else B[i] - np.add.accumulate(L[i, :i, None] * Z[:i], axis=0)[-1]
+        Z[i] = acc / L[i, i]
+    W = np.empty_like(B)
+    for i in reversed(range(m)):
+        acc = Z[i] if i == m - 1 else Z[i] - np.add.accumulate(L[i + 1:, i, None] * W[i + 1:], axis=0)[-1]
+        W[i] = acc / L[i, i]
+    return W
+
+
+def star_frame_products(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A frame's ``PHt = P H^T`` and ``S = H P H^T + R``, summed over the columns where ``H`` has a
+    non-zero entry, in order (:func:`matmul_in_order`): the order of sains/native/update.c."""
+    cols = np.flatnonzero(np.any(H != 0.0, axis=0))
+    if not len(cols):
+        return np.zeros((P.shape[0], len(H))), np.array(R, dtype=float)
+    PHt = matmul_in_order(P[:, cols], H[:, cols].T)
+    return PHt, matmul_in_order(H[:, cols], PHt[cols]) + R
+
+
+def stacked_update(P: np.ndarray, PHt: np.ndarray, S: np.ndarray, innov: np.ndarray):
+    """The Schmidt-Kalman update of a star frame's stacked rows (of :func:`star_frame_products`), with
+    every sum in the order sains/native/update.c transcribes: ``(applied, P1, K, dx)`` (not applied, the
+    rest None, when ``S`` is not positive definite or the normalised innovation is not finite).
+
+    ``S`` is factored by Cholesky, ``K = PHt S^-1`` solved by substitution; the correction and the
+    Joseph form (``P - K PHt^T - PHt K^T + K S K^T``) are those of :func:`small_update`."""
+    L = _cholesky_in_order(S)
+    if L is None:
+        return False, None, None, None
+    z = _solve_cholesky_in_order(L, np.asarray(innov, dtype=float)[:, None])[:, 0]
+    if not math.isfinite(sum_in_order((z * innov).tolist())):
+        return False, None, None, None
+    K = _solve_cholesky_in_order(L, np.ascontiguousarray(PHt.T)).T.copy()
+    K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
+    dx = sum_in_order(K[:, j] * innov[j] for j in range(len(innov)))
+    kpht = matmul_in_order(K, PHt.T)
+    out = P - kpht - kpht.T + matmul_in_order(K, matmul_in_order(S, K.T))
+    return True, 0.5 * (out + out.T), K, dx
+
+
 def sum_in_order(terms):
     """``t0 + t1 + ...`` left to right (``sum`` starts from 0, which turns a -0.0 into 0.0)."""
     it = iter(terms)
@@ -720,11 +805,14 @@ def _nav_from_state(st: np.ndarray) -> NavState:
     return NavState(v[0], v[1], v[2], st[3:6].copy(), st[6:10].copy())
 
 
-#: the compiled update and propagation (sains/native) are written for this error state: its size, the
-#: most rows of a small update and the indices of the model states they touch; else they are not used
+#: the compiled update, propagation and star kernels (sains/native) are written for this error state: its
+#: size, the most rows of a small update, the most stars of a frame and the indices of the states they
+#: touch; else they are not used
 _NATIVE_FITS = (native.UPDATE_SIZE == N_ERR and native.UPDATE_MAX_ROWS == SMALL_UPDATE_ROWS
+                and native.UPDATE_MAX_STARS == STACKED_MAX_STARS
                 and bool(native.PROPAGATE_LAYOUT)
-                and all(IDX[k].start == i for k, i in native.PROPAGATE_LAYOUT.items()))
+                and all(IDX[k].start == i for k, i in native.PROPAGATE_LAYOUT.items())
+                and bool(native.STAR_LAYOUT) and all(IDX[k].start == i for k, i in native.STAR_LAYOUT.items()))
 
 #: the consider states as a byte mask, for the compiled update
 _CONSIDER_MASK = np.zeros(N_ERR, dtype=np.uint8)
@@ -733,7 +821,7 @@ _CONSIDER_MASK[CONSIDER] = 1
 
 def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Predicted star measurement (eq. 9, without noise) and its Jacobian (3 x N_ERR)."""
-    y, H = star_predictions(nav, sens, np.asarray(s_m, dtype=float).reshape(1, 3))
+    y, H = star_predictions_fast(nav, sens, np.asarray(s_m, dtype=float).reshape(1, 3))
     return y[0], H
 
 
@@ -742,9 +830,9 @@ def star_predictions(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[
     the predictions (n x 3) and the stacked Jacobian (3n x N_ERR, star ``j`` in rows ``3j..3j+2``).
 
     ``y = M_s (mat_lc^T mat_lm s_m' + b_s)`` with ``M_s = I + Y(ns) + diag(xs)`` and
-    ``s_m' = s_m + rot x s_m``; the frame's matrices are formed once and the per-star products
-    are matrix products over all stars (summation order of the dot products differs from
-    one star at a time at rounding level).
+    ``s_m' = s_m + rot x s_m``; the frame's matrices are formed once.  Every product of three-vectors
+    and 3x3 matrices sums in one order (:func:`_mm3`), the order sains/native/predict.c transcribes
+    (compiled, :func:`star_predictions_fast` calls it: the same bits).
     """
     c_lc = quat_to_mat(nav.q_lc)
     c_lm = mat_lm(nav.lat_rad, nav.lon_rad)
@@ -753,19 +841,19 @@ def star_predictions(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[
     s_m = s_m0
     if rot.any():  # the estimated rotation of the true planet-fixed frame (zero: exactly s_m)
         s_m = s_m0 + np.cross(rot, s_m0)
-    s_l = s_m @ c_lm.T
+    s_l = _rows3(s_m, c_lm.T)
     b_s = sens[_S["bs"]]
     m_s = np.eye(3) + nonorthogonality_matrix(sens[_S["ns"]]) + np.diag(sens[_S["xs"]])
-    u = s_l @ c_lc + b_s  # s_c + b_s
-    y = u @ m_s.T
+    u = _rows3(s_l, c_lc) + b_s  # s_c + b_s
+    y = _rows3(u, m_s.T)
     d_lat, d_lon = mat_lm_partials(nav.lat_rad, nav.lon_rad)
-    mct = m_s @ c_lc.T
+    mct = _mm3(m_s, c_lc.T)
     n = len(s_m)
     H = np.zeros((n, 3, N_ERR))
-    H[:, :, 0] = s_m @ (mct @ d_lat).T
-    H[:, :, 1] = s_m @ (mct @ d_lon).T
+    H[:, :, 0] = _rows3(s_m, _mm3(mct, d_lat).T)
+    H[:, :, 1] = _rows3(s_m, _mm3(mct, d_lon).T)
     # mct @ skew(s_l): column k is mct @ (s_l x e_k), i.e. -(mct @ skew(e_k)) @ s_l
-    H[:, :, 6:9] = np.einsum("ab,jbc->jac", mct, _skews(s_l))
+    H[:, :, 6:9] = _mm3(mct, _skews(s_l))
     H[:, :, IDX["bs"]] = m_s
     k = np.arange(3)
     H[:, k, IDX["xs"].start + k] = u
@@ -776,8 +864,34 @@ def star_predictions(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[
     H[:, 1, ns + 3] = -u[:, 0]
     H[:, 2, ns + 4] = -u[:, 1]
     H[:, 2, ns + 5] = u[:, 0]
-    H[:, :, IDX["rot"]] = np.einsum("ab,jbc->jac", -mct @ c_lm, _skews(s_m0))
+    H[:, :, IDX["rot"]] = _mm3(_mm3(-mct, c_lm), _skews(s_m0))
     return y, H.reshape(3 * n, N_ERR)
+
+
+def star_predictions_fast(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`star_predictions`, compiled when the kernels are and fit this error state (the same bits)."""
+    kernel = native.STAR_PREDICTIONS
+    sens = np.ascontiguousarray(sens, dtype=float)
+    if kernel is None or not _NATIVE_FITS or sens.shape != (N_SENS,):
+        return star_predictions(nav, sens, s_m)
+    s_m = np.ascontiguousarray(s_m, dtype=float).reshape(-1, 3)
+    n = len(s_m)
+    st = _nav_array(nav)
+    y = np.empty((n, 3))
+    H = np.empty((3 * n, N_ERR))
+    kernel(st.ctypes.data, sens.ctypes.data, s_m.ctypes.data, n, y.ctypes.data, H.ctypes.data)
+    return y, H
+
+
+def _mm3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` of 3x3 matrices (broadcast over leading axes) with each sum in one order,
+    ``(a_i0 b_0j + a_i1 b_1j) + a_i2 b_2j`` (``@`` leaves its order to BLAS)."""
+    return (a[..., :, 0:1] * b[..., 0:1, :] + a[..., :, 1:2] * b[..., 1:2, :]) + a[..., :, 2:3] * b[..., 2:3, :]
+
+
+def _rows3(v: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``v @ b`` of rows ``v`` (n x 3) and a 3x3 matrix in the order of :func:`_mm3`."""
+    return (v[:, 0:1] * b[0] + v[:, 1:2] * b[1]) + v[:, 2:3] * b[2]
 
 
 def _skews(v: np.ndarray) -> np.ndarray:
@@ -832,6 +946,7 @@ class SainsEkf:
         # catalogue errors are constant per star: treated as part of the almanac error (white)
         self._r_almanac = config.star_almanac_error_sigma_rad ** 2 + config.catalogue_sigma_rad ** 2
         self.p_version = 0  # incremented whenever P changes
+        self._star_work: np.ndarray | None = None  # scratch of the compiled star frame (made on first use)
         self._corr: tuple | None = None  # cached (I - Y - Xi) of the accelerometers and gyros
         self._qc_diag = self._process_noise_diag()
         #: optional operation log for linear covariance analysis (orchestrator/budget.py): when a
@@ -1197,31 +1312,19 @@ class SainsEkf:
         site = geodetic_to_pf(self.body, self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)
         s_m_all = np.atleast_2d(self.star_directions_pf(t_tdb_s, site, [hips[k] for k in good]))
         n = len(good)
-        y, H = star_predictions(self.nav, self.sens, s_m_all)
+        y, H = star_predictions_fast(self.nav, self.sens, s_m_all)
         r = (s_meas[good] - y).reshape(3 * n)
         u = y / np.sqrt(np.einsum("ja,ja->j", y, y))[:, None]
         # white noise (with the smear of a turning camera) on every axis, the almanac error across the line of sight
         white = self._r_star + star_smear_variances(self.cfg.star_exposure_s, self._omega_c, u)
         blocks_r = white[:, None, None] * np.eye(3) + self._r_almanac * (np.eye(3) - u[:, :, None] * u[:, None, :])
         R = np.zeros((n, 3, n, 3))
-        R[np.arange(n), :, np.arange(n), :] = blocks_r
+        stars = np.arange(n)
+        R[stars, :, stars, :] = blocks_r
         R = R.reshape(3 * n, 3 * n)
-        # each star's gate: its own 3x3 block of S
-        PHt = self.P @ H.T
-        blocks = np.einsum("jai,jib->jab", H.reshape(n, 3, N_ERR), PHt.reshape(N_ERR, n, 3).transpose(1, 0, 2))
-        blocks += R.reshape(n, 3, n, 3)[np.arange(n), :, np.arange(n), :]
-        rj = r.reshape(n, 3)
-        with np.errstate(all="ignore"):
-            try:
-                nis = np.einsum("ja,ja->j", rj, np.linalg.solve(blocks, rj[:, :, None])[:, :, 0])
-            except np.linalg.LinAlgError:
-                nis = np.full(n, np.nan)
-        ok = np.isfinite(nis) & (nis <= self.gate[3])
-        if ok.any():
-            sel = np.repeat(ok, 3)
-            applied, _ = self._apply(r[sel], H[sel], R[np.ix_(sel, sel)], math.inf, "star")
-            if not applied:  # a singular stacked S: nothing applied
-                ok[:] = False
+        # the frame's S, formed once: each star's gate is its own 3x3 block, and the stacked update
+        # of the stars that pass takes its rows and columns (the same sums as forming them anew)
+        ok, nis = self._star_frame(r, H, R)
         # a star gated out at the prior gets a second look at the updated estimate, one at a time (what
         # the sequential update does): a large prior error (the first frames) makes the prior's
         # linearisation of a good star too far off, where an outlier stays out
@@ -1237,6 +1340,56 @@ class SainsEkf:
         self.last_nis["star"] = float(nis[ok].mean()) if acc else float("nan")
         self.last_star_innov = r
         return acc, rej + n_bad
+
+    def _star_frame(self, r: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gate each star of a frame at the prior and update with those that pass: ``(ok, nis)`` per star.
+
+        Two or more stars: :func:`stacked_update` of their rows and columns of the frame's products
+        (:func:`star_frame_products`), compiled when the kernels are (sains/native/update.c, the same
+        bits); one star: :meth:`_apply` (a small update).  A stacked update that cannot be made (``S``
+        not positive definite) applies nothing and leaves every star to its second look."""
+        n = len(r) // 3
+        kernel = native.UPDATE_STARS
+        if kernel is not None and _NATIVE_FITS and self.recorder is None and n <= STACKED_MAX_STARS:
+            P = np.array(self.P, dtype=float, order="C")
+            st = _nav_array(self.nav)
+            sens = np.array(self.sens, dtype=float)
+            Hc, Rc, rc = (np.ascontiguousarray(a, dtype=float) for a in (H, R, r))
+            ok8 = np.zeros(n, dtype=np.uint8)
+            nis = np.empty(n)
+            if self._star_work is None:  # the kernel's scratch, this filter's own
+                self._star_work = np.empty(native.UPDATE_STARS_WORK)
+            status = kernel(P.ctypes.data, Hc.ctypes.data, Rc.ctypes.data, rc.ctypes.data, n, self.gate[3],
+                            _CONSIDER_MASK.ctypes.data, st.ctypes.data, sens.ctypes.data, ok8.ctypes.data,
+                            nis.ctypes.data, self._star_work.ctypes.data)
+            ok = ok8.astype(bool)
+            if status > 0:
+                self._take_estimate(_nav_from_state(st), sens, P)
+                return ok, nis
+            if status < 0:
+                ok[:] = False
+                return ok, nis
+        else:
+            PHt, S = star_frame_products(self.P, H, R)
+            nis = _star_gates(S, r)
+            ok = np.isfinite(nis) & (nis <= self.gate[3])
+            if ok.sum() >= 2:
+                sel = np.repeat(ok, 3)
+                applied, P1, K, dx = stacked_update(self.P, PHt[:, sel], S[np.ix_(sel, sel)], r[sel])
+                if not applied:
+                    ok[:] = False
+                    return ok, nis
+                self.P = P1
+                if self.recorder is not None:
+                    self.recorder.append(("update", "star", H[sel], R[np.ix_(sel, sel)], K))
+                self._inject_and_reset(dx)
+                return ok, nis
+        if ok.any():  # one star: a small update
+            sel = np.repeat(ok, 3)
+            applied, _ = self._apply(r[sel], H[sel], R[np.ix_(sel, sel)], math.inf, "star")
+            if not applied:  # a singular S: nothing applied
+                ok[:] = False
+        return ok, nis
 
     def update_altitude(self, h_meas_m: float) -> bool:
         self.propagate_covariance()

@@ -123,14 +123,20 @@ def test_star_measurement_jacobian_matches_finite_differences(mars):
 
 
 def test_star_model_without_errors_is_the_paper_rotation(mars):
-    """Eq. (9) with zero sensor errors is exactly mat_lc^T mat_lm s_m."""
+    """Eq. (9) with zero sensor errors is exactly mat_lc^T mat_lm s_m: the error terms add exact zeros
+    to the two rotations, whose sums run in the prediction's written order, (a0 b0 + a1 b1) + a2 b2."""
     rng = np.random.default_rng(7)
     nav, _ = _nominal(rng)
+
+    def turn(m, v):  # m @ v, summed in that order
+        return [(m[i][0] * v[0] + m[i][1] * v[1]) + m[i][2] * v[2] for i in range(3)]
+
     for _ in range(20):
         s_m = rng.standard_normal(3)
         s_m /= np.linalg.norm(s_m)
-        y, _ = star_prediction(nav, np.zeros(36), s_m)
-        np.testing.assert_array_equal(y, quat_to_mat(nav.q_lc).T @ (mat_lm(nav.lat_rad, nav.lon_rad) @ s_m))
+        y, _ = star_prediction(nav, np.zeros(N_ERR - 9), s_m)
+        c_cl = quat_to_mat(nav.q_lc).T.tolist()
+        assert y.tolist() == turn(c_cl, turn(mat_lm(nav.lat_rad, nav.lon_rad).tolist(), s_m.tolist()))
 
 
 def _config(**kw):
@@ -381,3 +387,46 @@ def test_the_small_update_is_the_textbook_update_to_rounding():
         np.testing.assert_allclose(P1, P0, rtol=0, atol=1e-12 * np.abs(P).max())
         ok_gated, nis_gated, *_ = small_update(P, H, R, innov, 0.5 * nis0)
         assert not ok_gated and nis_gated == nis
+
+
+def test_the_stacked_star_update_is_the_textbook_update_to_rounding():
+    """``star_frame_products``, ``_star_gates`` and ``stacked_update`` (every sum in order, Cholesky and
+    substitution: the order the compiled star frame follows) against the matrix form with LAPACK: for
+    2-10 stars of dense 3-row blocks with the block-diagonal R of a frame, the products, each star's NIS,
+    the gain, the correction and the covariance agree to 1e-12 of their scale; an S
+    that is not positive definite is refused."""
+    from sains.ekf import CONSIDER, _star_gates, joseph_update, stacked_update, star_frame_products
+
+    rng = np.random.default_rng(4)
+    for i in range(200):
+        n = 2 + i % 9
+        m = 3 * n
+        a = rng.standard_normal((N_ERR, N_ERR)) * 10.0 ** rng.uniform(-4, 1, N_ERR)[:, None]
+        P = a @ a.T / N_ERR + 1e-9 * np.eye(N_ERR)
+        cols = rng.choice(N_ERR, 20, replace=False)
+        H = np.zeros((m, N_ERR))
+        H[:, cols] = rng.standard_normal((m, 20))
+        R = np.zeros((m, m))
+        for j in range(n):
+            L = rng.standard_normal((3, 3))
+            R[3 * j:3 * j + 3, 3 * j:3 * j + 3] = (L @ L.T + np.eye(3)) * float(np.trace(H @ P @ H.T)) / m
+        innov = rng.standard_normal(m) * math.sqrt(float(np.trace(R)) / m)
+        PHt, S = star_frame_products(P, H, R)
+        S0 = H @ P @ H.T + R
+        np.testing.assert_allclose(PHt, P @ H.T, rtol=0, atol=1e-12 * np.abs(P @ H.T).max())
+        np.testing.assert_allclose(S, S0, rtol=0, atol=1e-12 * np.abs(S0).max())
+        nis = _star_gates(S, innov)
+        blocks = [slice(3 * j, 3 * j + 3) for j in range(n)]
+        nis0 = [float(innov[b] @ np.linalg.solve(S0[b, b], innov[b])) for b in blocks]
+        np.testing.assert_allclose(nis, nis0, rtol=1e-12)
+        ok, P1, K, dx = stacked_update(P, PHt, S, innov)
+        K0 = P @ H.T @ np.linalg.inv(S0)
+        K0[CONSIDER] = 0.0
+        P0 = joseph_update(P, K0, H, R, P @ H.T, S0)
+        assert ok
+        np.testing.assert_allclose(K, K0, rtol=0, atol=1e-12 * np.abs(K0).max())
+        np.testing.assert_allclose(dx, K0 @ innov, rtol=0, atol=1e-12 * np.abs(K0 @ innov).max())
+        np.testing.assert_allclose(P1, P0, rtol=0, atol=1e-12 * np.abs(P).max())
+        bad = S.copy()
+        bad[m - 1, m - 1] = -abs(bad[m - 1, m - 1])
+        assert stacked_update(P, PHt, bad, innov)[0] is False

@@ -420,3 +420,94 @@ def test_the_apparent_places_kernel_gives_the_almanacs_python_bits(body, monkeyp
                 got = out
         assert all(a.tobytes() == b.tobytes() for a, b in zip(got, out)), trial
     assert len(calls) == 60 * 20 + 60 * 2
+
+
+def _star_frame_case(rng, ekf, n):
+    """A frame of ``n`` stars at the filter's estimate: random directions about the zenith, their
+    predictions and stacked Jacobian (star_predictions), the noise blocks update_stars forms, and
+    innovations of a few arcseconds with some stars off by arcminutes (which the gate rejects)."""
+    from sains.ekf import star_predictions
+
+    s_m = rng.standard_normal((n, 3)) * 0.15 + mat_up(ekf.nav)
+    s_m /= np.linalg.norm(s_m, axis=1)[:, None]
+    y, H = star_predictions(ekf.nav, ekf.sens, s_m)
+    u = y / np.linalg.norm(y, axis=1)[:, None]
+    white = rng.uniform(1e-12, 1e-10, n)
+    blocks = white[:, None, None] * np.eye(3) + 2e-11 * (np.eye(3) - u[:, :, None] * u[:, None, :])
+    R = np.zeros((3 * n, 3 * n))
+    for j in range(n):
+        R[3 * j:3 * j + 3, 3 * j:3 * j + 3] = blocks[j]
+    r = rng.standard_normal(3 * n) * 1e-5 * 10.0 ** rng.uniform(-1, 0.5)
+    off = rng.random(n) < 0.2
+    r[np.repeat(off, 3)] *= 30.0
+    return r, H, R
+
+
+def mat_up(nav):
+    """The planet-fixed up of an estimate (the zenith the random stars cluster about)."""
+    return np.array([math.cos(nav.lat_rad) * math.cos(nav.lon_rad), math.cos(nav.lat_rad) * math.sin(nav.lon_rad),
+                     math.sin(nav.lat_rad)])
+
+
+def test_the_star_frame_kernel_gives_the_python_bits_for_random_frames(monkeypatch):
+    """600 star frames of 1-10 stars from random states and covariances (the filter's initial one
+    grown and correlated): each star's gate at the prior (some rejected), the stacked update of those
+    that pass (one star alone goes to the small update), and the state and covariance after it, with the
+    kernel and in pure Python (every kernel off), bit for bit; frames whose S is not positive definite
+    (a negative noise) apply nothing either way."""
+    body = get_body("mars")
+    grav = GravityModel(body, "gmm3", 5)
+    rng = np.random.default_rng(20261223)
+    a = _filter(body, grav, 0.3, 1.1, 0.0)
+    b = _filter(body, grav, 0.3, 1.1, 0.0)
+    P0 = a.P.copy()
+    kernels = {k: getattr(native, k) for k in ("UPDATE_STARS", "UPDATE_SMALL", "INJECT_RESET")}
+    outcomes = {"stacked": 0, "single": 0, "none": 0}
+    for i in range(600):
+        nav = _random_nav(rng, 0.0)
+        sens = rng.uniform(-1e-4, 1e-4, a.sens.shape)
+        a.nav, a.sens = nav, sens
+        n = int(rng.integers(1, 11))
+        r, H, R = _star_frame_case(rng, a, n)
+        if i % 50 == 7:
+            R[0, 0] = -1.0  # S not positive definite
+        G = rng.standard_normal((53, 53)) * 1e-3
+        P = P0 * rng.uniform(0.5, 4.0) + G @ G.T * 1e-6
+        got = []
+        for ekf, on in ((a, True), (b, False)):
+            for k, f in kernels.items():
+                monkeypatch.setattr(native, k, f if on else None)
+            ekf.nav, ekf.sens, ekf.P = _copy_nav(nav), sens.copy(), P.copy()
+            ok, nis = ekf._star_frame(r.copy(), H, R)
+            got.append((ok.tolist(), nis.tobytes(), _state(ekf)))
+        assert got[0] == got[1], f"frame {i} ({n} stars)"
+        n_ok = sum(got[0][0])
+        outcomes["stacked" if n_ok >= 2 else "single" if n_ok == 1 else "none"] += 1
+    assert min(outcomes.values()) >= 10, outcomes  # every path was compared
+
+
+def test_the_star_prediction_kernel_gives_the_python_bits(monkeypatch):
+    """star_predictions_fast against star_predictions: 2000 frames of 1-10 directions (any direction,
+    not only unit ones) from random estimates anywhere, with random camera errors and frame rotations
+    (zero in a quarter of them: the rotation is then skipped, as in the Python): y and H bit for bit."""
+    from sains.ekf import star_predictions, star_predictions_fast
+
+    rng = np.random.default_rng(20261224)
+    calls = []
+    kernel = native.STAR_PREDICTIONS
+
+    def counted(*args):
+        calls.append(1)
+        return kernel(*args)
+
+    monkeypatch.setattr(native, "STAR_PREDICTIONS", counted)
+    for i in range(2000):
+        nav = _random_nav(rng, 3.0)
+        sens = rng.uniform(-1e-3, 1e-3, 44) * 10.0 ** rng.uniform(-3, 0, 44)
+        if i % 4 == 0:
+            sens[IDX["rot"].start - 9:IDX["rot"].stop - 9] = 0.0
+        s_m = rng.standard_normal((int(rng.integers(1, 11)), 3))
+        got = star_predictions_fast(nav, sens, s_m)
+        want = star_predictions(nav, sens, s_m)
+        assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes(), i
+    assert len(calls) == 2000

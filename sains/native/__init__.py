@@ -1,6 +1,6 @@
 """Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
 
-Six C files, transcriptions of Python functions that stay the reference:
+Seven C files, transcriptions of Python functions that stay the reference:
 
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
@@ -8,14 +8,17 @@ Six C files, transcriptions of Python functions that stay the reference:
   (:func:`sains.gravity._sh_scalar`; the filter's gravity gradient takes seven a second);
 * ``update.c``: the filter's measurement update of at most three rows (the altimeter, the ZUPT, the
   odometer, a star alone) with its injection and covariance reset (:func:`sains.ekf.small_update`,
-  ``SainsEkf._inject_and_reset``), and the injection and reset alone for a star frame's stacked
-  update;
+  ``SainsEkf._inject_and_reset``), a star frame's gates and stacked update
+  (``SainsEkf._star_frame``: :func:`sains.ekf.star_frame_products`, :func:`sains.ekf.stacked_update`),
+  and the injection and reset alone;
 * ``propagate.c``: the filter's covariance propagation over a covariance interval, the error dynamics'
   rows from the gravity samples Python takes, the transition's rows and the blocked product
   (:func:`sains.ekf.dynamics_rows`, :func:`sains.ekf.transition_rows`, :func:`sains.ekf.propagate_blocked`);
 * ``sensing.c``: the simulated vehicle's true specific force and rate of a case at rest over a step's
   sub-intervals (``sains.blocks.vehicle.Vehicle._sense_static``): the truth's model, which shares only
   the library with the filter's;
+* ``predict.c``: the filter's star predictions and their stacked Jacobian
+  (:func:`sains.ekf.star_predictions`);
 * ``apparent.c``: the almanac's apparent places of stars (:func:`sains.almanac.apparent_directions_j`),
   for the camera's almanac and the filter's, each with its own catalogue, ephemeris and rotation.
 
@@ -63,11 +66,16 @@ __all__ = [
     "SENSING_SIZE",
     "SH_MAX_DEGREE",
     "SH_SCALAR",
+    "STAR_LAYOUT",
+    "STAR_PREDICTIONS",
     "STATE_SIZE",
     "TURNING",
     "UPDATE_MAX_ROWS",
+    "UPDATE_MAX_STARS",
     "UPDATE_SIZE",
     "UPDATE_SMALL",
+    "UPDATE_STARS",
+    "UPDATE_STARS_WORK",
     "VERSION",
     "describe",
 ]
@@ -84,6 +92,13 @@ ACCEPTED = 1
 #: the error-state size and the most rows of ``sains_update_small`` (update.c's N_ERR and SMALL_M;
 #: sains.ekf.N_ERR and SMALL_UPDATE_ROWS)
 UPDATE_SIZE, UPDATE_MAX_ROWS = 53, 3
+#: the most stars of ``sains_update_stars`` (update.c's STACK_STARS; sains.ekf.STACKED_MAX_STARS)
+UPDATE_MAX_STARS = 10
+#: the error-state indices ``predict.c`` was written for (its I_BS, I_XS, I_NS, I_ROT), read from the library
+#: (empty without it): sains.ekf uses the compiled star kernels only when they are its own
+STAR_LAYOUT: dict[str, int] = {}
+#: the doubles of scratch ``sains_update_stars`` takes (update.c's STACK_WORK), read from the library
+UPDATE_STARS_WORK = 0
 #: ``sains_propagate_size()``: 100 N_ERR plus the length of its parameter array (propagate.c's PR_LAST)
 PROPAGATE_SIZE = 53 * 100 + 16
 #: the error-state indices ``propagate.c`` was written for (its I_BA ... I_DGU), read from the library
@@ -108,7 +123,7 @@ def _load():
     """The library's kernels, ready to call, and what was loaded; Nones and why when the kernels are
     off, missing or of another version."""
     if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
-        return (None,) * 7 + ("off (SAINS_NATIVE=0): the Python kernels",)
+        return (None,) * 9 + ("off (SAINS_NATIVE=0): the Python kernels",)
     for path in sorted(_HERE.glob("_kernels*.so")):
         try:
             lib = ctypes.CDLL(str(path))
@@ -116,7 +131,8 @@ def _load():
                     or lib.sains_native_param_size() != PARAM_SIZE or lib.sains_sh_max_degree() != SH_MAX_DEGREE
                     or lib.sains_update_size() != UPDATE_SIZE or lib.sains_update_max_rows() != UPDATE_MAX_ROWS
                     or lib.sains_propagate_size() != PROPAGATE_SIZE or lib.sains_sensing_size() != SENSING_SIZE
-                    or lib.sains_apparent_layout(4) != _APPARENT_ROW):
+                    or lib.sains_apparent_layout(4) != _APPARENT_ROW
+                    or lib.sains_update_max_stars() != UPDATE_MAX_STARS):
                 continue
         except (OSError, AttributeError):
             continue
@@ -129,6 +145,9 @@ def _load():
         upd = lib.sains_update_small
         upd.restype = ctypes.c_int
         upd.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_double] + [ctypes.c_void_p] * 4
+        stars = lib.sains_update_stars
+        stars.restype = ctypes.c_int
+        stars.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_double] + [ctypes.c_void_p] * 6
         inj = lib.sains_inject_reset
         inj.restype = None
         inj.argtypes = [ctypes.c_void_p] * 4
@@ -138,6 +157,12 @@ def _load():
         layout = (ctypes.c_int * 8)()
         lib.sains_propagate_layout(layout)
         PROPAGATE_LAYOUT.update(zip(("ba", "bg", "xa", "xg", "na", "ng", "dfl", "dgu"), list(layout)))
+        star_layout = (ctypes.c_int * 4)()
+        lib.sains_star_layout(star_layout)
+        STAR_LAYOUT.update(zip(("bs", "xs", "ns", "rot"), list(star_layout)))
+        pred = lib.sains_star_predictions
+        pred.restype = None
+        pred.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_int] + [ctypes.c_void_p] * 2
         sense = lib.sains_sense_static
         sense.restype = None
         sense.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double] + [ctypes.c_void_p] * 5
@@ -146,15 +171,18 @@ def _load():
         app.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
                         ctypes.c_int, ctypes.c_int, ctypes.c_void_p]
         layout = [lib.sains_apparent_layout(i) for i in range(8)]
+        global UPDATE_STARS_WORK
+        UPDATE_STARS_WORK = lib.sains_update_stars_work()
         global APPARENT_PROPER_MOTION, APPARENT_PARALLAX, APPARENT_ABERRATION, APPARENT_TURN
         global APPARENT_FRAME, APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS
         (APPARENT_PROPER_MOTION, APPARENT_PARALLAX, APPARENT_ABERRATION, APPARENT_TURN, _, APPARENT_FRAME,
          APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS) = layout
-        return mech, sh, upd, inj, prop, sense, app, f"compiled ({path.name}, interface {VERSION})"
-    return (None,) * 7 + ("not built: the Python kernels",)
+        return mech, sh, upd, stars, pred, inj, prop, sense, app, f"compiled ({path.name}, interface {VERSION})"
+    return (None,) * 9 + ("not built: the Python kernels",)
 
 
-MECHANIZATION, SH_SCALAR, UPDATE_SMALL, INJECT_RESET, PROPAGATE, SENSE_STATIC, APPARENT, _STATUS = _load()
+(MECHANIZATION, SH_SCALAR, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
+ SENSE_STATIC, APPARENT, _STATUS) = _load()
 
 
 def describe() -> str:

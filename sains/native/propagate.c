@@ -12,6 +12,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "quaternion.h"
+
 #define N_ERR 53
 #define N_DYN 9
 
@@ -54,7 +56,6 @@ static void dynamics_rows(const double *prm, const double *sens, const double *f
 {
     const double a = prm[PR_A], e2 = prm[PR_E2], om = prm[PR_OMEGA], lat = prm[PR_LAT], h = prm[PR_H];
     const double ve = prm[PR_VE], vn = prm[PR_VN], vu = prm[PR_VU];
-    const double x = prm[PR_QX], y = prm[PR_QY], z = prm[PR_QZ], qw = prm[PR_QW];
     const double a0 = f[0], a1 = f[1], a2 = f[2];
     double sl = sin(lat), cl = cos(lat);
     double tl = sl / cl;
@@ -65,11 +66,8 @@ static void dynamics_rows(const double *prm, const double *sens, const double *f
     double rm_d = 3.0 * a * (1.0 - e2) * e2 * sl * cl / pow(w2, 2.5);
     double rp_d = a * e2 * sl * cl / pow(w2, 1.5);
     double RM = rm + h, RN = rp + h;
-    /* sains.attitude.quat_to_mat */
-    const double c[3][3] = {
-        {1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * qw), 2.0 * (x * z + y * qw)},
-        {2.0 * (x * y + z * qw), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * qw)},
-        {2.0 * (x * z - y * qw), 2.0 * (y * z + x * qw), 1.0 - 2.0 * (x * x + y * y)}};
+    double c[3][3];
+    q2mat(prm + PR_QX, c);
     const double *ba = sens + (I_BA - 9), *xa = sens + (I_XA - 9), *na = sens + (I_NA - 9);
     const double xy = na[0], xz = na[1], yx = na[2], yz = na[3], zx = na[4], zy = na[5];
     const double ups[3][3] = {{0.0 + xa[0], xz + 0.0, -xy + 0.0},

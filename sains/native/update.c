@@ -20,9 +20,16 @@
 #define N_ERR 53
 #define N_SENS (N_ERR - 9)
 #define SMALL_M 3
+#define STACK_STARS 10 /* sains.ekf.STACKED_MAX_STARS */
+#define STACK_M (3 * STACK_STARS)
 
 int sains_update_size(void) { return N_ERR; }
 int sains_update_max_rows(void) { return SMALL_M; }
+/* the scratch sains_update_stars takes: three N_ERR x N_ERR, ten N_ERR x STACK_M, three STACK_M x STACK_M */
+#define STACK_WORK (3 * N_ERR * N_ERR + 10 * N_ERR * STACK_M + 3 * STACK_M * STACK_M)
+
+int sains_update_max_stars(void) { return STACK_STARS; }
+int sains_update_stars_work(void) { return STACK_WORK; }
 
 /* sains.attitude.quat_normalize (in place) */
 static void u_qnormalize(double q[4])
@@ -329,4 +336,222 @@ void sains_inject_reset(double *P_, double *nav, double *sens, const double *dx)
     u_inject(nav, sens, dx);
     u_reset_rows(lat0, lon0, nav[0], nav[1], dx, rows);
     u_apply_reset((double (*)[N_ERR])P_, rows);
+}
+
+/* sains.ekf._cholesky_in_order of S (m x m, leading dimension STACK_M): 0 when a pivot is not positive */
+static int u_cholesky(int m, double (*S)[STACK_M], double (*L)[STACK_M])
+{
+    for (int j = 0; j < m; j++) {
+        for (int i = 0; i < m; i++)
+            L[j][i] = 0.0;
+    }
+    for (int j = 0; j < m; j++) {
+        double d = S[j][j];
+        if (j)
+            d = d - dot_in_order(L[j], 1, L[j], 1, j);
+        if (!(d > 0.0))
+            return 0;
+        L[j][j] = sqrt(d);
+        for (int r = j + 1; r < m; r++) {
+            double c = S[r][j];
+            if (j)
+                c = c - dot_in_order(L[r], 1, L[j], 1, j);
+            L[r][j] = c / L[j][j];
+        }
+    }
+    return 1;
+}
+
+/* sains.ekf._solve_cholesky_in_order: B (m x k, leading dimension N_ERR) overwritten by (L L^T)^-1 B;
+ * z is scratch of the same shape.  Every sum runs over its terms in order; the loops run along the k
+ * columns (independent sums), which the compiler vectorises without reordering any of them. */
+static void u_solve_cholesky(int m, double (*restrict L)[STACK_M], double (*restrict B)[N_ERR], int k,
+                             double (*restrict z)[N_ERR])
+{
+    double s[N_ERR];
+    for (int i = 0; i < m; i++) {
+        if (i == 0) {
+            for (int c = 0; c < k; c++)
+                z[0][c] = B[0][c] / L[0][0];
+            continue;
+        }
+        for (int c = 0; c < k; c++)
+            s[c] = L[i][0] * z[0][c];
+        for (int q = 1; q < i; q++)
+            for (int c = 0; c < k; c++)
+                s[c] = s[c] + L[i][q] * z[q][c];
+        for (int c = 0; c < k; c++)
+            z[i][c] = (B[i][c] - s[c]) / L[i][i];
+    }
+    for (int i = m - 1; i >= 0; i--) {
+        if (i == m - 1) {
+            for (int c = 0; c < k; c++)
+                B[i][c] = z[i][c] / L[i][i];
+            continue;
+        }
+        for (int c = 0; c < k; c++)
+            s[c] = L[i + 1][i] * B[i + 1][c];
+        for (int q = i + 2; q < m; q++)
+            for (int c = 0; c < k; c++)
+                s[c] = s[c] + L[q][i] * B[q][c];
+        for (int c = 0; c < k; c++)
+            B[i][c] = (z[i][c] - s[c]) / L[i][i];
+    }
+}
+
+/* out[r][0..nb) = sum over q in order of x[r][q] * Y[q][0..nb) for r < nr, q < nq: the rows of a
+ * product summed over the inner index from its first term (sains.ekf.matmul_in_order), along the
+ * independent output columns */
+static void u_rows_in_order(int nr, int nq, int nb, const double *restrict x, int ldx,
+                            const double *restrict Y, int ldy, double *restrict out, int ldo)
+{
+    for (int r = 0; r < nr; r++) {
+        double *o = out + r * ldo;
+        const double *xr = x + r * ldx;
+        for (int b = 0; b < nb; b++)
+            o[b] = xr[0] * Y[b];
+        for (int q = 1; q < nq; q++) {
+            const double xq = xr[q], *y = Y + q * ldy;
+            for (int b = 0; b < nb; b++)
+                o[b] = o[b] + xq * y[b];
+        }
+    }
+}
+
+/* SainsEkf._star_frame with sains.ekf.star_frame_products, _star_gates and stacked_update, then
+ * _inject_and_reset: the frame's n stars (H: 3n x N_ERR, R: 3n x 3n, innov: 3n) gated one by one at
+ * the prior against gate (ok_out: n bytes, nis_out: n), and two or more that pass updated at once.
+ * Returns the number of stars of the stacked update (P, nav and sens updated in place); 0 when fewer
+ * than two pass (nothing done: the caller updates with one alone); -1 when the stacked update cannot be
+ * made (S not positive definite, or its normalised innovation not finite: nothing done); -2 for n
+ * outside 1..STACK_STARS.  work: STACK_WORK doubles of scratch (sains_update_stars_work()). */
+int sains_update_stars(double *P_, const double *H, const double *R, const double *innov, int n, double gate,
+                       const unsigned char *consider, double *nav, double *sens, unsigned char *ok_out,
+                       double *nis_out, double *work)
+{
+    double (*P)[N_ERR] = (double (*)[N_ERR])P_;
+    /* the matrices in the caller's workspace (STACK_WORK doubles), not on the stack (a host's thread may
+     * have a small one) nor in statics (the filters of several threads may call at once) */
+    double *w = work;
+#define CARVE(name, rows, cols_) double (*name)[cols_] = (double (*)[cols_])w; w += (rows) * (cols_)
+    CARVE(pc, N_ERR, N_ERR); CARVE(kpht, N_ERR, N_ERR); CARVE(ksk, N_ERR, N_ERR);
+    CARVE(hc, N_ERR, STACK_M); CARVE(pht, N_ERR, STACK_M); CARVE(phc, N_ERR, STACK_M); CARVE(kr, N_ERR, STACK_M);
+    CARVE(kt, STACK_M, N_ERR); CARVE(zs, STACK_M, N_ERR); CARVE(phs, STACK_M, N_ERR); CARVE(skt, STACK_M, N_ERR);
+    CARVE(hr, STACK_M, N_ERR);
+    CARVE(S, STACK_M, STACK_M); CARVE(Ss, STACK_M, STACK_M); CARVE(L, STACK_M, STACK_M);
+#undef CARVE
+    double inn[STACK_M] = {0.0}, dx[N_ERR];
+    int cols[N_ERR], sel[STACK_M];
+    if (n < 1 || n > STACK_STARS)
+        return -2;
+    const int m = 3 * n;
+    int nc = 0;
+    for (int k = 0; k < N_ERR; k++) {
+        int any = 0;
+        for (int j = 0; j < m; j++)
+            any |= H[j * N_ERR + k] != 0.0;
+        if (any)
+            cols[nc++] = k;
+    }
+    /* PHt = P[:, cols] H[:, cols]^T and S = H[:, cols] PHt[cols] + R, in order (star_frame_products) */
+    for (int c = 0; c < nc; c++)
+        for (int j = 0; j < m; j++)
+            hc[c][j] = H[j * N_ERR + cols[c]];
+    for (int a = 0; a < N_ERR; a++)
+        for (int c = 0; c < nc; c++)
+            pc[a][c] = P[a][cols[c]];
+    if (nc) {
+        u_rows_in_order(N_ERR, nc, m, &pc[0][0], N_ERR, &hc[0][0], STACK_M, &pht[0][0], STACK_M);
+        for (int i = 0; i < m; i++)
+            for (int c = 0; c < nc; c++)
+                hr[i][c] = H[i * N_ERR + cols[c]];
+        for (int c = 0; c < nc; c++)
+            for (int j = 0; j < m; j++)
+                phc[c][j] = pht[cols[c]][j];
+        u_rows_in_order(m, nc, m, &hr[0][0], N_ERR, &phc[0][0], STACK_M, &S[0][0], STACK_M);
+        for (int i = 0; i < m; i++)
+            for (int j = 0; j < m; j++)
+                S[i][j] = S[i][j] + R[i * m + j];
+    } else {
+        for (int a = 0; a < N_ERR; a++)
+            for (int j = 0; j < m; j++)
+                pht[a][j] = 0.0;
+        for (int i = 0; i < m; i++)
+            for (int j = 0; j < m; j++)
+                S[i][j] = R[i * m + j];
+    }
+    /* each star's gate (_star_gates) */
+    int n_ok = 0;
+    for (int s = 0; s < n; s++) {
+        double b[SMALL_M][SMALL_M], bi[SMALL_M][SMALL_M], t[SMALL_M];
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++)
+                b[i][j] = S[3 * s + i][3 * s + j];
+        double nis = NAN;
+        if (u_small_inverse(3, b, bi)) {
+            for (int j = 0; j < 3; j++)
+                t[j] = dot_in_order(innov + 3 * s, 1, &bi[0][j], SMALL_M, 3);
+            nis = dot_in_order(t, 1, innov + 3 * s, 1, 3);
+        }
+        nis_out[s] = nis;
+        ok_out[s] = isfinite(nis) && nis <= gate;
+        n_ok += ok_out[s];
+    }
+    if (n_ok < 2)
+        return 0;
+    /* the stacked update of the stars that pass (stacked_update) */
+    int ms = 0;
+    for (int s = 0; s < n; s++)
+        if (ok_out[s])
+            for (int i = 0; i < 3; i++)
+                sel[ms++] = 3 * s + i;
+    for (int i = 0; i < ms; i++) {
+        inn[i] = innov[sel[i]];
+        for (int j = 0; j < ms; j++)
+            Ss[i][j] = S[sel[i]][sel[j]];
+        for (int a = 0; a < N_ERR; a++)
+            phs[i][a] = pht[a][sel[i]]; /* PHt^T of the rows that pass */
+    }
+    if (!u_cholesky(ms, Ss, L))
+        return -1;
+    for (int i = 0; i < ms; i++)
+        kt[i][0] = inn[i];
+    u_solve_cholesky(ms, L, kt, 1, zs); /* S^-1 innov, by the same substitution as K (one column) */
+    double nis = kt[0][0] * inn[0];
+    for (int i = 1; i < ms; i++)
+        nis = nis + kt[i][0] * inn[i];
+    if (!isfinite(nis))
+        return -1;
+    for (int i = 0; i < ms; i++)
+        for (int a = 0; a < N_ERR; a++)
+            kt[i][a] = phs[i][a];
+    u_solve_cholesky(ms, L, kt, N_ERR, zs); /* K^T */
+    for (int i = 0; i < ms; i++)
+        for (int a = 0; a < N_ERR; a++)
+            if (consider[a])
+                kt[i][a] = 0.0;
+    /* dx = K innov; K PHt^T; S K^T; K (S K^T), each over the rows that pass, in order */
+    for (int a = 0; a < N_ERR; a++)
+        dx[a] = kt[0][a] * inn[0];
+    for (int j = 1; j < ms; j++)
+        for (int a = 0; a < N_ERR; a++)
+            dx[a] = dx[a] + kt[j][a] * inn[j];
+    for (int a = 0; a < N_ERR; a++)
+        for (int j = 0; j < ms; j++)
+            kr[a][j] = kt[j][a];
+    u_rows_in_order(N_ERR, ms, N_ERR, &kr[0][0], STACK_M, &phs[0][0], N_ERR, &kpht[0][0], N_ERR);
+    u_rows_in_order(ms, ms, N_ERR, &Ss[0][0], STACK_M, &kt[0][0], N_ERR, &skt[0][0], N_ERR);
+    u_rows_in_order(N_ERR, ms, N_ERR, &kr[0][0], STACK_M, &skt[0][0], N_ERR, &ksk[0][0], N_ERR);
+    /* out = P - KPHt - KPHt^T + K S K^T, then P = (out + out^T) / 2: out overwrites P */
+    for (int a = 0; a < N_ERR; a++)
+        for (int b = 0; b < N_ERR; b++)
+            P[a][b] = P[a][b] - kpht[a][b] - kpht[b][a] + ksk[a][b];
+    for (int a = 0; a < N_ERR; a++)
+        for (int b = a; b < N_ERR; b++) {
+            double v = 0.5 * (P[a][b] + P[b][a]);
+            P[a][b] = v;
+            P[b][a] = v;
+        }
+    sains_inject_reset(P_, nav, sens, dx);
+    return ms / 3;
 }
