@@ -511,3 +511,52 @@ def test_the_star_prediction_kernel_gives_the_python_bits(monkeypatch):
         want = star_predictions(nav, sens, s_m)
         assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes(), i
     assert len(calls) == 2000
+
+
+@pytest.mark.parametrize("grade", ["mimu", "ln100s"])
+def test_the_imu_kernel_gives_the_imus_python_bits(grade, monkeypatch):
+    """The simulated IMU (the truth, not the filter) stepped with the compiled increments and with the
+    Python: sample rates that fill the sub-intervals evenly, unevenly and not at all (3 Hz over 0.1 s
+    sub-intervals), 0-10 sub-intervals (0: the arrays not connected), steps on and off the grid, the
+    noise on and off, random forces and rates: every output, the truth outputs and the generator's
+    state after each step are the same."""
+    from sains.blocks.imu import Imu
+    from sains.blocks.perfect_imu import PerfectImu
+
+    rng = np.random.default_rng(30 if grade == "mimu" else 31)
+    kernel, calls = native.IMU_INCREMENTS, []
+
+    def counted(*args):
+        calls.append(1)
+        return kernel(*args)
+
+    for case in range(24):
+        rate = float(rng.choice([100.0, 64.0, 200.0, 3.0, 1000.0]))
+        params = {**IMU_GRADES[grade].values(), "sample_rate_hz": rate, "seed": int(rng.integers(1 << 30)),
+                  "noise_enabled": bool(case % 5 != 4)}
+        blocks = []
+        for kern in (counted, None):
+            b = (PerfectImu if case % 7 == 6 else Imu)("imu")
+            for name, value in params.items():
+                b.set(name, value)
+            b.initialize(0.0 if case % 3 else 0.0371)
+            blocks.append((b, kern))
+        t = blocks[0][0].time_s
+        for step in range(30):
+            dt_s = float(rng.choice([1.0, 0.1, 0.37, 2.0]))
+            n_sub = int(rng.integers(0, 11))
+            f = rng.standard_normal((10, 3)) * 4.0
+            w = rng.standard_normal((10, 3)) * 1e-3
+            got = []
+            for b, kern in blocks:
+                monkeypatch.setattr(native, "IMU_INCREMENTS", kern)
+                b.set("sub_count", n_sub)
+                b.set("f_sub_ic_c_mps2", f)
+                b.set("omega_sub_ic_c_radps", w)
+                b.set("f_ic_c_mps2", f[0])
+                b.set("omega_ic_c_radps", w[0])
+                b.do_step(t, dt_s)
+                got.append((b.r.tobytes(), b.i.tobytes(), b.samples_done, str(b.rng.bit_generator.state)))
+            assert got[0] == got[1], (case, step, rate, n_sub)
+            t += dt_s
+    assert len(calls) == 24 * 30

@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from .. import native
 from ..block import Block, rng_from_state, rng_state
 from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
@@ -27,6 +28,9 @@ from ..instruments import IMU_GRADES, TriadErrors
 from .common import (SUB_MAX, boolean, checked_sub_count, integer, real, seed_port, sub_interval_bounds,
                      triad_truth_ports)
 from .periodic import samples_until
+
+#: no normals (a step without a sample draws none)
+_NO_DRAWS = np.zeros((0, 3))
 
 __all__ = ["Imu"]
 
@@ -116,6 +120,11 @@ class Imu(Block):
         self.fault_set = FaultSet.for_block(self)
         self._dv_sub, self._dth_sub = self.out("dv_sub_c_mps"), self.out("dtheta_sub_c_rad")
         self._dt_sub = self.out("dt_sub_s")
+        # the compiled increments' buffers (sains/native/imu.c): the samples per sub-interval, the totals
+        self._counts = np.zeros(len(self._dt_sub), dtype=np.int64)
+        self._counts_address = self._counts.ctypes.data
+        self._totals = np.zeros(6)
+        self._imu_prm = None
         for pre, err, suf in (("accel", self.acc_err, "_mps2"), ("gyro", self.gyr_err, "_radps")):
             self.out(f"{pre}_bias_true{suf}")[:] = err.bias
             self.out(f"{pre}_scale_true")[:] = err.scale
@@ -135,6 +144,9 @@ class Imu(Block):
         noise_a = self.acc_noise * math.sqrt(self.rate) * ts
         noise_g = self.gyr_noise * math.sqrt(self.rate) * ts
         ends = [samples_until(t, self.rate) for t in bounds[1:]]
+        if native.IMU_INCREMENTS is not None and not self.fault_set:
+            self._increments_compiled(ends, f_sub, w_sub, ts, noise_a, noise_g)
+            return
         counts = np.diff([self.samples_done] + ends)  # samples in each sub-interval
         self.samples_done = ends[-1]
         live = np.flatnonzero(counts > 0)
@@ -159,6 +171,35 @@ class Imu(Block):
         self.out("imu_sub_count")[0] = n_sub
         self.out("dv_c_mps")[:] = dv[0] if n_sub == 1 else dv[:n_sub].sum(axis=0)
         self.out("dtheta_c_rad")[:] = dth[0] if n_sub == 1 else dth[:n_sub].sum(axis=0)
+        self.out("dt_imu_s")[0] = total * ts
+        self.out("imu_sample_count")[0] = total
+
+    def _increments_compiled(self, ends: list, f_sub: np.ndarray, w_sub: np.ndarray, ts: float, noise_a: float,
+                             noise_g: float) -> None:
+        """The rest of :meth:`step` without faults, its arithmetic in C (sains/native/imu.c: the same
+        draws and bits)."""
+        n_sub = len(ends)
+        counts = self._counts
+        prev = self.samples_done
+        for j, e in enumerate(ends):
+            counts[j] = e - prev
+            prev = e
+        self.samples_done = ends[-1]
+        total = int(counts[:n_sub].clip(min=0).sum())  # the sub-intervals with samples
+        z = self.rng.standard_normal((2 * total, 3)) if total > 0 else _NO_DRAWS
+        if self._imu_prm is None:  # the constant errors, packed for the kernel (after setup or a restore)
+            self._imu_prm = np.concatenate([self.acc_err.bias, self.gyr_err.bias, np.ravel(self._m_acc),
+                                            np.ravel(self._m_gyr)]).astype(float)
+        f_sub = np.ascontiguousarray(f_sub, dtype=float)
+        w_sub = np.ascontiguousarray(w_sub, dtype=float)
+        tot = self._totals
+        native.IMU_INCREMENTS(n_sub, len(self._dt_sub), self._counts_address, z.ctypes.data, f_sub.ctypes.data,
+                              w_sub.ctypes.data, self._imu_prm.ctypes.data, ts, noise_a, noise_g,
+                              self._dv_sub.ctypes.data, self._dth_sub.ctypes.data, self._dt_sub.ctypes.data,
+                              tot.ctypes.data)
+        self.out("imu_sub_count")[0] = n_sub
+        self.out("dv_c_mps")[:] = tot[:3]
+        self.out("dtheta_c_rad")[:] = tot[3:]
         self.out("dt_imu_s")[0] = total * ts
         self.out("imu_sample_count")[0] = total
 
@@ -200,6 +241,7 @@ class Imu(Block):
         self.acc_err = TriadErrors(a[:3], a[3:6], a[6:])
         self.gyr_err = TriadErrors(g[:3], g[3:6], g[6:])
         self._m_acc, self._m_gyr = self.acc_err.matrix(), self.gyr_err.matrix()
+        self._imu_prm = None
         self.rate = self.param("sample_rate_hz")
         self._set_noise()
         if "faults" in st:

@@ -1,6 +1,6 @@
 """Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
 
-Seven C files, transcriptions of Python functions that stay the reference:
+Eight C files, transcriptions of Python functions that stay the reference:
 
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
@@ -19,6 +19,8 @@ Seven C files, transcriptions of Python functions that stay the reference:
   the library with the filter's;
 * ``predict.c``: the filter's star predictions and their stacked Jacobian
   (:func:`sains.ekf.star_predictions`);
+* ``imu.c``: the simulated IMU's increments of a step from the normals its generator drew
+  (``sains.blocks.imu.Imu.step``): the truth's model;
 * ``apparent.c``: the almanac's apparent places of stars (:func:`sains.almanac.apparent_directions_j`),
   for the camera's almanac and the filter's, each with its own catalogue, ephemeris and rotation.
 
@@ -56,6 +58,8 @@ __all__ = [
     "COVARIANCE_DUE",
     "DONE",
     "GRAVITY_MOVE",
+    "IMU_INCREMENTS",
+    "IMU_PARAM_SIZE",
     "INJECT_RESET",
     "MECHANIZATION",
     "PARAM_SIZE",
@@ -108,6 +112,8 @@ PROPAGATE_LAYOUT: dict[str, int] = {}
 SENSING_SIZE = 27
 #: the highest degree of ``sains_sh_scalar`` (gravity_sh.c's SH_MAX, sains.gravity._SCALAR_MAX_DEGREE)
 SH_MAX_DEGREE = 14
+#: the length of ``sains_imu_increments``'s array of constant errors (imu.c's IP_LAST)
+IMU_PARAM_SIZE = 24
 #: the switches of ``sains_apparent`` (apparent.c's AP_*), read from the library (0 without it)
 APPARENT_PROPER_MOTION = APPARENT_PARALLAX = APPARENT_ABERRATION = APPARENT_TURN = 0
 #: the length of apparent.c's frame before the deflectors (FM_DEFL), of a deflector's part (DF_LAST) and the
@@ -123,7 +129,7 @@ def _load():
     """The library's kernels, ready to call, and what was loaded; Nones and why when the kernels are
     off, missing or of another version."""
     if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
-        return (None,) * 9 + ("off (SAINS_NATIVE=0): the Python kernels",)
+        return (None,) * 10 + ("off (SAINS_NATIVE=0): the Python kernels",)
     for path in sorted(_HERE.glob("_kernels*.so")):
         try:
             lib = ctypes.CDLL(str(path))
@@ -132,7 +138,8 @@ def _load():
                     or lib.sains_update_size() != UPDATE_SIZE or lib.sains_update_max_rows() != UPDATE_MAX_ROWS
                     or lib.sains_propagate_size() != PROPAGATE_SIZE or lib.sains_sensing_size() != SENSING_SIZE
                     or lib.sains_apparent_layout(4) != _APPARENT_ROW
-                    or lib.sains_update_max_stars() != UPDATE_MAX_STARS):
+                    or lib.sains_update_max_stars() != UPDATE_MAX_STARS
+                    or lib.sains_imu_param_size() != IMU_PARAM_SIZE):
                 continue
         except (OSError, AttributeError):
             continue
@@ -163,6 +170,10 @@ def _load():
         pred = lib.sains_star_predictions
         pred.restype = None
         pred.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_int] + [ctypes.c_void_p] * 2
+        imu = lib.sains_imu_increments
+        imu.restype = None
+        imu.argtypes = ([ctypes.c_int] * 2 + [ctypes.c_void_p] * 5 + [ctypes.c_double] * 3
+                        + [ctypes.c_void_p] * 4)
         sense = lib.sains_sense_static
         sense.restype = None
         sense.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double] + [ctypes.c_void_p] * 5
@@ -177,12 +188,12 @@ def _load():
         global APPARENT_FRAME, APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS
         (APPARENT_PROPER_MOTION, APPARENT_PARALLAX, APPARENT_ABERRATION, APPARENT_TURN, _, APPARENT_FRAME,
          APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS) = layout
-        return mech, sh, upd, stars, pred, inj, prop, sense, app, f"compiled ({path.name}, interface {VERSION})"
-    return (None,) * 9 + ("not built: the Python kernels",)
+        return mech, sh, upd, stars, pred, inj, prop, sense, imu, app, f"compiled ({path.name}, interface {VERSION})"
+    return (None,) * 10 + ("not built: the Python kernels",)
 
 
 (MECHANIZATION, SH_SCALAR, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
- SENSE_STATIC, APPARENT, _STATUS) = _load()
+ SENSE_STATIC, IMU_INCREMENTS, APPARENT, _STATUS) = _load()
 
 
 def describe() -> str:
