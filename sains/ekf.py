@@ -72,7 +72,7 @@ from .attitude import quat_conj, quat_mult, quat_normalize, quat_to_mat, quat_to
 from .bodies import Body
 from .chi2 import chi2_quantile
 from .constants import ARCSEC
-from .gravity import check_geodetic
+from .gravity import GravityModel, check_geodetic
 from .geodesy import geodetic_to_pf, mat3_rows, mat_lm, radii_of_curvature, skew
 from .indexing import star_smear_variances
 from .ins import Mechanization, NavState
@@ -446,6 +446,12 @@ def error_jacobian(body: Body, gravity, nav: NavState, sens: np.ndarray, f_meas_
 GRADIENT_STEPS = (1e-7, 1e-7, 1.0)
 
 
+#: the constants of the compiled gravity samples per gravity model (the model, its arrays, their addresses;
+#: a few models at a time)
+_GRAVITY_CONSTANTS: dict = {}
+_DOUBLE21 = ctypes.c_double * 21
+
+
 def gravity_samples(body: Body, gravity, nav: NavState) -> list:
     """The filter's gravity (gravitation plus centrifugal, ENU, :func:`_total_gravity_floats`) at the
     seven points of :func:`dynamics_rows`: latitude + and -, longitude + and -, height + and - the
@@ -454,6 +460,22 @@ def gravity_samples(body: Body, gravity, nav: NavState) -> list:
     e_lat, e_lon, e_h = GRADIENT_STEPS
     check_geodetic(body, lat - e_lat, lon, h - e_h)  # the points below: checked once
     check_geodetic(body, lat + e_lat, lon, h)
+    kernel = native.GRAVITY_SAMPLES
+    if (kernel is not None and type(gravity) is GravityModel and gravity._rows is not None
+            and gravity.body is body and gravity.degree <= native.SH_MAX_DEGREE):  # compiled: the same bits
+        fld = gravity.field
+        cst = _GRAVITY_CONSTANTS.get(id(gravity))
+        if cst is None or cst[0] is not gravity:
+            if len(_GRAVITY_CONSTANTS) >= 8:
+                _GRAVITY_CONSTANTS.clear()
+            fm = None if gravity._fm is None else np.array(gravity._fm, dtype=float).ravel()
+            mf = None if gravity._mf is None else np.array(gravity._mf, dtype=float).ravel()
+            arr = np.array([body.a_m, body.e2, body.omega_radps, fld.gm_m3ps2, fld.r_ref_m, *GRADIENT_STEPS])
+            addr = [None if a is None else a.ctypes.data for a in (fm, mf)]
+            cst = _GRAVITY_CONSTANTS[id(gravity)] = (gravity, arr, fm, mf, arr.ctypes.data, *addr)
+        out = _DOUBLE21()
+        kernel(gravity._rows.flat_address, gravity.degree, cst[4], cst[5], cst[6], lat, lon, h, out)
+        return list(out)
     out = []
     for x in ((lat + e_lat, lon, h), (lat - e_lat, lon, h), (lat, lon + e_lon, h), (lat, lon - e_lon, h),
               (lat, lon, h + e_h), (lat, lon, h - e_h), (lat, lon, h)):

@@ -618,8 +618,12 @@ def _tables(N: int) -> _Tables:
 
 
 def _sph(x: float, y: float, z: float):
-    rho = math.hypot(x, y)
-    r = math.hypot(rho, z)
+    """Spherical coordinates of a point: ``r``, ``cos`` and ``sin`` of the colatitude, ``cos`` and ``sin``
+    of the longitude.  The radii are square roots of sums of squares written out (``math.hypot`` is
+    CPython's own algorithm, which a C kernel could not follow: sains/native/gravity_sh.c forms them
+    the same way)."""
+    rho = math.sqrt(x * x + y * y)
+    r = math.sqrt(rho * rho + z * z)
     t, u = z / r, rho / r
     if rho > 0.0:
         cl, sl = x / rho, y / rho

@@ -560,3 +560,31 @@ def test_the_imu_kernel_gives_the_imus_python_bits(grade, monkeypatch):
             assert got[0] == got[1], (case, step, rate, n_sub)
             t += dt_s
     assert len(calls) == 24 * 30
+
+
+@pytest.mark.parametrize("key", ["gmm3", "lp165p", "grgm1200l"])
+def test_the_gravity_samples_kernel_gives_the_filters_python_bits(key, monkeypatch):
+    """sains_gravity_samples against gravity_samples in Python: the filter's seven gravity samples of a
+    covariance interval (the gradient's points and the point itself, gravitation plus centrifugal) for
+    the three fields at degrees 0-14 (the lunar ones with their PA -> ME rotation), at random estimates
+    to 86 deg of latitude and heights -5 to +20 km: the 21 numbers bit for bit."""
+    from sains.ekf import gravity_samples
+
+    body = get_body("moon" if key != "gmm3" else "mars")
+    rng = np.random.default_rng({"gmm3": 40, "lp165p": 41, "grgm1200l": 42}[key])
+    kernel, calls = native.GRAVITY_SAMPLES, []
+
+    def counted(*args):
+        calls.append(1)
+        return kernel(*args)
+
+    for degree in range(0, native.SH_MAX_DEGREE + 1):
+        grav = GravityModel(body, key, degree)
+        for _ in range(20):
+            nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 2e4))
+            monkeypatch.setattr(native, "GRAVITY_SAMPLES", counted)
+            got = gravity_samples(body, grav, nav)
+            monkeypatch.setattr(native, "GRAVITY_SAMPLES", None)
+            want = gravity_samples(body, grav, nav)
+            assert got == want, (degree, nav)
+    assert len(calls) == 20 * (native.SH_MAX_DEGREE + 1)

@@ -5,7 +5,8 @@ Eight C files, transcriptions of Python functions that stay the reference:
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
 * ``gravity_sh.c``: the spherical-harmonic gravitation of a field of low degree at a point
-  (:func:`sains.gravity._sh_scalar`; the filter's gravity gradient takes seven a second);
+  (:func:`sains.gravity._sh_scalar`), and the filter's seven gravity samples of a covariance interval
+  (:func:`sains.ekf.gravity_samples`);
 * ``update.c``: the filter's measurement update of at most three rows (the altimeter, the ZUPT, the
   odometer, a star alone) with its injection and covariance reset (:func:`sains.ekf.small_update`,
   ``SainsEkf._inject_and_reset``), a star frame's gates and stacked update
@@ -58,6 +59,8 @@ __all__ = [
     "COVARIANCE_DUE",
     "DONE",
     "GRAVITY_MOVE",
+    "GRAVITY_SAMPLES",
+    "GRAVITY_SAMPLES_SIZE",
     "IMU_INCREMENTS",
     "IMU_PARAM_SIZE",
     "INJECT_RESET",
@@ -110,6 +113,8 @@ PROPAGATE_SIZE = 53 * 100 + 16
 PROPAGATE_LAYOUT: dict[str, int] = {}
 #: the length of ``sains_sense_static``'s array of constant frames (sensing.c's FR_LAST)
 SENSING_SIZE = 27
+#: the length of ``sains_gravity_samples``'s array of constants (gravity_sh.c's GS_LAST)
+GRAVITY_SAMPLES_SIZE = 8
 #: the highest degree of ``sains_sh_scalar`` (gravity_sh.c's SH_MAX, sains.gravity._SCALAR_MAX_DEGREE)
 SH_MAX_DEGREE = 14
 #: the length of ``sains_imu_increments``'s array of constant errors (imu.c's IP_LAST)
@@ -129,7 +134,7 @@ def _load():
     """The library's kernels, ready to call, and what was loaded; Nones and why when the kernels are
     off, missing or of another version."""
     if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
-        return (None,) * 10 + ("off (SAINS_NATIVE=0): the Python kernels",)
+        return (None,) * 11 + ("off (SAINS_NATIVE=0): the Python kernels",)
     for path in sorted(_HERE.glob("_kernels*.so")):
         try:
             lib = ctypes.CDLL(str(path))
@@ -139,7 +144,8 @@ def _load():
                     or lib.sains_propagate_size() != PROPAGATE_SIZE or lib.sains_sensing_size() != SENSING_SIZE
                     or lib.sains_apparent_layout(4) != _APPARENT_ROW
                     or lib.sains_update_max_stars() != UPDATE_MAX_STARS
-                    or lib.sains_imu_param_size() != IMU_PARAM_SIZE):
+                    or lib.sains_imu_param_size() != IMU_PARAM_SIZE
+                    or lib.sains_gravity_samples_size() != GRAVITY_SAMPLES_SIZE):
                 continue
         except (OSError, AttributeError):
             continue
@@ -149,6 +155,9 @@ def _load():
         sh = lib.sains_sh_scalar
         sh.restype = ctypes.c_int
         sh.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_double] * 7 + [ctypes.c_void_p]
+        gs = lib.sains_gravity_samples
+        gs.restype = ctypes.c_int
+        gs.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 3 + [ctypes.c_double] * 3 + [ctypes.c_void_p]
         upd = lib.sains_update_small
         upd.restype = ctypes.c_int
         upd.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_double] + [ctypes.c_void_p] * 4
@@ -188,11 +197,11 @@ def _load():
         global APPARENT_FRAME, APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS
         (APPARENT_PROPER_MOTION, APPARENT_PARALLAX, APPARENT_ABERRATION, APPARENT_TURN, _, APPARENT_FRAME,
          APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS) = layout
-        return mech, sh, upd, stars, pred, inj, prop, sense, imu, app, f"compiled ({path.name}, interface {VERSION})"
-    return (None,) * 10 + ("not built: the Python kernels",)
+        return mech, sh, gs, upd, stars, pred, inj, prop, sense, imu, app, f"compiled ({path.name}, interface {VERSION})"
+    return (None,) * 11 + ("not built: the Python kernels",)
 
 
-(MECHANIZATION, SH_SCALAR, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
+(MECHANIZATION, SH_SCALAR, GRAVITY_SAMPLES, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
  SENSE_STATIC, IMU_INCREMENTS, APPARENT, _STATUS) = _load()
 
 

@@ -2,12 +2,17 @@
  *
  * A line-for-line transcription of the Python reference sains.gravity._sh_scalar_py (the u^m-factored
  * recursion in scalars), every operation in its order, compiled with -ffp-contract=off: the same bits
- * (tests/test_native.py).  The spherical coordinates come from the caller (sains.gravity._sph, whose
- * math.hypot is CPython's own algorithm, not the C library's).
+ * (tests/test_native.py).  sains_sh_scalar takes the spherical coordinates from the caller
+ * (sains.gravity._sph); sains_gravity_samples forms them itself, with the same sums, for the filter's
+ * seven gravity samples of a covariance interval (sains.ekf.gravity_samples with
+ * _total_gravity_floats, GravityModel._enu_floats and GravityModel._sh_m).
  *
  * tab: for n = 0..N, m = 0..n, the six numbers (C, S, a, b, alpha/2, beta/2) of the reference's rows,
  * then sect[0..N], then gamma[0..N] (sains.gravity._Rows.flat).
  */
+
+#include <math.h>
+#include <stddef.h>
 
 #define SH_MAX 14 /* sains.gravity._SCALAR_MAX_DEGREE */
 
@@ -92,5 +97,88 @@ int sains_sh_scalar(const double *tab, int N, double gm, double r_ref, double r,
     out[1] = h * cl - g_l * sl;
     out[2] = h * sl + g_l * cl;
     out[3] = g_r * t - g_t * u;
+    return 0;
+}
+
+/* sains.gravity._sph */
+static void sph(double x, double y, double z, double *r, double *t, double *u, double *cl, double *sl)
+{
+    double rho = sqrt(x * x + y * y);
+    *r = sqrt(rho * rho + z * z);
+    *t = z / *r;
+    *u = rho / *r;
+    if (rho > 0.0) {
+        *cl = x / rho;
+        *sl = y / rho;
+    } else {
+        *cl = 1.0;
+        *sl = 0.0;
+    }
+}
+
+/* the constants of sains_gravity_samples (cst), in this order: the body's a, e2 and rotation rate, the
+ * field's GM and reference radius, the three steps of the gradient (sains.ekf.GRADIENT_STEPS) */
+enum { GS_A, GS_E2, GS_OMEGA, GS_GM, GS_RREF, GS_DLAT, GS_DLON, GS_DH, GS_LAST };
+
+int sains_gravity_samples_size(void) { return GS_LAST; }
+
+/* GravityModel._sh_m then _enu_floats(..., False) then sains.ekf._total_gravity_floats at one point */
+static int total_gravity(const double *tab, int N, const double *cst, const double *fm, const double *mf,
+                         double lat, double lon, double h, double *out)
+{
+    const double a = cst[GS_A], e2 = cst[GS_E2];
+    double sl = sin(lat), cl = cos(lat), so = sin(lon), co = cos(lon);
+    double r_p = a / sqrt(1.0 - e2 * sl * sl);
+    double x = (r_p + h) * cl * co, y = (r_p + h) * cl * so, z = (r_p * (1.0 - e2) + h) * sl;
+    if (fm != NULL) {
+        double x1 = fm[0] * x + fm[1] * y + fm[2] * z, y1 = fm[3] * x + fm[4] * y + fm[5] * z;
+        double z1 = fm[6] * x + fm[7] * y + fm[8] * z;
+        x = x1;
+        y = y1;
+        z = z1;
+    }
+    double r, t, u, c, s, g[4];
+    sph(x, y, z, &r, &t, &u, &c, &s);
+    if (sains_sh_scalar(tab, N, cst[GS_GM], cst[GS_RREF], r, t, u, c, s, g) != 0)
+        return -1;
+    double gx = g[1], gy = g[2], gz = g[3];
+    if (mf != NULL) {
+        double x1 = mf[0] * gx + mf[1] * gy + mf[2] * gz, y1 = mf[3] * gx + mf[4] * gy + mf[5] * gz;
+        double z1 = mf[6] * gx + mf[7] * gy + mf[8] * gz;
+        gx = x1;
+        gy = y1;
+        gz = z1;
+    }
+    double ge = -so * gx + co * gy;
+    double gn = -sl * co * gx - sl * so * gy + cl * gz;
+    double gu = cl * co * gx + cl * so * gy + sl * gz;
+    /* the centrifugal term of _total_gravity_floats, written out as there */
+    double om = cst[GS_OMEGA];
+    double sn = sin(lat), cs = cos(lat);
+    double w1 = om * cs, w2 = om * sn;
+    double w = sqrt(1.0 - e2 * sn * sn);
+    double r1 = -a * e2 * cs * sn / w, r2 = a * w + h;
+    double x0 = w1 * r2 - w2 * r1;
+    double xx1 = w2 * 0.0 - 0.0 * r2;
+    double xx2 = 0.0 * r1 - w1 * 0.0;
+    out[0] = ge + -(w1 * xx2 - w2 * xx1);
+    out[1] = gn + -(w2 * x0 - 0.0 * xx2);
+    out[2] = gu + -(0.0 * xx1 - w1 * x0);
+    return 0;
+}
+
+/* sains.ekf.gravity_samples: the filter's gravity at latitude +- dlat, longitude +- dlon, height +- dh and
+ * the point itself (out: 21), for a field of degree N <= SH_MAX (tab as sains_sh_scalar's); fm and mf the
+ * field's rotations by rows (NULL: none).  Returns 0, or -1 for N out of range (nothing written). */
+int sains_gravity_samples(const double *tab, int N, const double *cst, const double *fm, const double *mf,
+                          double lat, double lon, double h, double *out)
+{
+    if (N < 0 || N > SH_MAX)
+        return -1;
+    const double dla = cst[GS_DLAT], dlo = cst[GS_DLON], dh = cst[GS_DH];
+    const double pts[7][3] = {{lat + dla, lon, h}, {lat - dla, lon, h}, {lat, lon + dlo, h}, {lat, lon - dlo, h},
+                              {lat, lon, h + dh}, {lat, lon, h - dh}, {lat, lon, h}};
+    for (int k = 0; k < 7; k++)
+        total_gravity(tab, N, cst, fm, mf, pts[k][0], pts[k][1], pts[k][2], out + 3 * k);
     return 0;
 }
