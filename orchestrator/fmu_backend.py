@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import os
 import shutil
 import zipfile
 from pathlib import Path, PurePosixPath
@@ -29,13 +30,12 @@ from sains.errors import SainsInputError
 
 from .master import ComponentError
 
-__all__ = ["FmuComponent", "open_fmu", "check_interface", "extract_fmu", "UNZIP_ROOT"]
+__all__ = ["FmuComponent", "open_fmu", "open_extracted", "check_interface", "extract_fmu", "UNZIP_ROOT"]
 
 UNZIP_ROOT = Path("build") / "unzipped"  #: default; SAINS_UNZIP_DIR overrides
 
 
 def _unzip_root() -> Path:
-    import os
     return Path(os.environ.get("SAINS_UNZIP_DIR") or UNZIP_ROOT)
 
 
@@ -137,11 +137,16 @@ def _check_sains_guid(path: Path, guid: str) -> None:
                               "changed after it was built; rebuild it")
 
 
+def _extract_dir(path: Path, root: Path | None = None) -> Path:
+    """Where :func:`extract_fmu` unzips an FMU: named by its stem and the sha256 of its bytes."""
+    return Path(root or _unzip_root()).resolve() / f"{path.stem}-{_digest(path)}"
+
+
 def extract_fmu(path: Path, root: Path | None = None) -> Path:
     """Unzip an FMU once per content (keyed by its sha256); returns the directory."""
     path = Path(path)
-    digest = _digest(path)
-    target = Path(root or _unzip_root()).resolve() / f"{path.stem}-{digest}"
+    target = _extract_dir(path, root)
+    digest = target.name.rsplit("-", 1)[1]
     done = target / ".sains-extracted"  # written last: a directory without it is incomplete
     if not done.exists():
         import tempfile
@@ -158,6 +163,52 @@ def extract_fmu(path: Path, root: Path | None = None) -> Path:
         except OSError:  # another process got there first: use its copy
             shutil.rmtree(tmp, ignore_errors=True)
     return target
+
+
+#: the model description of an extracted FMU, kept beside its files once :func:`open_fmu` has read and
+#: checked it (JSON: the fields the backend reads)
+DESCRIPTION_NAME = ".sains-model-description.json"
+
+
+def open_extracted(path: Path, root: Path | None = None):
+    """:func:`open_fmu` and :func:`extract_fmu` of an FMU, the model description read once per content.
+
+    The first time, the FMU is checked and read by :func:`open_fmu`, unzipped, and the fields of its
+    description that the backend uses are kept in the extraction directory (:data:`DESCRIPTION_NAME`).
+    Later, the same bytes (the same sha256, so the same directory) give that record back without
+    parsing the XML again (fmpy's parser took 8 ms an FMU).  Returns (description, directory)."""
+    import json
+    from types import SimpleNamespace
+
+    path = Path(path)
+    if path.is_file():
+        target = _extract_dir(path, root)
+        keep = target / DESCRIPTION_NAME
+        if (target / ".sains-extracted").exists() and keep.is_file():
+            try:
+                d = json.loads(keep.read_text())
+                md = SimpleNamespace(guid=d["guid"], fmiVersion=d["fmiVersion"], modelName=d["modelName"],
+                                     coSimulation=SimpleNamespace(modelIdentifier=d["modelIdentifier"]),
+                                     modelVariables=[SimpleNamespace(**v) for v in d["modelVariables"]])
+                return md, target
+            except (OSError, ValueError, KeyError, TypeError):
+                pass  # unreadable: read the FMU again
+    md = open_fmu(path)
+    target = extract_fmu(path, root)
+    rec = {"guid": md.guid, "fmiVersion": md.fmiVersion, "modelName": md.modelName,
+           "modelIdentifier": md.coSimulation.modelIdentifier,
+           "modelVariables": [{"name": v.name, "type": v.type, "valueReference": int(v.valueReference),
+                               "causality": v.causality, "variability": v.variability,
+                               "unit": getattr(v, "unit", None)} for v in md.modelVariables]}
+    try:
+        import tempfile
+        fd, tmp = tempfile.mkstemp(dir=target, prefix=DESCRIPTION_NAME + ".", suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            json.dump(rec, fh, separators=(",", ":"))
+        os.replace(tmp, target / DESCRIPTION_NAME)
+    except OSError:  # a read-only unzip root: read again next time
+        pass
+    return md, target
 
 
 def _compile_sources(resources: Path) -> None:
@@ -211,10 +262,9 @@ class FmuComponent:
 
         self.name = name
         self.path = Path(fmu_path)
-        self.md = open_fmu(self.path)
+        self.md, unzip = open_extracted(self.path, unzip_root)
         self.messages: list[tuple[int, str]] = []
         self.vars = {v.name: v for v in self.md.modelVariables}
-        unzip = extract_fmu(self.path, unzip_root)
         try:
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(unzip),
                                  modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
@@ -294,6 +344,27 @@ class FmuComponent:
                        (ctypes.c_uint * 1)(vr), 1, (ctypes.c_char_p * 1)(str(value).encode()))
         else:
             self.set(kind, np.array([vr]), np.array([value]))
+
+    def set_parameters(self, items) -> None:
+        """:meth:`set_parameter` of several (name, value) pairs: one fmi2Set call per type, in their order
+        (an FMU checks its parameters at initialisation, not as they are set)."""
+        by_kind: dict[str, tuple[list, list]] = {}
+        for name, value in items:
+            kind, vr = self.ref(name)
+            if kind == "s":
+                self.set_parameter(name, value)
+                continue
+            refs, vals = by_kind.setdefault(kind, ([], []))
+            refs.append(vr)
+            vals.append(value)
+        for kind, (refs, vals) in by_kind.items():
+            ctype, _, setter = _TYPES[kind]
+            n = len(refs)
+            buf = (ctype * n)(*[(float(v) if kind == "r" else int(v)) for v in vals])
+            n0 = len(self.messages)
+            status = self._raw[setter](self.fmu.component, (ctypes.c_uint * n)(*refs), n, buf)
+            if status > 1:
+                self._check("fmi2Set of the parameters", status, n0)
 
     def initialize(self, t0_s: float) -> None:
         f = self.fmu

@@ -169,7 +169,12 @@ class Master:
     def initialize(self, t0_s: float = 0.0) -> None:
         for name in self.order:
             ad = self.adapters[name]
-            for pname, value in self.system.component(name).parameters.items():
+            params = self.system.component(name).parameters
+            batch = getattr(ad, "set_parameters", None)  # an FMU: one set call per type
+            if batch is not None:
+                batch(params.items())
+                continue
+            for pname, value in params.items():
                 ad.set_parameter(pname, value)
         # initialise in order, feeding each component its upstream initial outputs
         for name in self.order:

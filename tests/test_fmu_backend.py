@@ -136,6 +136,46 @@ def test_the_file_hash_index_is_trusted_only_while_the_file_is_untouched(tmp_pat
         str(x.resolve()) for x in (f, h))
 
 
+def test_an_fmus_description_is_read_once_per_content_and_a_changed_fmu_is_checked_again(tmp_path, monkeypatch):
+    """open_extracted reads and checks an FMU's model description the first time (fmpy's parser), keeps
+    the fields the backend uses beside the extracted files, and gives them back for the same bytes: the
+    same GUID, identifier and variables (name, type, value reference, causality, variability) as fmpy
+    reads.  An FMU with other bytes (its GUID edited) is another directory, read and refused again."""
+    import shutil
+    import zipfile
+
+    from fmpy import read_model_description
+
+    from orchestrator import fmu_backend as fb
+
+    monkeypatch.setenv("SAINS_UNZIP_DIR", str(tmp_path / "unzipped"))
+    fmu = fbuild.build_fmu("altimeter", tmp_path / "fmus")
+    want = read_model_description(str(fmu), validate=False)
+    first, d1 = fb.open_extracted(fmu)
+    assert (d1 / fb.DESCRIPTION_NAME).is_file()
+    calls = []
+    monkeypatch.setattr(fb, "open_fmu", lambda p: calls.append(p) or want)
+    kept, d2 = fb.open_extracted(fmu)
+    assert d2 == d1 and calls == []  # not parsed again
+    assert (kept.guid, kept.fmiVersion, kept.modelName, kept.coSimulation.modelIdentifier) == (
+        want.guid, want.fmiVersion, want.modelName, want.coSimulation.modelIdentifier)
+    fields = ("name", "type", "valueReference", "causality", "variability")
+    assert [tuple(getattr(v, f) for f in fields) for v in kept.modelVariables] == [
+        tuple(getattr(v, f) for f in fields) for v in want.modelVariables]
+    monkeypatch.undo()
+    monkeypatch.setenv("SAINS_UNZIP_DIR", str(tmp_path / "unzipped"))
+    bad = tmp_path / "altimeter_edited.fmu"
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b'guid="{', b'guid="{0', 1)
+            zout.writestr(info, data)
+    with pytest.raises(fb.SainsInputError, match="GUID"):
+        fb.open_extracted(bad)
+    shutil.rmtree(tmp_path / "unzipped")
+
+
 def test_orchestrate_build_lists_every_fmu(tmp_path):
     r = orchestrate("build", "--out", str(tmp_path / "b"))
     assert r.returncode == 0, r.stderr
