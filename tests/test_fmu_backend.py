@@ -146,12 +146,12 @@ def test_an_fmus_description_is_read_once_per_content_and_a_changed_fmu_is_check
 
     from fmpy import read_model_description
 
-    from orchestrator import fmu_backend as fb
+    from orchestrator import fmu_files as fb
 
     monkeypatch.setenv("SAINS_UNZIP_DIR", str(tmp_path / "unzipped"))
     fmu = fbuild.build_fmu("altimeter", tmp_path / "fmus")
     want = read_model_description(str(fmu), validate=False)
-    first, d1 = fb.open_extracted(fmu)
+    _, d1 = fb.open_extracted(fmu)
     assert (d1 / fb.DESCRIPTION_NAME).is_file()
     calls = []
     monkeypatch.setattr(fb, "open_fmu", lambda p: calls.append(p) or want)

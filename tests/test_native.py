@@ -406,7 +406,7 @@ def test_the_apparent_places_kernel_gives_the_almanacs_python_bits(body, monkeyp
         for pm, plx, ab in ((1, 1, 1), (0, 1, 1), (1, 0, 1), (1, 1, 0), (0, 0, 0)):
             for defl in (st.deflectors, None):
                 for mat in (st.mat_mj, None):
-                    kw = dict(proper_motion=bool(pm), parallax=bool(plx), aberration=bool(ab), mat=mat)
+                    kw = {"proper_motion": bool(pm), "parallax": bool(plx), "aberration": bool(ab), "mat": mat}
                     args = (T[:, :3], T[:, 3], T[:, 4:], t - alm.epoch_tdb_s, pos, vel, defl)
                     monkeypatch.setattr(native, "APPARENT", counted)
                     got = A.apparent_directions(*args, **kw)
@@ -578,7 +578,7 @@ def test_the_gravity_samples_kernel_gives_the_filters_python_bits(key, monkeypat
         calls.append(1)
         return kernel(*args)
 
-    for degree in range(0, native.SH_MAX_DEGREE + 1):
+    for degree in range(native.SH_MAX_DEGREE + 1):
         grav = GravityModel(body, key, degree)
         for _ in range(20):
             nav = NavState(rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi), rng.uniform(-5e3, 2e4))
