@@ -195,6 +195,17 @@ def test_sains_native_0_turns_the_kernels_off_and_the_record_says_so():
     assert out[0] == "True" and out[1].startswith("off (SAINS_NATIVE=0)")
 
 
+def _counting(kernel):
+    """``kernel`` wrapped to count its calls (so that a comparison is known to have used it), and the count."""
+    calls = []
+
+    def counted(*args):
+        calls.append(1)
+        return kernel(*args)
+
+    return counted, calls
+
+
 def _random_covariance(rng, n=53):
     """A covariance of the filter's size with the spread of its scales (1e-12 to 1e2) and correlations."""
     a = rng.standard_normal((n, n)) * 10.0 ** rng.uniform(-6, 1, n)[:, None]
@@ -294,11 +305,7 @@ def test_the_propagation_kernel_gives_the_python_bits_for_random_intervals(field
     rng = np.random.default_rng(99)
     a = _filter(body, grav, 0.3, 1.1, 0.0)
     b = _filter(body, grav, 0.3, 1.1, 0.0)
-    kernel, calls = native.PROPAGATE, []
-
-    def counted(*args):
-        calls.append(1)
-        return kernel(*args)
+    counted, calls = _counting(native.PROPAGATE)
 
     for i in range(500):
         P = _random_covariance(rng)
@@ -350,11 +357,7 @@ def test_the_sensing_kernel_gives_the_vehicles_python_bits_at_rest(body, monkeyp
     from sains.blocks.vehicle import Vehicle
 
     rng = np.random.default_rng(8 if body == "mars" else 9)
-    kernel, calls = native.SENSE_STATIC, []
-
-    def counted(*args):
-        calls.append(1)
-        return kernel(*args)
+    counted, calls = _counting(native.SENSE_STATIC)
 
     for i in range(40):
         v = Vehicle("vehicle")
@@ -389,12 +392,7 @@ def test_the_apparent_places_kernel_gives_the_almanacs_python_bits(body, monkeyp
     alm = A.Almanac(get_body(body), mag_max=6.0)
     rng = np.random.default_rng(20 if body == "mars" else 21)
     special = alm.index_of([70890, 87937])  # Proxima Centauri, Barnard's star
-    calls = []
-    kernel = native.APPARENT
-
-    def counted(*args):
-        calls.append(1)
-        return kernel(*args)
+    counted, calls = _counting(native.APPARENT)
 
     for trial in range(60):
         t = float(rng.uniform(-3e8, 3e8))
@@ -493,12 +491,7 @@ def test_the_star_prediction_kernel_gives_the_python_bits(monkeypatch):
     from sains.ekf import star_predictions, star_predictions_fast
 
     rng = np.random.default_rng(20261224)
-    calls = []
-    kernel = native.STAR_PREDICTIONS
-
-    def counted(*args):
-        calls.append(1)
-        return kernel(*args)
+    counted, calls = _counting(native.STAR_PREDICTIONS)
 
     monkeypatch.setattr(native, "STAR_PREDICTIONS", counted)
     for i in range(2000):
@@ -524,11 +517,7 @@ def test_the_imu_kernel_gives_the_imus_python_bits(grade, monkeypatch):
     from sains.blocks.perfect_imu import PerfectImu
 
     rng = np.random.default_rng(30 if grade == "mimu" else 31)
-    kernel, calls = native.IMU_INCREMENTS, []
-
-    def counted(*args):
-        calls.append(1)
-        return kernel(*args)
+    counted, calls = _counting(native.IMU_INCREMENTS)
 
     for case in range(24):
         rate = float(rng.choice([100.0, 64.0, 200.0, 3.0, 1000.0]))
@@ -572,11 +561,7 @@ def test_the_gravity_samples_kernel_gives_the_filters_python_bits(key, monkeypat
 
     body = get_body("moon" if key != "gmm3" else "mars")
     rng = np.random.default_rng({"gmm3": 40, "lp165p": 41, "grgm1200l": 42}[key])
-    kernel, calls = native.GRAVITY_SAMPLES, []
-
-    def counted(*args):
-        calls.append(1)
-        return kernel(*args)
+    counted, calls = _counting(native.GRAVITY_SAMPLES)
 
     for degree in range(native.SH_MAX_DEGREE + 1):
         grav = GravityModel(body, key, degree)

@@ -116,6 +116,16 @@ static void sph(double x, double y, double z, double *r, double *t, double *u, d
     }
 }
 
+/* (x, y, z) <- m (x, y, z), m by rows: GravityModel._sh_m's rotations, each row's sum left to right */
+static void turn3(const double *m, double *x, double *y, double *z)
+{
+    double x1 = m[0] * *x + m[1] * *y + m[2] * *z, y1 = m[3] * *x + m[4] * *y + m[5] * *z;
+    double z1 = m[6] * *x + m[7] * *y + m[8] * *z;
+    *x = x1;
+    *y = y1;
+    *z = z1;
+}
+
 /* the constants of sains_gravity_samples (cst), in this order: the body's a, e2 and rotation rate, the
  * field's GM and reference radius, the three steps of the gradient (sains.ekf.GRADIENT_STEPS) */
 enum { GS_A, GS_E2, GS_OMEGA, GS_GM, GS_RREF, GS_DLAT, GS_DLON, GS_DH, GS_LAST };
@@ -130,25 +140,15 @@ static int total_gravity(const double *tab, int N, const double *cst, const doub
     double sl = sin(lat), cl = cos(lat), so = sin(lon), co = cos(lon);
     double r_p = a / sqrt(1.0 - e2 * sl * sl);
     double x = (r_p + h) * cl * co, y = (r_p + h) * cl * so, z = (r_p * (1.0 - e2) + h) * sl;
-    if (fm != NULL) {
-        double x1 = fm[0] * x + fm[1] * y + fm[2] * z, y1 = fm[3] * x + fm[4] * y + fm[5] * z;
-        double z1 = fm[6] * x + fm[7] * y + fm[8] * z;
-        x = x1;
-        y = y1;
-        z = z1;
-    }
+    if (fm != NULL) /* m -> the field's frame */
+        turn3(fm, &x, &y, &z);
     double r, t, u, c, s, g[4];
     sph(x, y, z, &r, &t, &u, &c, &s);
     if (sains_sh_scalar(tab, N, cst[GS_GM], cst[GS_RREF], r, t, u, c, s, g) != 0)
         return -1;
     double gx = g[1], gy = g[2], gz = g[3];
-    if (mf != NULL) {
-        double x1 = mf[0] * gx + mf[1] * gy + mf[2] * gz, y1 = mf[3] * gx + mf[4] * gy + mf[5] * gz;
-        double z1 = mf[6] * gx + mf[7] * gy + mf[8] * gz;
-        gx = x1;
-        gy = y1;
-        gz = z1;
-    }
+    if (mf != NULL) /* the field's frame -> m */
+        turn3(mf, &gx, &gy, &gz);
     double ge = -so * gx + co * gy;
     double gn = -sl * co * gx - sl * so * gy + cl * gz;
     double gu = cl * co * gx + cl * so * gy + sl * gz;
