@@ -616,7 +616,8 @@ def apparent_directions(u0: np.ndarray, dist_m: np.ndarray, vel_mps: np.ndarray,
                         mat: np.ndarray | None = None) -> np.ndarray:
     """:func:`apparent_directions_j`, compiled when the kernels are (``sains/native/apparent.c``, the
     same bits)."""
-    if native.APPARENT is None:
+    k = 0 if deflectors is None else len(np.atleast_1d(deflectors[2]))
+    if native.APPARENT is None or k > native.APPARENT_MAX_DEFLECTORS:
         return apparent_directions_j(u0, dist_m, vel_mps, dt_epoch_s, obs_pos_m, obs_vel_mps, deflectors,
                                      proper_motion=proper_motion, parallax=parallax, aberration=aberration,
                                      mat=mat)
@@ -625,7 +626,6 @@ def apparent_directions(u0: np.ndarray, dist_m: np.ndarray, vel_mps: np.ndarray,
     turn = mat is not None
     frame = np.concatenate([np.ravel(obs_pos_m), np.ravel(obs_vel_mps),
                             _frame_tail(mat if turn else np.eye(3), deflectors)])
-    k = 0 if deflectors is None else len(np.atleast_1d(deflectors[2]))
     flags = (native.APPARENT_PROPER_MOTION * bool(proper_motion) + native.APPARENT_PARALLAX * bool(parallax)
              + native.APPARENT_ABERRATION * bool(aberration) + native.APPARENT_TURN * turn)
     return _apparent_compiled(table, dt_epoch_s, frame, k, flags)
@@ -636,7 +636,7 @@ def _apparent_compiled(table: np.ndarray, dt_epoch_s: float, frame: np.ndarray, 
     table = np.ascontiguousarray(table, dtype=float)
     frame = np.ascontiguousarray(frame, dtype=float)
     if k > native.APPARENT_MAX_DEFLECTORS or len(frame) != native.APPARENT_FRAME + native.APPARENT_DEFLECTOR * k:
-        raise ValueError(f"apparent.c's frame: {len(frame)} numbers for {k} deflectors")
+        raise ValueError(f"apparent.c's frame: {len(frame)} numbers for {k} deflectors")  # a caller's bug
     out = np.empty((len(table), 3))
     native.APPARENT(len(table), table.ctypes.data, float(dt_epoch_s), C_MPS, frame.ctypes.data, k, flags,
                     out.ctypes.data)
@@ -870,8 +870,8 @@ class Almanac:
         """The apparent directions of ``blk``'s stars from ``r_m``: ICRF, or planet-fixed with ``pf``."""
         pos, vel = self._observer(st, r_m)
         dt_s = st.t_tdb_s - self.epoch_tdb_s
-        if native.APPARENT is not None:  # apparent_directions_j compiled (the same bits)
-            k = 0 if st.deflectors is None else len(st.deflectors[2])
+        k = 0 if st.deflectors is None else len(st.deflectors[2])
+        if native.APPARENT is not None and k <= native.APPARENT_MAX_DEFLECTORS:  # compiled (the same bits)
             flags = self._flags + (native.APPARENT_TURN if pf else 0)
             return _apparent_compiled(blk.table, dt_s, np.concatenate((pos, vel, st.frame_tail)), k, flags)
         c = self.corrections

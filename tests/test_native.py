@@ -420,6 +420,20 @@ def test_the_apparent_places_kernel_gives_the_almanacs_python_bits(body, monkeyp
     assert len(calls) == 60 * 20 + 60 * 2
 
 
+def test_more_deflectors_than_the_kernel_takes_go_to_the_python(monkeypatch):
+    """An almanac asked for more deflectors than apparent.c's MAX_DEFLECTORS (the same body named
+    nine times) gets the Python reference's places, not an error nor a read past the kernel's arrays."""
+    from sains import almanac as A
+
+    many = ("sun",) * (native.APPARENT_MAX_DEFLECTORS + 1)
+    alm = A.Almanac(get_body("mars"), mag_max=6.0, deflectors=many)
+    rows = np.arange(40)
+    r = geodetic_to_pf(alm.body, 0.3, 1.0, 0.0)
+    got = alm.star_directions_pf(1e8, r, index=rows)
+    monkeypatch.setattr(native, "APPARENT", None)
+    assert got.tobytes() == alm.star_directions_pf(1e8, r, index=rows).tobytes()
+
+
 def _star_frame_case(rng, ekf, n):
     """A frame of ``n`` stars at the filter's estimate: random directions about the zenith, their
     predictions and stacked Jacobian (star_predictions), the noise blocks update_stars forms, and
