@@ -189,14 +189,17 @@ def open_extracted(path: Path, root: Path | None = None):
            "modelVariables": [{"name": v.name, "type": v.type, "valueReference": int(v.valueReference),
                                "causality": v.causality, "variability": v.variability,
                                "unit": getattr(v, "unit", None)} for v in md.modelVariables]}
+    import tempfile
     try:
-        import tempfile
         fd, tmp = tempfile.mkstemp(dir=target, prefix=DESCRIPTION_NAME + ".", suffix=".tmp")
+    except OSError:  # a read-only unzip root: read again next time
+        return md, target
+    try:
         with os.fdopen(fd, "w") as fh:
             json.dump(rec, fh, separators=(",", ":"))
         os.replace(tmp, target / DESCRIPTION_NAME)
-    except OSError:  # a read-only unzip root: read again next time
-        pass
+    except OSError:
+        Path(tmp).unlink(missing_ok=True)
     return md, target
 
 
