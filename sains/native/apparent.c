@@ -12,6 +12,8 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "vec3.h"
+
 /* the switches of apparent_directions_j (its keywords proper_motion, parallax, aberration, and a
  * mat to turn the directions by) */
 enum { AP_PROPER_MOTION = 1, AP_PARALLAX = 2, AP_ABERRATION = 4, AP_TURN = 8 };
@@ -29,11 +31,6 @@ int sains_apparent_layout(int which)
     static const int v[] = {AP_PROPER_MOTION, AP_PARALLAX, AP_ABERRATION, AP_TURN, SR_LAST, FM_DEFL, DF_LAST,
                             MAX_DEFLECTORS};
     return which >= 0 && which < 8 ? v[which] : -1;
-}
-
-static double dot3(const double *a, const double *b)
-{
-    return (a[0] * b[0] + a[1] * b[1]) + a[2] * b[2];
 }
 
 /* np.maximum: the first argument when it is not below the second or is NaN, else the second */
@@ -114,8 +111,7 @@ int sains_apparent(int n, const double *stars, double dt_epoch_s, double c_mps, 
             u[i] = u[i] / m;
         double *o = out + 3 * s;
         if (flags & AP_TURN)
-            for (int i = 0; i < 3; i++)
-                o[i] = dot3(mat + 3 * i, u);
+            rows3(mat, u, o);
         else
             for (int i = 0; i < 3; i++)
                 o[i] = u[i];

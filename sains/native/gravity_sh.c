@@ -14,6 +14,8 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "vec3.h"
+
 #define SH_MAX 14 /* sains.gravity._SCALAR_MAX_DEGREE */
 
 int sains_sh_max_degree(void) { return SH_MAX; }
@@ -116,16 +118,6 @@ static void sph(double x, double y, double z, double *r, double *t, double *u, d
     }
 }
 
-/* (x, y, z) <- m (x, y, z), m by rows: GravityModel._sh_m's rotations, each row's sum left to right */
-static void turn3(const double *m, double *x, double *y, double *z)
-{
-    double x1 = m[0] * *x + m[1] * *y + m[2] * *z, y1 = m[3] * *x + m[4] * *y + m[5] * *z;
-    double z1 = m[6] * *x + m[7] * *y + m[8] * *z;
-    *x = x1;
-    *y = y1;
-    *z = z1;
-}
-
 /* the constants of sains_gravity_samples (cst), in this order: the body's a, e2 and rotation rate, the
  * field's GM and reference radius, the three steps of the gradient (sains.ekf.GRADIENT_STEPS) */
 enum { GS_A, GS_E2, GS_OMEGA, GS_GM, GS_RREF, GS_DLAT, GS_DLON, GS_DH, GS_LAST };
@@ -139,16 +131,19 @@ static int total_gravity(const double *tab, int N, const double *cst, const doub
     const double a = cst[GS_A], e2 = cst[GS_E2];
     double sl = sin(lat), cl = cos(lat), so = sin(lon), co = cos(lon);
     double r_p = a / sqrt(1.0 - e2 * sl * sl);
-    double x = (r_p + h) * cl * co, y = (r_p + h) * cl * so, z = (r_p * (1.0 - e2) + h) * sl;
-    if (fm != NULL) /* m -> the field's frame */
-        turn3(fm, &x, &y, &z);
+    double p[3] = {(r_p + h) * cl * co, (r_p + h) * cl * so, (r_p * (1.0 - e2) + h) * sl}, pf[3];
+    if (fm != NULL) /* m -> the field's frame (GravityModel._sh_m) */
+        rows3(fm, p, pf);
+    else
+        pf[0] = p[0], pf[1] = p[1], pf[2] = p[2];
     double r, t, u, c, s, g[4];
-    sph(x, y, z, &r, &t, &u, &c, &s);
+    sph(pf[0], pf[1], pf[2], &r, &t, &u, &c, &s);
     if (sains_sh_scalar(tab, N, cst[GS_GM], cst[GS_RREF], r, t, u, c, s, g) != 0)
         return -1;
-    double gx = g[1], gy = g[2], gz = g[3];
+    double gm[3] = {g[1], g[2], g[3]};
     if (mf != NULL) /* the field's frame -> m */
-        turn3(mf, &gx, &gy, &gz);
+        rows3(mf, g + 1, gm);
+    const double gx = gm[0], gy = gm[1], gz = gm[2];
     double ge = -so * gx + co * gy;
     double gn = -sl * co * gx - sl * so * gy + cl * gz;
     double gu = cl * co * gx + cl * so * gy + sl * gz;

@@ -8,18 +8,13 @@
  * reordered: the Python's bits (tests/test_native.py).  This is the truth's model, not the filter's.
  */
 
+#include "vec3.h"
+
 /* the IMU's constant errors (prm), in this order: the accelerometer's bias, the gyro's bias, the
  * accelerometer's and the gyro's error matrices by rows */
 enum { IP_BA = 0, IP_BG = 3, IP_MA = 6, IP_MG = 15, IP_LAST = 24 };
 
 int sains_imu_param_size(void) { return IP_LAST; }
-
-/* mat3_rows(m, x) for one row */
-static void imu_rows3(const double *m, const double x[3], double out[3])
-{
-    for (int i = 0; i < 3; i++)
-        out[i] = (m[3 * i] * x[0] + m[3 * i + 1] * x[1]) + m[3 * i + 2] * x[2];
-}
 
 /* n_sub sub-intervals with counts[j] samples each (z: 2 sum(counts) x 3 normals, f_sub and w_sub:
  * n_sub x 3 true specific force and rate), sample interval ts and noise scales noise_a, noise_g: dv,
@@ -58,8 +53,8 @@ void sains_imu_increments(int n_sub, int n_slots, const long long *counts, const
             xa[i] = (f_sub[3 * j + i] + prm[IP_BA + i]) * span + sa[i] * noise_a;
             xg[i] = (w_sub[3 * j + i] + prm[IP_BG + i]) * span + sg[i] * noise_g;
         }
-        imu_rows3(prm + IP_MA, xa, dv + 3 * j);
-        imu_rows3(prm + IP_MG, xg, dth + 3 * j);
+        rows3(prm + IP_MA, xa, dv + 3 * j);
+        rows3(prm + IP_MG, xg, dth + 3 * j);
         dt[j] = span;
     }
     for (int i = 0; i < 3; i++) {

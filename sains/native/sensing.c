@@ -8,18 +8,13 @@
  * Compiled with -ffp-contract=off: the Python's bits (tests/test_native.py).
  */
 
+#include "vec3.h"
+
 /* the constant frames (frames), in this order: mat_lm (9, rows), r_l (3), the gravitation (3),
  * mat_lc^T (9, rows), the case's rate against the level frame (3) */
 enum { FR_LM = 0, FR_R = 9, FR_G = 12, FR_CL = 15, FR_WLC = 24, FR_LAST = 27 };
 
 int sains_sensing_size(void) { return FR_LAST; }
-
-/* mat3_rows(m, x) for one row: (m0 x0 + m1 x1) + m2 x2 per output row */
-static void rows3(const double *m, const double x[3], double out[3])
-{
-    for (int i = 0; i < 3; i++)
-        out[i] = (m[3 * i] * x[0] + m[3 * i + 1] * x[1]) + m[3 * i + 2] * x[2];
-}
 
 /* cross_rows: a x b */
 static void cross(const double a[3], const double b[3], double out[3])

@@ -176,6 +176,17 @@ static void u_reset_rows(double lat0, double lon0, double lat1, double lon1, con
     }
 }
 
+/* P <- (P + P^T) / 2, in place: the symmetrisation every update and reset ends with */
+static void u_symmetrize(double P[N_ERR][N_ERR])
+{
+    for (int a = 0; a < N_ERR; a++)
+        for (int b = a; b < N_ERR; b++) {
+            double s = 0.5 * (P[a][b] + P[b][a]);
+            P[a][b] = s;
+            P[b][a] = s;
+        }
+}
+
 /* sains.ekf._apply_reset: P <- J P J^T, symmetrised (P in place) */
 static void u_apply_reset(double P[N_ERR][N_ERR], double rows[3][5])
 {
@@ -201,12 +212,7 @@ static void u_apply_reset(double P[N_ERR][N_ERR], double rows[3][5])
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < N_ERR; j++)
             P[j][6 + i] = nw[i][j];
-    for (int a = 0; a < N_ERR; a++)
-        for (int b = a; b < N_ERR; b++) {
-            double s = 0.5 * (P[a][b] + P[b][a]);
-            P[a][b] = s;
-            P[b][a] = s;
-        }
+    u_symmetrize(P);
 }
 
 void sains_inject_reset(double *P_, double *nav, double *sens, const double *dx);
@@ -254,6 +260,15 @@ static inline double dot_in_order(const double *a, int sa, const double *b, int 
     return s;
 }
 
+/* sains.ekf._nis_in_order: innov^T S^-1 innov of m <= SMALL_M rows, S^-1 = Si */
+static double u_nis(int m, double Si[SMALL_M][SMALL_M], const double *innov)
+{
+    double t[SMALL_M];
+    for (int j = 0; j < m; j++)
+        t[j] = dot_in_order(innov, 1, &Si[0][j], SMALL_M, m);
+    return dot_in_order(t, 1, innov, 1, m);
+}
+
 /* sains.ekf.small_update followed by SainsEkf._inject_and_reset.  P (N_ERR x N_ERR, row-major), nav
  * (lat, lon, h, v_l[3], q_lc[4]) and sens (N_SENS) are updated in place when the update is
  * accepted and left as they were otherwise.  H: m x N_ERR, R: m x m, innov: m, consider: N_ERR bytes
@@ -264,7 +279,7 @@ int sains_update_small(double *P_, const double *H, const double *R, const doubl
 {
     double (*P)[N_ERR] = (double (*)[N_ERR])P_;
     double pht[N_ERR][SMALL_M], K[N_ERR][SMALL_M], kpht[N_ERR][N_ERR], skt[SMALL_M][N_ERR];
-    double S[SMALL_M][SMALL_M], Si[SMALL_M][SMALL_M], t[SMALL_M], dx[N_ERR];
+    double S[SMALL_M][SMALL_M], Si[SMALL_M][SMALL_M], dx[N_ERR];
     if (m < 1 || m > SMALL_M)
         return -1;
     for (int j = 0; j < m; j++) {
@@ -297,9 +312,7 @@ int sains_update_small(double *P_, const double *H, const double *R, const doubl
         *nis_out = NAN;
         return 0;
     }
-    for (int j = 0; j < m; j++)
-        t[j] = dot_in_order(innov, 1, &Si[0][j], SMALL_M, m);
-    double nis = dot_in_order(t, 1, innov, 1, m);
+    double nis = u_nis(m, Si, innov);
     *nis_out = nis;
     if (!isfinite(nis) || nis > gate)
         return 0;
@@ -318,12 +331,7 @@ int sains_update_small(double *P_, const double *H, const double *R, const doubl
     for (int a = 0; a < N_ERR; a++)
         for (int b = 0; b < N_ERR; b++)
             P[a][b] = P[a][b] - kpht[a][b] - kpht[b][a] + dot_in_order(K[a], 1, &skt[0][b], N_ERR, m);
-    for (int a = 0; a < N_ERR; a++)
-        for (int b = a; b < N_ERR; b++) {
-            double s = 0.5 * (P[a][b] + P[b][a]);
-            P[a][b] = s;
-            P[b][a] = s;
-        }
+    u_symmetrize(P);
     sains_inject_reset(P_, nav, sens, dx);
     return 1;
 }
@@ -483,16 +491,13 @@ int sains_update_stars(double *P_, const double *H, const double *R, const doubl
     /* each star's gate (_star_gates) */
     int n_ok = 0;
     for (int s = 0; s < n; s++) {
-        double b[SMALL_M][SMALL_M], bi[SMALL_M][SMALL_M], t[SMALL_M];
+        double b[SMALL_M][SMALL_M], bi[SMALL_M][SMALL_M];
         for (int i = 0; i < 3; i++)
             for (int j = 0; j < 3; j++)
                 b[i][j] = S[3 * s + i][3 * s + j];
         double nis = NAN;
-        if (u_small_inverse(3, b, bi)) {
-            for (int j = 0; j < 3; j++)
-                t[j] = dot_in_order(innov + 3 * s, 1, &bi[0][j], SMALL_M, 3);
-            nis = dot_in_order(t, 1, innov + 3 * s, 1, 3);
-        }
+        if (u_small_inverse(3, b, bi))
+            nis = u_nis(3, bi, innov + 3 * s);
         nis_out[s] = nis;
         ok_out[s] = isfinite(nis) && nis <= gate;
         n_ok += ok_out[s];
@@ -546,12 +551,7 @@ int sains_update_stars(double *P_, const double *H, const double *R, const doubl
     for (int a = 0; a < N_ERR; a++)
         for (int b = 0; b < N_ERR; b++)
             P[a][b] = P[a][b] - kpht[a][b] - kpht[b][a] + ksk[a][b];
-    for (int a = 0; a < N_ERR; a++)
-        for (int b = a; b < N_ERR; b++) {
-            double v = 0.5 * (P[a][b] + P[b][a]);
-            P[a][b] = v;
-            P[b][a] = v;
-        }
+    u_symmetrize(P);
     sains_inject_reset(P_, nav, sens, dx);
     return ms / 3;
 }
