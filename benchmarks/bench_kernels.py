@@ -4,16 +4,19 @@
 
 * time update: :func:`sains.ekf.propagate_blocked` (``Phi`` has identity rows for the 42
   constant states) against ``Phi P Phi^T + (Phi Q Phi^T + Q) dt / 2`` with the full 51 x 51 ``Phi``;
-* measurement update: :func:`sains.ekf.joseph_update` (expanded) against the product form
+* measurement update: the filter's Joseph form (``sains.ekf._joseph_in_order``, expanded, its sums in
+  one order) against the product form
   ``(I - K H) P (I - K H)^T + K R K^T``.
 
 Both are timed side by side on a covariance, Jacobian and star measurement taken from a
 real run (the EKF block after ``--warm-s`` of the scenario, in-process), interleaved, median
-of ``--repeat`` calls.  Then the whole scenario is run twice in one process, with the
-textbook forms patched in and with the kernels, and the largest differences of the position
-errors (m) and of the sigmas (relative) are printed, next to those of a pure reassociation
-of the textbook form, ``Phi (P Phi^T)`` for ``(Phi P) Phi^T``: the size of a rounding-level
-reordering in this filter.
+of ``--repeat`` calls.  Then the whole scenario is run three times in one process, with the
+textbook forms patched in (``propagate_blocked``, and the Joseph form the updates take,
+``sains.ekf._joseph_in_order``), with a pure reassociation of the textbook form (``Phi (P Phi^T)``
+for ``(Phi P) Phi^T``: the size of a rounding-level reordering in this filter) and with the
+filter's own forms, and the largest differences of the position errors (m) and of the sigmas
+(relative) are printed.  The three runs take the Python forms, the compiled kernels switched off
+(sains/native transcribes the filter's forms: the textbook ones patched in would not be used).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import time
 import numpy as np
 
 import sains.ekf as E
+from sains import native
 from orchestrator.run import ScenarioRun
 from orchestrator.scenario import load_scenario
 
@@ -56,11 +60,18 @@ def median_us(fn, repeat):
     return statistics.median(ts) * 1e6
 
 
+#: the compiled kernels that stand in for the forms whole_run patches (off in its runs)
+_COMPILED = ("UPDATE_SMALL", "UPDATE_STARS", "PROPAGATE")
+
+
 def whole_run(scn, variant):
-    saved = (E.joseph_update, E.propagate_blocked)
+    saved = (E._joseph_in_order, E.propagate_blocked)
+    kernels = {k: getattr(native, k) for k in _COMPILED}
     try:
+        for k in _COMPILED:
+            setattr(native, k, None)
         if variant in ("textbook", "reassociated"):
-            E.joseph_update = lambda P, K, H, R, PHt, S: joseph_product(P, K, H, R)
+            E._joseph_in_order = lambda P, K, H, R, PHt, S: joseph_product(P, K, H, R)
             E.propagate_blocked = (propagate_full if variant == "textbook"
                                    else lambda P, t, q, dt: propagate_full(P, t, q, dt, True))
         run = ScenarioRun(scn, None, "inprocess", plot=False, write=False)
@@ -68,7 +79,9 @@ def whole_run(scn, variant):
         t = run.finish().table
         return t
     finally:
-        E.joseph_update, E.propagate_blocked = saved
+        E._joseph_in_order, E.propagate_blocked = saved
+        for k, f in kernels.items():
+            setattr(native, k, f)
 
 
 def main() -> None:
@@ -101,13 +114,13 @@ def main() -> None:
         t["prop_full"].append(median_us(lambda: propagate_full(P, phi_top, f._qc_diag, dt), a.repeat // 5))
         t["prop_blocked"].append(median_us(lambda: E.propagate_blocked(P, phi_top, f._qc_diag, dt), a.repeat // 5))
         t["jos_prod"].append(median_us(lambda: joseph_product(P, K, H, R), a.repeat // 5))
-        t["jos_exp"].append(median_us(lambda: E.joseph_update(P, K, H, R, PHt, S), a.repeat // 5))
+        t["jos_exp"].append(median_us(lambda: E._joseph_in_order(P, K, H, R, PHt, S), a.repeat // 5))
         t["jacobian"].append(median_us(lambda: E.error_jacobian(f.body, f.gravity, f.nav, f.sens, f._last_f_meas,
                                                                 f._last_omega_meas), a.repeat // 20))
     m = {k: statistics.median(v) for k, v in t.items()}
     d_prop = np.max(np.abs(propagate_full(P, phi_top, f._qc_diag, dt) - E.propagate_blocked(P, phi_top, f._qc_diag, dt))
                     / np.sqrt(np.outer(np.diag(P), np.diag(P))).clip(1e-300))
-    d_jos = np.max(np.abs(joseph_product(P, K, H, R) - E.joseph_update(P, K, H, R, PHt, S))
+    d_jos = np.max(np.abs(joseph_product(P, K, H, R) - E._joseph_in_order(P, K, H, R, PHt, S))
                    / np.sqrt(np.outer(np.diag(P), np.diag(P))).clip(1e-300))
     print(f"{a.scenario}: kernels on the EKF's state after {a.warm_s:g} s; {os.cpu_count()} cores, "
           f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}")
@@ -117,16 +130,16 @@ def main() -> None:
           f"({m['jos_prod'] / m['jos_exp']:.1f}x); max |dP| / sqrt(P_ii P_jj) = {d_jos:.1e}")
     print(f"  error_jacobian {m['jacobian']:7.1f} us (7 field evaluations: the gravity gradient by differences)")
     full = scn.with_overrides(duration_s=a.duration_s)
-    tables = {v: whole_run(full, v) for v in ("textbook", "reassociated", "kernels")}
+    tables = {v: whole_run(full, v) for v in ("textbook", "reassociated", "filter's forms")}
     ref = tables["textbook"]
     print(f"  whole run, {a.duration_s:g} s, against the textbook forms:")
-    for v in ("reassociated", "kernels"):
+    for v in ("reassociated", "filter's forms"):
         tb = tables[v]
         dpos = max(float(np.nanmax(np.abs(ref[k] - tb[k]))) for k in ("error_north_m", "error_east_m", "error_up_m"))
         dsig = max(float(np.nanmax(np.abs(ref[k] - tb[k]) / np.abs(ref[k]))) for k in
                    ("sigma_north_m", "sigma_east_m", "sigma_up_m"))
         dlat = max(float(np.nanmax(np.abs(ref[k] - tb[k]))) for k in ("lat_rad", "lon_rad"))
-        print(f"    {v:12s}: max |d position error| {dpos:.1e} m (lat/lon {dlat:.1e} rad), "
+        print(f"    {v:14s}: max |d position error| {dpos:.1e} m (lat/lon {dlat:.1e} rad), "
               f"max relative d sigma {dsig:.1e}")
 
 

@@ -636,10 +636,8 @@ def joseph_update(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray, PH
     ``P - K PHt^T - PHt K^T + K S K^T``: valid for every ``K`` (the Schmidt gain with its
     consider rows zeroed is not the optimal one, so the short form ``(I - K H) P`` would
     not be), and ``n^2 m`` multiplications instead of two ``n^3`` products (n = 51, m <= 3).
-    ``H`` and ``R`` are not needed by this form; they are taken so that the product form can be
-    put in its place (``benchmarks/bench_kernels.py``).
-    The sums are ordered differently from the product form: rounding-level differences
-    (measured in ``benchmarks/bench_kernels.py``).
+    Its products are numpy's: the filter's updates take :func:`_joseph_in_order`, the same form with
+    every sum in one order; this one is the matrix form the tests compare with.
     """
     KPHt = K @ PHt.T
     out = P - KPHt - KPHt.T + K @ (S @ K.T)
@@ -669,6 +667,25 @@ def _small_inverse(S: list) -> list | None:
     if det == 0.0:
         return None
     return [[C[j][i] / det for j in range(3)] for i in range(3)]
+
+
+def _joseph_in_order(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray, PHt: np.ndarray,
+                     S) -> np.ndarray:
+    """:func:`joseph_update` with every sum over the update's rows in order (:func:`matmul_in_order`),
+    as sains/native/update.c transcribes it, for :func:`small_update` and :func:`stacked_update`.
+    ``H`` and ``R`` are not needed by this form; they are taken so that the product form can be put in
+    its place (``benchmarks/bench_kernels.py``)."""
+    kpht = matmul_in_order(K, PHt.T)
+    out = P - kpht - kpht.T + matmul_in_order(K, matmul_in_order(np.asarray(S, dtype=float), K.T))
+    return 0.5 * (out + out.T)
+
+
+def _nis_in_order(Sinv: list, inn: list) -> float:
+    """``inn^T S^-1 inn`` of a small update (floats, ``Sinv`` m x m), summed in the order update.c's
+    ``u_nis`` transcribes."""
+    m = len(inn)
+    t = [sum_in_order(inn[i] * Sinv[i][j] for i in range(m)) for j in range(m)]
+    return sum_in_order(t[j] * inn[j] for j in range(m))
 
 
 def small_update(P: np.ndarray, H: np.ndarray, R: np.ndarray, innov: np.ndarray, gate: float):
@@ -707,18 +724,13 @@ def small_update(P: np.ndarray, H: np.ndarray, R: np.ndarray, innov: np.ndarray,
     Sinv = _small_inverse(S)
     if Sinv is None:
         return False, float("nan"), None, None, None
-    t = [sum_in_order(inn[i] * Sinv[i][j] for i in range(m)) for j in range(m)]
-    nis = sum_in_order(t[j] * inn[j] for j in range(m))
+    nis = _nis_in_order(Sinv, inn)
     if not math.isfinite(nis) or nis > gate:
         return False, nis, None, None, None
     K = np.array([sum_in_order(PHt[:, i] * Sinv[i][j] for i in range(m)) for j in range(m)]).T
     K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
     dx = sum_in_order(K[:, j] * inn[j] for j in range(m))
-    kpht = sum_in_order(np.multiply.outer(K[:, j], PHt[:, j]) for j in range(m))
-    skt = [sum_in_order(S[i][j] * K[:, j] for j in range(m)) for i in range(m)]
-    ksk = sum_in_order(np.multiply.outer(K[:, i], skt[i]) for i in range(m))
-    out = P - kpht - kpht.T + ksk
-    return True, nis, 0.5 * (out + out.T), K, dx
+    return True, nis, _joseph_in_order(P, K, H, R, PHt, S), K, dx
 
 
 #: the most stars of one frame the compiled stacked update takes (sains/native/update.c's STACK_STARS;
@@ -733,13 +745,8 @@ def _star_gates(S: np.ndarray, innov: np.ndarray) -> np.ndarray:
     out = np.empty(n)
     for j in range(n):
         rows = slice(3 * j, 3 * j + 3)
-        inn = innov[rows].tolist()
         Sinv = _small_inverse(S[rows, rows].tolist())
-        if Sinv is None:
-            out[j] = math.nan
-            continue
-        t = [sum_in_order(inn[i] * Sinv[i][k] for i in range(3)) for k in range(3)]
-        out[j] = sum_in_order(t[k] * inn[k] for k in range(3))
+        out[j] = math.nan if Sinv is None else _nis_in_order(Sinv, innov[rows].tolist())
     return out
 
 
@@ -785,25 +792,26 @@ def star_frame_products(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np
     return PHt, matmul_in_order(H[:, cols], PHt[cols]) + R
 
 
-def stacked_update(P: np.ndarray, PHt: np.ndarray, S: np.ndarray, innov: np.ndarray):
-    """The Schmidt-Kalman update of a star frame's stacked rows (of :func:`star_frame_products`), with
-    every sum in the order sains/native/update.c transcribes: ``(applied, P1, K, dx)`` (not applied, the
-    rest None, when ``S`` is not positive definite or the normalised innovation is not finite).
+def stacked_update(P: np.ndarray, H: np.ndarray, R: np.ndarray, PHt: np.ndarray, S: np.ndarray,
+                   innov: np.ndarray, gate: float):
+    """The gated Schmidt-Kalman update of stacked rows (a star frame's; ``PHt`` and ``S`` of
+    :func:`star_frame_products`), with every sum in the order sains/native/update.c transcribes:
+    ``(accepted, nis, P1, K, dx)`` as :func:`small_update` (``P1``, ``K``, ``dx`` None when not
+    accepted: ``S`` not positive definite, the NIS NaN, or above ``gate``).
 
     ``S`` is factored by Cholesky, ``K = PHt S^-1`` solved by substitution; the correction and the
-    Joseph form (``P - K PHt^T - PHt K^T + K S K^T``) are those of :func:`small_update`."""
+    Joseph form (:func:`_joseph_in_order`) are those of :func:`small_update`."""
     L = _cholesky_in_order(S)
     if L is None:
-        return False, None, None, None
+        return False, math.nan, None, None, None
     z = _solve_cholesky_in_order(L, np.asarray(innov, dtype=float)[:, None])[:, 0]
-    if not math.isfinite(sum_in_order((z * innov).tolist())):
-        return False, None, None, None
+    nis = sum_in_order((z * innov).tolist())
+    if not math.isfinite(nis) or nis > gate:
+        return False, nis, None, None, None
     K = _solve_cholesky_in_order(L, np.ascontiguousarray(PHt.T)).T.copy()
     K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
     dx = sum_in_order(K[:, j] * innov[j] for j in range(len(innov)))
-    kpht = matmul_in_order(K, PHt.T)
-    out = P - kpht - kpht.T + matmul_in_order(K, matmul_in_order(S, K.T))
-    return True, 0.5 * (out + out.T), K, dx
+    return True, nis, _joseph_in_order(P, K, H, R, PHt, S), K, dx
 
 
 def sum_in_order(terms):
@@ -1233,27 +1241,23 @@ class SainsEkf:
         """Gate, then Joseph-form update and injection.  Returns (accepted, nis).
 
         An update of at most :data:`SMALL_UPDATE_ROWS` rows (the altimeter, the ZUPT, the odometer, a
-        star alone) is :func:`small_update`, compiled when the kernels are (the same bits); a
-        stacked star frame takes numpy's matrix products."""
+        star alone) is :func:`small_update`, compiled when the kernels are (the same bits); more rows
+        (a star frame's come through :meth:`_star_frame`) are :func:`stacked_update`."""
         if len(innov) <= SMALL_UPDATE_ROWS:
             return self._apply_small(innov, H, R, gate, kind)
-        PHt = self.P @ H.T
-        S = H @ PHt + R
-        try:
-            Sinv = np.linalg.inv(S)
-        except np.linalg.LinAlgError:
-            return False, float("nan")
-        nis = float(innov @ Sinv @ innov)
-        if not math.isfinite(nis) or nis > gate:
-            return False, nis
-        K = PHt @ Sinv
-        K[CONSIDER] = 0.0  # Schmidt-Kalman: the model states are carried, never estimated
-        dx = K @ innov
-        self.P = joseph_update(self.P, K, H, R, PHt, S)
+        PHt, S = star_frame_products(self.P, H, R)
+        ok, nis, P, K, dx = stacked_update(self.P, H, R, PHt, S, innov, gate)
+        if ok:
+            self._take_update(P, K, dx, H, R, kind)
+        return ok, nis
+
+    def _take_update(self, P: np.ndarray, K: np.ndarray, dx: np.ndarray, H: np.ndarray, R: np.ndarray,
+                     kind: str) -> None:
+        """An update made in Python: its covariance, its record (with a recorder) and its correction."""
+        self.P = P
         if self.recorder is not None:
             self.recorder.append(("update", kind, H, R, K))
         self._inject_and_reset(dx)
-        return True, nis
 
     def _inject_and_reset(self, dx: np.ndarray) -> None:
         """Move the estimate by ``dx`` (zero on the consider states) and re-express the covariance
@@ -1301,13 +1305,9 @@ class SainsEkf:
             self._take_estimate(_nav_from_state(st), sens, P)
             return True, nis.value
         ok, nis, P, K, dx = small_update(self.P, H, R, innov, gate)
-        if not ok:
-            return False, nis
-        self.P = P
-        if self.recorder is not None:
-            self.recorder.append(("update", kind, H, R, K))
-        self._inject_and_reset(dx)
-        return True, nis
+        if ok:
+            self._take_update(P, K, dx, H, R, kind)
+        return ok, nis
 
     def update_stars(self, t_tdb_s: float, hips, s_meas: np.ndarray) -> tuple[int, int]:
         """The star updates of one frame (eq. 9), batched: one stacked ``H``.  Returns (accepted, rejected).
@@ -1397,14 +1397,13 @@ class SainsEkf:
             ok = np.isfinite(nis) & (nis <= self.gate[3])
             if ok.sum() >= 2:
                 sel = np.repeat(ok, 3)
-                applied, P1, K, dx = stacked_update(self.P, PHt[:, sel], S[np.ix_(sel, sel)], r[sel])
+                Hs, Rs = H[sel], R[np.ix_(sel, sel)]
+                applied, _, P1, K, dx = stacked_update(self.P, Hs, Rs, PHt[:, sel], S[np.ix_(sel, sel)], r[sel],
+                                                       math.inf)
                 if not applied:
                     ok[:] = False
                     return ok, nis
-                self.P = P1
-                if self.recorder is not None:
-                    self.recorder.append(("update", "star", H[sel], R[np.ix_(sel, sel)], K))
-                self._inject_and_reset(dx)
+                self._take_update(P1, K, dx, Hs, Rs, "star")
                 return ok, nis
         if ok.any():  # one star: a small update
             sel = np.repeat(ok, 3)

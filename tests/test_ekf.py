@@ -419,7 +419,8 @@ def test_the_stacked_star_update_is_the_textbook_update_to_rounding():
         blocks = [slice(3 * j, 3 * j + 3) for j in range(n)]
         nis0 = [float(innov[b] @ np.linalg.solve(S0[b, b], innov[b])) for b in blocks]
         np.testing.assert_allclose(nis, nis0, rtol=1e-12)
-        ok, P1, K, dx = stacked_update(P, PHt, S, innov)
+        ok, nis_all, P1, K, dx = stacked_update(P, H, R, PHt, S, innov, math.inf)
+        assert nis_all == pytest.approx(float(innov @ np.linalg.solve(S0, innov)), rel=1e-12)
         K0 = P @ H.T @ np.linalg.inv(S0)
         K0[CONSIDER] = 0.0
         P0 = joseph_update(P, K0, H, R, P @ H.T, S0)
@@ -429,4 +430,5 @@ def test_the_stacked_star_update_is_the_textbook_update_to_rounding():
         np.testing.assert_allclose(P1, P0, rtol=0, atol=1e-12 * np.abs(P).max())
         bad = S.copy()
         bad[m - 1, m - 1] = -abs(bad[m - 1, m - 1])
-        assert stacked_update(P, PHt, bad, innov)[0] is False
+        assert stacked_update(P, H, R, PHt, bad, innov, math.inf)[0] is False
+        assert stacked_update(P, H, R, PHt, S, innov, 0.5 * nis_all)[0] is False  # gated out
