@@ -130,11 +130,28 @@ _APPARENT_ROW = 7
 _HERE = Path(__file__).resolve().parent
 
 
-def _load():
-    """The library's kernels, ready to call, and what was loaded; Nones and why when the kernels are
-    off, missing or of another version."""
+_P, _I, _D = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+#: the kernels, each once: its name here, its C function, and that function's result and argument types
+_SIGNATURES = (
+    ("MECHANIZATION", "sains_mechanize", _I, [_P] * 7 + [_I, _P]),
+    ("SH_SCALAR", "sains_sh_scalar", _I, [_P, _I] + [_D] * 7 + [_P]),
+    ("GRAVITY_SAMPLES", "sains_gravity_samples", _I, [_P, _I] + [_P] * 3 + [_D] * 3 + [_P]),
+    ("UPDATE_SMALL", "sains_update_small", _I, [_P] * 4 + [_I, _D] + [_P] * 4),
+    ("UPDATE_STARS", "sains_update_stars", _I, [_P] * 4 + [_I, _D] + [_P] * 6),
+    ("STAR_PREDICTIONS", "sains_star_predictions", None, [_P] * 3 + [_I] + [_P] * 2),
+    ("INJECT_RESET", "sains_inject_reset", None, [_P] * 4),
+    ("PROPAGATE", "sains_propagate", None, [_P] * 8),
+    ("SENSE_STATIC", "sains_sense_static", None, [_I, _P, _D] + [_P] * 5),
+    ("IMU_INCREMENTS", "sains_imu_increments", None, [_I] * 2 + [_P] * 5 + [_D] * 3 + [_P] * 4),
+    ("APPARENT", "sains_apparent", _I, [_I, _P, _D, _D, _P, _I, _I, _P]),
+)
+
+
+def _load() -> tuple[dict, str]:
+    """The library's kernels by name, ready to call, and what was loaded; none, and why, when the
+    kernels are off, missing or of another version."""
     if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
-        return (None,) * 11 + ("off (SAINS_NATIVE=0): the Python kernels",)
+        return {}, "off (SAINS_NATIVE=0): the Python kernels"
     for path in sorted(_HERE.glob("_kernels*.so")):
         try:
             lib = ctypes.CDLL(str(path))
@@ -147,62 +164,32 @@ def _load():
                     or lib.sains_imu_param_size() != IMU_PARAM_SIZE
                     or lib.sains_gravity_samples_size() != GRAVITY_SAMPLES_SIZE):
                 continue
+            kernels = {}
+            for name, symbol, restype, argtypes in _SIGNATURES:
+                fn = getattr(lib, symbol)
+                fn.restype, fn.argtypes = restype, argtypes
+                kernels[name] = fn
         except (OSError, AttributeError):
             continue
-        mech = lib.sains_mechanize
-        mech.restype = ctypes.c_int
-        mech.argtypes = [ctypes.c_void_p] * 7 + [ctypes.c_int, ctypes.c_void_p]
-        sh = lib.sains_sh_scalar
-        sh.restype = ctypes.c_int
-        sh.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_double] * 7 + [ctypes.c_void_p]
-        gs = lib.sains_gravity_samples
-        gs.restype = ctypes.c_int
-        gs.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 3 + [ctypes.c_double] * 3 + [ctypes.c_void_p]
-        upd = lib.sains_update_small
-        upd.restype = ctypes.c_int
-        upd.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_double] + [ctypes.c_void_p] * 4
-        stars = lib.sains_update_stars
-        stars.restype = ctypes.c_int
-        stars.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_double] + [ctypes.c_void_p] * 6
-        inj = lib.sains_inject_reset
-        inj.restype = None
-        inj.argtypes = [ctypes.c_void_p] * 4
-        prop = lib.sains_propagate
-        prop.restype = None
-        prop.argtypes = [ctypes.c_void_p] * 8
         layout = (ctypes.c_int * 8)()
         lib.sains_propagate_layout(layout)
         PROPAGATE_LAYOUT.update(zip(("ba", "bg", "xa", "xg", "na", "ng", "dfl", "dgu"), list(layout)))
         star_layout = (ctypes.c_int * 4)()
         lib.sains_star_layout(star_layout)
         STAR_LAYOUT.update(zip(("bs", "xs", "ns", "rot"), list(star_layout)))
-        pred = lib.sains_star_predictions
-        pred.restype = None
-        pred.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_int] + [ctypes.c_void_p] * 2
-        imu = lib.sains_imu_increments
-        imu.restype = None
-        imu.argtypes = ([ctypes.c_int] * 2 + [ctypes.c_void_p] * 5 + [ctypes.c_double] * 3
-                        + [ctypes.c_void_p] * 4)
-        sense = lib.sains_sense_static
-        sense.restype = None
-        sense.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double] + [ctypes.c_void_p] * 5
-        app = lib.sains_apparent
-        app.restype = ctypes.c_int
-        app.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
-                        ctypes.c_int, ctypes.c_int, ctypes.c_void_p]
-        layout = [lib.sains_apparent_layout(i) for i in range(8)]
         global UPDATE_STARS_WORK
         UPDATE_STARS_WORK = lib.sains_update_stars_work()
         global APPARENT_PROPER_MOTION, APPARENT_PARALLAX, APPARENT_ABERRATION, APPARENT_TURN
         global APPARENT_FRAME, APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS
         (APPARENT_PROPER_MOTION, APPARENT_PARALLAX, APPARENT_ABERRATION, APPARENT_TURN, _, APPARENT_FRAME,
-         APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS) = layout
-        return mech, sh, gs, upd, stars, pred, inj, prop, sense, imu, app, f"compiled ({path.name}, interface {VERSION})"
-    return (None,) * 11 + ("not built: the Python kernels",)
+         APPARENT_DEFLECTOR, APPARENT_MAX_DEFLECTORS) = (lib.sains_apparent_layout(i) for i in range(8))
+        return kernels, f"compiled ({path.name}, interface {VERSION})"
+    return {}, "not built: the Python kernels"
 
 
+_KERNELS, _STATUS = _load()
 (MECHANIZATION, SH_SCALAR, GRAVITY_SAMPLES, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
- SENSE_STATIC, IMU_INCREMENTS, APPARENT, _STATUS) = _load()
+ SENSE_STATIC, IMU_INCREMENTS, APPARENT) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
 
 
 def describe() -> str:
