@@ -126,6 +126,10 @@ def _check_sains_guid(path: Path, guid: str) -> None:
                               "changed after it was built; rebuild it")
 
 
+#: the file :func:`extract_fmu` writes last into an extraction directory (without it: incomplete)
+_EXTRACTED = ".sains-extracted"
+
+
 def _extract_dir(path: Path, root: Path | None = None) -> Path:
     """Where :func:`extract_fmu` unzips an FMU: named by its stem and the sha256 of its bytes."""
     return Path(root or _unzip_root()).resolve() / f"{path.stem}-{_digest(path)}"
@@ -136,7 +140,7 @@ def extract_fmu(path: Path, root: Path | None = None) -> Path:
     path = Path(path)
     target = _extract_dir(path, root)
     digest = target.name.rsplit("-", 1)[1]
-    done = target / ".sains-extracted"  # written last: a directory without it is incomplete
+    done = target / _EXTRACTED  # written last: a directory without it is incomplete
     if not done.exists():
         import tempfile
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -173,7 +177,7 @@ def open_extracted(path: Path, root: Path | None = None):
     if path.is_file():
         target = _extract_dir(path, root)
         keep = target / DESCRIPTION_NAME
-        if (target / ".sains-extracted").exists() and keep.is_file():
+        if (target / _EXTRACTED).exists() and keep.is_file():
             try:
                 d = json.loads(keep.read_text())
                 md = SimpleNamespace(guid=d["guid"], fmiVersion=d["fmiVersion"], modelName=d["modelName"],

@@ -626,9 +626,13 @@ def apparent_directions(u0: np.ndarray, dist_m: np.ndarray, vel_mps: np.ndarray,
     turn = mat is not None
     frame = np.concatenate([np.ravel(obs_pos_m), np.ravel(obs_vel_mps),
                             _frame_tail(mat if turn else np.eye(3), deflectors)])
-    flags = (native.APPARENT_PROPER_MOTION * bool(proper_motion) + native.APPARENT_PARALLAX * bool(parallax)
-             + native.APPARENT_ABERRATION * bool(aberration) + native.APPARENT_TURN * turn)
-    return _apparent_compiled(table, dt_epoch_s, frame, k, flags)
+    return _apparent_compiled(table, dt_epoch_s, frame, k, _apparent_flags(proper_motion, parallax, aberration, turn))
+
+
+def _apparent_flags(proper_motion: bool, parallax: bool, aberration: bool, turn: bool) -> int:
+    """apparent.c's switches of :func:`apparent_directions_j`'s keywords (``turn``: a ``mat`` given)."""
+    return (native.APPARENT_PROPER_MOTION * bool(proper_motion) + native.APPARENT_PARALLAX * bool(parallax)
+            + native.APPARENT_ABERRATION * bool(aberration) + native.APPARENT_TURN * bool(turn))
 
 
 def _apparent_compiled(table: np.ndarray, dt_epoch_s: float, frame: np.ndarray, k: int, flags: int) -> np.ndarray:
@@ -779,9 +783,6 @@ class Almanac:
         self._table = _star_table_of(self.catalogue)
         self._bright_hip_mag: tuple | None = None  # coarse_pf's HIP numbers and magnitudes of self._bright
         self._bright = _block(np.flatnonzero(self.catalogue.hp_mag <= self.mag_max), self._table, coarse=True)
-        c = self.corrections  # apparent.c's switches
-        self._flags = (native.APPARENT_PROPER_MOTION * c.proper_motion + native.APPARENT_PARALLAX * c.parallax
-                       + native.APPARENT_ABERRATION * c.aberration)
         self._last_state: _EpochState | None = None
         #: the bright stars' coarse catalogue directions of one proper-motion cell: (cell, u (n,3))
         self._coarse_cell: tuple[int, np.ndarray] | None = None
@@ -871,10 +872,10 @@ class Almanac:
         pos, vel = self._observer(st, r_m)
         dt_s = st.t_tdb_s - self.epoch_tdb_s
         k = 0 if st.deflectors is None else len(st.deflectors[2])
-        if native.APPARENT is not None and k <= native.APPARENT_MAX_DEFLECTORS:  # compiled (the same bits)
-            flags = self._flags + (native.APPARENT_TURN if pf else 0)
-            return _apparent_compiled(blk.table, dt_s, np.concatenate((pos, vel, st.frame_tail)), k, flags)
         c = self.corrections
+        if native.APPARENT is not None and k <= native.APPARENT_MAX_DEFLECTORS:  # compiled (the same bits)
+            flags = _apparent_flags(c.proper_motion, c.parallax, c.aberration, pf)
+            return _apparent_compiled(blk.table, dt_s, np.concatenate((pos, vel, st.frame_tail)), k, flags)
         return apparent_directions_j(blk.u0, blk.dist_m, blk.vel_mps, dt_s, pos, vel, st.deflectors,
                                      proper_motion=c.proper_motion, parallax=c.parallax, aberration=c.aberration,
                                      mat=st.mat_mj if pf else None)

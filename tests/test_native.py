@@ -20,7 +20,7 @@ from sains.attitude import quat_to_mat, rotvec_to_quat
 from sains.blocks.ekf import default_config
 from sains.bodies import get_body
 from sains.ekf import IDX, SainsEkf
-from sains.geodesy import geodetic_to_pf
+from sains.geodesy import geodetic_to_pf, mat_lm
 from sains.gravity import GravityModel, _coeff_rows, _sh_scalar, _sh_scalar_py, _tables, load_field
 from sains.ins import NavState, specific_force_l_stationary
 from sains.instruments import IMU_GRADES
@@ -440,7 +440,7 @@ def _star_frame_case(rng, ekf, n):
     innovations of a few arcseconds with some stars off by arcminutes (which the gate rejects)."""
     from sains.ekf import star_predictions
 
-    s_m = rng.standard_normal((n, 3)) * 0.15 + mat_up(ekf.nav)
+    s_m = rng.standard_normal((n, 3)) * 0.15 + mat_lm(ekf.nav.lat_rad, ekf.nav.lon_rad)[2]  # about the zenith
     s_m /= np.linalg.norm(s_m, axis=1)[:, None]
     y, H = star_predictions(ekf.nav, ekf.sens, s_m)
     u = y / np.linalg.norm(y, axis=1)[:, None]
@@ -453,12 +453,6 @@ def _star_frame_case(rng, ekf, n):
     off = rng.random(n) < 0.2
     r[np.repeat(off, 3)] *= 30.0
     return r, H, R
-
-
-def mat_up(nav):
-    """The planet-fixed up of an estimate (the zenith the random stars cluster about)."""
-    return np.array([math.cos(nav.lat_rad) * math.cos(nav.lon_rad), math.cos(nav.lat_rad) * math.sin(nav.lon_rad),
-                     math.sin(nav.lat_rad)])
 
 
 def test_the_star_frame_kernel_gives_the_python_bits_for_random_frames(monkeypatch):

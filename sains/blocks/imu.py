@@ -168,9 +168,15 @@ class Imu(Block):
                     dth[j] = 0.0
                     dt[j] = 0.0
                     total -= int(counts[j])
+        self._write_step(n_sub, dv[0] if n_sub == 1 else dv[:n_sub].sum(axis=0),
+                         dth[0] if n_sub == 1 else dth[:n_sub].sum(axis=0), total, ts)
+
+    def _write_step(self, n_sub: int, dv, dth, total: int, ts: float) -> None:
+        """The step's outputs: its sub-interval count, its increments (the sums over the sub-intervals)
+        and the span and number of its samples."""
         self.out("imu_sub_count")[0] = n_sub
-        self.out("dv_c_mps")[:] = dv[0] if n_sub == 1 else dv[:n_sub].sum(axis=0)
-        self.out("dtheta_c_rad")[:] = dth[0] if n_sub == 1 else dth[:n_sub].sum(axis=0)
+        self.out("dv_c_mps")[:] = dv
+        self.out("dtheta_c_rad")[:] = dth
         self.out("dt_imu_s")[0] = total * ts
         self.out("imu_sample_count")[0] = total
 
@@ -197,11 +203,7 @@ class Imu(Block):
                               w_sub.ctypes.data, self._imu_prm.ctypes.data, ts, noise_a, noise_g,
                               self._dv_sub.ctypes.data, self._dth_sub.ctypes.data, self._dt_sub.ctypes.data,
                               tot.ctypes.data)
-        self.out("imu_sub_count")[0] = n_sub
-        self.out("dv_c_mps")[:] = tot[:3]
-        self.out("dtheta_c_rad")[:] = tot[3:]
-        self.out("dt_imu_s")[0] = total * ts
-        self.out("imu_sample_count")[0] = total
+        self._write_step(n_sub, tot[:3], tot[3:], total, ts)
 
     def _noise_sums(self, counts: np.ndarray) -> np.ndarray:
         """The sums of the unit normals of each sub-interval's samples (len(counts) x 2 x 3: accelerometer,
