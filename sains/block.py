@@ -169,6 +169,10 @@ class _Layout:
         self.r0, self.i0, self.s0 = r0, i0, s0
 
 
+#: the Python type of a scalar's value, by FMI type (:meth:`Block._typed`)
+_CASTS = {"Real": float, "Integer": int, "Boolean": bool}
+
+
 class Block:
     """Base class of every sains block (vehicle, sensors, filter).
 
@@ -192,6 +196,8 @@ class Block:
         self.time_s = 0.0
         # cached views of every numeric port into the stores (the stores are never reallocated)
         self.v = {name: self.port_view(name) for name, p in lay.ports.items() if p.kind != "s"}
+        #: numeric scalars by FMI name, as :meth:`value` first read them: (store, slot, type)
+        self._readers: dict[str, tuple] = {}
 
     # -- declaration -------------------------------------------------------------
     @classmethod
@@ -225,9 +231,15 @@ class Block:
 
     def value(self, name: str):
         """A scalar's value by FMI name, or a whole port's value by port name."""
+        hit = self._readers.get(name)
+        if hit is not None:  # a numeric scalar read before: its store, slot and type
+            return hit[2](hit[0][hit[1]])
         lay = self.layout()
         sc = lay.by_name.get(name)
         if sc is not None:
+            cast = _CASTS.get(sc.port.type)
+            if cast is not None and sc.kind in ("r", "i"):
+                self._readers[name] = (self._store(sc.kind), sc.slot, cast)
             v = self._store(sc.kind)[sc.slot]
             return self._typed(sc.port, v)
         if name in lay.ports:

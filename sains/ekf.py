@@ -847,6 +847,14 @@ _NATIVE_FITS = (native.UPDATE_SIZE == N_ERR and native.UPDATE_MAX_ROWS == SMALL_
 #: the consider states as a byte mask, for the compiled update
 _CONSIDER_MASK = np.zeros(N_ERR, dtype=np.uint8)
 _CONSIDER_MASK[CONSIDER] = 1
+#: the rows of the altimeter's and the zero-velocity update's H: constant, read-only
+_H_ALT = np.zeros((1, N_ERR))
+_H_ALT[0, 2] = 1.0
+_H_ZUPT = np.zeros((3, N_ERR))
+_H_ZUPT[:, 3:6] = np.eye(3)
+_H_ALT.setflags(write=False)
+_H_ZUPT.setflags(write=False)
+_CONSIDER_AT = _CONSIDER_MASK.ctypes.data  # its address, for the kernels (the array lives as long as the module)
 
 
 def star_prediction(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -943,6 +951,45 @@ TURN_RATE_RADPS = 1.0e-3
 _TURN_SUMS = {"c": (3, 3), "f_l": 3, "ca": (3, 3), "cna": (3, 6), "cw": (3, 3), "cnw": (3, 6)}
 
 
+class _KernelArgs:
+    """The compiled kernels' array arguments, made once per filter with their addresses (an array's
+    ``.ctypes.data`` costs a microsecond and a half each time): the covariance, the estimate, the
+    instrument estimates and the largest measurement a kernel takes (a star frame's).  A kernel
+    works on copies of the filter's arrays in these, and the filter takes copies of them back."""
+
+    def __init__(self):
+        m, n = 3 * STACKED_MAX_STARS, N_ERR
+        self.P, self.st, self.sens = np.empty((n, n)), np.empty(native.STATE_SIZE), np.empty(N_SENS)
+        self.H, self.R, self.innov = np.empty(m * n), np.empty(m * m), np.empty(m)
+        self.dx, self.nis, self.ok = np.empty(n), np.empty(STACKED_MAX_STARS), np.empty(STACKED_MAX_STARS, np.uint8)
+        self.work = np.empty(native.UPDATE_STARS_WORK)
+        self.mech_prm = np.empty(native.PARAM_SIZE)
+        self.prop_prm = np.empty(native.PROPAGATE_SIZE - 100 * N_ERR)
+        self.g, self.f, self.w, self.qc = np.empty(21), np.empty(3), np.empty(3), np.empty(N_ERR)
+        self.nis1, self.why = ctypes.c_double(), ctypes.c_int(0)
+        self.nis1_ref, self.why_ref = ctypes.byref(self.nis1), ctypes.byref(self.why)
+        for name in ("P", "st", "sens", "H", "R", "innov", "dx", "nis", "ok", "work", "mech_prm", "prop_prm", "g", "f", "w", "qc"):
+            setattr(self, name + "_at", getattr(self, name).ctypes.data)
+
+    def load(self, nav: NavState, sens: np.ndarray, P: np.ndarray | None = None) -> None:
+        """The estimate (:func:`_nav_array`'s entries), the instrument estimates and, given, the covariance."""
+        st = self.st
+        st[0], st[1], st[2] = nav.lat_rad, nav.lon_rad, nav.h_m
+        st[3:6] = nav.v_l_mps
+        st[6:10] = nav.q_lc
+        self.sens[:] = sens
+        if P is not None:
+            np.copyto(self.P, P)
+
+    def measurement(self, innov, H, R) -> int:
+        """An update's innovation (m), rows of H (m x N_ERR) and R (m x m), as C arrays; returns m."""
+        m = len(innov)
+        self.innov[:m] = innov
+        self.H[:m * N_ERR] = np.ravel(H)
+        self.R[:m * m] = np.ravel(R)
+        return m
+
+
 class SainsEkf:
     """The filter: propagation from IMU increments and the measurement updates."""
 
@@ -976,7 +1023,7 @@ class SainsEkf:
         # catalogue errors are constant per star: treated as part of the almanac error (white)
         self._r_almanac = config.star_almanac_error_sigma_rad ** 2 + config.catalogue_sigma_rad ** 2
         self.p_version = 0  # incremented whenever P changes
-        self._star_work: np.ndarray | None = None  # scratch of the compiled star frame (made on first use)
+        self._kargs: _KernelArgs | None = None  # the compiled kernels' arguments (made on first use)
         self._corr: tuple | None = None  # cached (I - Y - Xi) of the accelerometers and gyros
         self._qc_diag = self._process_noise_diag()
         #: optional operation log for linear covariance analysis (orchestrator/budget.py): when a
@@ -1141,15 +1188,20 @@ class SainsEkf:
         g = self.mech._g.native_terms()
         if g is None:
             return 0, native.GRAVITY_MOVE  # no gravity key yet: the Python path makes it
-        sens = np.ascontiguousarray(self.sens, dtype=np.float64)
-        st = np.concatenate((_nav_array(self.nav), (self.t_nav_s, self._acc_dt, *self._acc_dv.tolist(),
-                                                    *self._acc_dth.tolist(), *self._omega_c.tolist())))
+        a = self._kernel_args()
+        a.load(self.nav, self.sens)
+        st = a.st
+        st[10], st[11] = self.t_nav_s, self._acc_dt
+        st[12:15] = self._acc_dv
+        st[15:18] = self._acc_dth
+        st[18:21] = self._omega_c
         body, mech = self.body, self.mech
-        prm = np.array((body.a_m, body.e2, body.omega_radps, *g, *mech.deflection_rad, mech.dg_up_mps2,
-                        TURN_RATE_RADPS, self.cfg.cov_dt_s - 1e-9))
-        why = ctypes.c_int(0)
-        done = native.MECHANIZATION(st.ctypes.data, prm.ctypes.data, sens.ctypes.data, _NATIVE_SENS_OFFSETS,
-                                    addr[0] + 24 * j, addr[1] + 24 * j, addr[2] + 8 * j, n - j, ctypes.byref(why))
+        prm = a.mech_prm
+        prm[:] = (body.a_m, body.e2, body.omega_radps, *g, *mech.deflection_rad, mech.dg_up_mps2,
+                  TURN_RATE_RADPS, self.cfg.cov_dt_s - 1e-9)
+        done = native.MECHANIZATION(a.st_at, a.mech_prm_at, a.sens_at, _NATIVE_SENS_OFFSETS,
+                                    addr[0] + 24 * j, addr[1] + 24 * j, addr[2] + 8 * j, n - j, a.why_ref)
+        why = a.why
         if done:
             self.nav = _nav_from_state(st)
             self.t_nav_s, self._acc_dt = float(st[10]), float(st[11])
@@ -1224,16 +1276,17 @@ class SainsEkf:
     def _propagated_native(self, f_meas: np.ndarray, omega_meas: np.ndarray, dt: float) -> np.ndarray:
         """The covariance :meth:`propagate_covariance` makes without a turn, by sains/native/propagate.c
         (the same bits): the gravity samples in Python, the rest in C."""
-        g = np.array(gravity_samples(self.body, self.gravity, self.nav))
+        a = self._kernel_args()
+        a.g[:] = gravity_samples(self.body, self.gravity, self.nav)
         nav, b = self.nav, self.body
-        prm = np.array([b.a_m, b.e2, b.omega_radps, float(nav.lat_rad), float(nav.h_m), *nav.v_l_mps.tolist(),
-                        *nav.q_lc.tolist(), dt, *GRADIENT_STEPS])
+        a.prop_prm[:] = (b.a_m, b.e2, b.omega_radps, float(nav.lat_rad), float(nav.h_m), *nav.v_l_mps.tolist(),
+                         *nav.q_lc.tolist(), dt, *GRADIENT_STEPS)
+        a.sens[:] = self.sens
+        a.f[:] = f_meas
+        a.w[:] = omega_meas
+        a.qc[:] = self._qc_diag
         P = np.array(self.P, dtype=float, order="C")
-        sens = np.ascontiguousarray(self.sens, dtype=float)
-        f_meas = np.ascontiguousarray(f_meas, dtype=float)
-        omega_meas = np.ascontiguousarray(omega_meas, dtype=float)
-        native.PROPAGATE(P.ctypes.data, prm.ctypes.data, sens.ctypes.data, f_meas.ctypes.data,
-                         omega_meas.ctypes.data, g.ctypes.data, self._qc_diag.ctypes.data, None)
+        native.PROPAGATE(P.ctypes.data, a.prop_prm_at, a.sens_at, a.f_at, a.w_at, a.g_at, a.qc_at, None)
         return P
 
     # -- updates ---------------------------------------------------------------------
@@ -1264,12 +1317,11 @@ class SainsEkf:
         about it: ``P <- J P J^T``, ``J`` the identity but for rows 6-8 (:func:`reset_rows`); compiled
         when the kernels are (the same bits) and there is no recorder."""
         if native.INJECT_RESET is not None and _NATIVE_FITS and self.recorder is None:
-            st = _nav_array(self.nav)
-            sens = np.array(self.sens, dtype=float)
-            P = np.array(self.P, dtype=float, order="C")
-            dx = np.ascontiguousarray(dx, dtype=float)
-            native.INJECT_RESET(P.ctypes.data, st.ctypes.data, sens.ctypes.data, dx.ctypes.data)
-            self._take_estimate(_nav_from_state(st), sens, P)
+            a = self._kernel_args()
+            a.load(self.nav, self.sens, self.P)
+            a.dx[:] = dx
+            native.INJECT_RESET(a.P_at, a.st_at, a.sens_at, a.dx_at)
+            self._take_estimate(_nav_from_state(a.st), a.sens.copy(), a.P.copy())
             return
         nav0 = self.nav
         nav1, sens1 = _inject(nav0, self.sens, dx)
@@ -1286,24 +1338,25 @@ class SainsEkf:
         self.p_version += 1
         self._corr = None
 
+    def _kernel_args(self) -> _KernelArgs:
+        if self._kargs is None:
+            self._kargs = _KernelArgs()
+        return self._kargs
+
     def _apply_small(self, innov, H, R, gate: float, kind: str):
         """:meth:`_apply` of an update of at most :data:`SMALL_UPDATE_ROWS` rows: the compiled kernel
         when there is one (and no recorder), else :func:`small_update` and the injection in Python."""
         kernel = native.UPDATE_SMALL
         if kernel is not None and _NATIVE_FITS and self.recorder is None:
-            innov = np.ascontiguousarray(innov, dtype=float)
-            H = np.ascontiguousarray(H, dtype=float)
-            R = np.ascontiguousarray(R, dtype=float)
-            P = np.array(self.P, dtype=float, order="C")
-            st = _nav_array(self.nav)
-            sens = np.array(self.sens, dtype=float)
-            nis = ctypes.c_double()
-            status = kernel(P.ctypes.data, H.ctypes.data, R.ctypes.data, innov.ctypes.data, len(innov), gate,
-                            _CONSIDER_MASK.ctypes.data, st.ctypes.data, sens.ctypes.data, ctypes.byref(nis))
+            a = self._kernel_args()
+            m = a.measurement(innov, H, R)
+            a.load(self.nav, self.sens, self.P)
+            status = kernel(a.P_at, a.H_at, a.R_at, a.innov_at, m, gate, _CONSIDER_AT, a.st_at, a.sens_at,
+                            a.nis1_ref)
             if status != native.ACCEPTED:
-                return False, nis.value
-            self._take_estimate(_nav_from_state(st), sens, P)
-            return True, nis.value
+                return False, a.nis1.value
+            self._take_estimate(_nav_from_state(a.st), a.sens.copy(), a.P.copy())
+            return True, a.nis1.value
         ok, nis, P, K, dx = small_update(self.P, H, R, innov, gate)
         if ok:
             self._take_update(P, K, dx, H, R, kind)
@@ -1373,20 +1426,16 @@ class SainsEkf:
         n = len(r) // 3
         kernel = native.UPDATE_STARS
         if kernel is not None and _NATIVE_FITS and self.recorder is None and n <= STACKED_MAX_STARS:
-            P = np.array(self.P, dtype=float, order="C")
-            st = _nav_array(self.nav)
-            sens = np.array(self.sens, dtype=float)
-            Hc, Rc, rc = (np.ascontiguousarray(a, dtype=float) for a in (H, R, r))
-            ok8 = np.zeros(n, dtype=np.uint8)
-            nis = np.empty(n)
-            if self._star_work is None:  # the kernel's scratch, this filter's own
-                self._star_work = np.empty(native.UPDATE_STARS_WORK)
-            status = kernel(P.ctypes.data, Hc.ctypes.data, Rc.ctypes.data, rc.ctypes.data, n, self.gate[3],
-                            _CONSIDER_MASK.ctypes.data, st.ctypes.data, sens.ctypes.data, ok8.ctypes.data,
-                            nis.ctypes.data, self._star_work.ctypes.data)
-            ok = ok8.astype(bool)
+            a = self._kernel_args()
+            a.measurement(r, H, R)
+            a.load(self.nav, self.sens, self.P)
+            a.ok[:n] = 0
+            status = kernel(a.P_at, a.H_at, a.R_at, a.innov_at, n, self.gate[3], _CONSIDER_AT, a.st_at, a.sens_at,
+                            a.ok_at, a.nis_at, a.work_at)
+            ok = a.ok[:n].astype(bool)
+            nis = a.nis[:n].copy()
             if status > 0:
-                self._take_estimate(_nav_from_state(st), sens, P)
+                self._take_estimate(_nav_from_state(a.st), a.sens.copy(), a.P.copy())
                 return ok, nis
             if status < 0:
                 ok[:] = False
@@ -1418,10 +1467,8 @@ class SainsEkf:
             self.counts["alt_rejected"] += 1
             self.counts["invalid_input"] += 1
             return False
-        H = np.zeros((1, N_ERR))
-        H[0, 2] = 1.0
         r_alt = max(self.cfg.altimeter_sigma_m, MIN_ALTIMETER_SIGMA_M) ** 2
-        ok, nis = self._apply(np.array([h_meas_m - self.nav.h_m]), H, np.array([[r_alt]]), self.gate[1], "alt")
+        ok, nis = self._apply(np.array([h_meas_m - self.nav.h_m]), _H_ALT, np.array([[r_alt]]), self.gate[1], "alt")
         self.counts["alt_accepted" if ok else "alt_rejected"] += 1
         self.last_nis["alt"] = nis
         return ok
@@ -1429,9 +1476,8 @@ class SainsEkf:
     def update_zupt(self) -> bool:
         """Zero-velocity update: the odometer reports the wheels still."""
         self.propagate_covariance()
-        H = np.zeros((3, N_ERR))
-        H[:, 3:6] = np.eye(3)
-        ok, nis = self._apply(-self.nav.v_l_mps, H, self.cfg.zupt_sigma_mps**2 * np.eye(3), self.gate[3], "zupt")
+        ok, nis = self._apply(-self.nav.v_l_mps, _H_ZUPT, self.cfg.zupt_sigma_mps**2 * np.eye(3), self.gate[3],
+                              "zupt")
         self.counts["zupt_accepted" if ok else "zupt_rejected"] += 1
         self.last_nis["zupt"] = nis
         return ok
@@ -1514,12 +1560,21 @@ class SainsEkf:
                 (rp + h) * math.sqrt(max(var_e, 0.0)))
 
     def sigmas(self) -> np.ndarray:
-        return np.sqrt(np.clip(np.diag(self.P), 0.0, None))
+        # np.maximum is what np.clip(d, 0.0, None) calls (numpy's _methods._clip), without its wrappers
+        return np.sqrt(np.maximum(self.P.diagonal(), 0.0))
 
     def healthy(self) -> bool:
-        d = np.diag(self.P)
-        return bool(np.all(np.isfinite(self.P)) and np.all(d >= 0.0) and np.all(np.isfinite(self.nav.as_vector()))
-                    and np.all(np.isfinite(self.sens)))
+        """Covariance and state finite, the covariance's diagonal non-negative.  A finite sum of every
+        entry says they all are (a NaN or infinity makes the sum one); a sum that is not finite, which
+        finite entries of more than 1e308 can also give, is settled entry by entry."""
+        P, nav = self.P, self.nav
+        if not float(P.diagonal().min()) >= 0.0:  # also a NaN on the diagonal
+            return False
+        total = float(P.sum()) + float(self.sens.sum()) + nav.lat_rad + nav.lon_rad + nav.h_m + float(
+            nav.v_l_mps.sum()) + float(nav.q_lc.sum())
+        if math.isfinite(total):
+            return True
+        return bool(np.all(np.isfinite(P)) and np.all(np.isfinite(nav.as_vector())) and np.all(np.isfinite(self.sens)))
 
     # -- state --------------------------------------------------------------------------
     def get_state(self) -> dict:

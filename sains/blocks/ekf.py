@@ -355,7 +355,7 @@ class SainsEkfBlock(Block):
             r[lay["sig_att"]] = sig[6:9]
             cov = f.position_cov_enu_m2()
             r[lay["cov"]] = cov.ravel()
-            d = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+            d = np.sqrt(np.maximum(cov.diagonal(), 0.0))  # np.clip(.., 0.0, None) is this np.maximum
             r[lay["sig_e"]], r[lay["sig_n"]], r[lay["sig_u"]] = d[0], d[1], d[2]
             self._p_written = f.p_version
             self._health_dirty = True
@@ -369,7 +369,7 @@ class SainsEkfBlock(Block):
         for key, name in (("star", "nis_star"), ("alt", "nis_alt"), ("zupt", "nis_zupt")):
             v = f.last_nis[key]
             r[lay[name]] = v if math.isfinite(v) else 0.0
-        self.i[lay["counts"]] = [f.counts[c] for c in COUNTERS]
+        self.i[lay["counts"]] = list(map(f.counts.__getitem__, COUNTERS))
         self.i[lay["recoveries"]] = [self.health.recoveries[k] for k in ("star", "alt", "odometer")]
 
     def _layout_slots(self) -> dict:
