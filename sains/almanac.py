@@ -178,6 +178,14 @@ class Catalogue:
 
         Raises SainsInputError('hip', ...) for a number not in this catalogue.
         """
+        if type(hip) is list and all(type(h) is int for h in hip):  # the filter's: a row table's look-ups
+            rows = self.__dict__.get("_row_of")
+            if rows is None:
+                rows = dict(zip(self.hip.tolist(), range(len(self.hip))))
+                object.__setattr__(self, "_row_of", rows)
+            found = [rows.get(h, -1) for h in hip]
+            if -1 not in found:
+                return np.array(found, dtype=np.intp)
         arr = np.asarray(hip)
         kind = arr.dtype.kind
         if arr.ndim > 1 or not (kind in "iu" or (kind == "f" and np.all(np.isfinite(arr))
@@ -624,8 +632,9 @@ def apparent_directions(u0: np.ndarray, dist_m: np.ndarray, vel_mps: np.ndarray,
     n = len(dist_m)
     table = np.concatenate([np.reshape(u0, (n, 3)), np.reshape(dist_m, (n, 1)), np.reshape(vel_mps, (n, 3))], axis=1)
     turn = mat is not None
-    frame = np.concatenate([np.ravel(obs_pos_m), np.ravel(obs_vel_mps),
-                            _frame_tail(mat if turn else np.eye(3), deflectors)])
+    frame = _epoch_frame(mat if turn else np.eye(3), deflectors)
+    frame[0:3] = np.ravel(obs_pos_m)
+    frame[3:6] = np.ravel(obs_vel_mps)
     return _apparent_compiled(table, dt_epoch_s, frame, k, _apparent_flags(proper_motion, parallax, aberration, turn))
 
 
@@ -697,7 +706,8 @@ class _EpochState(NamedTuple):
     sun_pos_m: np.ndarray
     sun_vel_mps: np.ndarray
     deflectors: tuple | None  # arguments 3-6 of deflect(), or None
-    frame_tail: np.ndarray  # the epoch's part of apparent.c's frame: mat_mj by rows, then the deflectors
+    frame: np.ndarray  # apparent.c's frame: 6 numbers for the observer (filled per call), then the
+    # epoch's part, mat_mj by rows and the deflectors
 
 
 @dataclass(frozen=True, eq=False)
@@ -727,15 +737,21 @@ def _block(rows, table: np.ndarray, coarse: bool = False) -> _StarBlock:
     return _StarBlock(rows, t, t[:, 4:7] / t[:, 3:4] if coarse else None)
 
 
-def _frame_tail(mat_mj: np.ndarray, deflectors: tuple | None) -> np.ndarray:
-    """The part of apparent.c's frame that is the epoch's: the rotation by rows, then per deflector its
-    position, velocity, 2GM/c^2 and limiting radius."""
-    parts = [np.ravel(mat_mj)]
-    if deflectors is not None:
-        pos, vel, rs, b_lim = (np.asarray(a, dtype=float) for a in deflectors)
-        parts.append(np.concatenate([pos.reshape(-1, 3), vel.reshape(-1, 3), rs.reshape(-1, 1),
-                                     b_lim.reshape(-1, 1)], axis=1).ravel())
-    return np.concatenate(parts)
+def _epoch_frame(mat_mj: np.ndarray, deflectors: tuple | None) -> np.ndarray:
+    """apparent.c's frame with the epoch's part filled: six numbers for the observer's position and
+    velocity (left to the caller), the rotation by rows, then per deflector its position, velocity,
+    2GM/c^2 and limiting radius."""
+    k = 0 if deflectors is None else len(np.atleast_1d(deflectors[2]))
+    out = np.empty(6 + 9 + 8 * k)  # the observer's position and velocity first (Almanac._directions fills them)
+    out[6:15] = np.ravel(mat_mj)
+    if k:
+        pos, vel, rs, b_lim = deflectors
+        d = out[15:].reshape(k, 8)
+        d[:, 0:3] = np.reshape(pos, (-1, 3))
+        d[:, 3:6] = np.reshape(vel, (-1, 3))
+        d[:, 6] = rs
+        d[:, 7] = b_lim
+    return out
 
 
 class Almanac:
@@ -835,7 +851,7 @@ class Almanac:
         defl = None
         if self.corrections.deflection and self.deflectors:
             defl = (pos[2:], vel[2:], self._rs_m, self._b_lim_m)
-        state = _EpochState(t, mat_mj, omega_m, pos[0], vel[0], pos[1], vel[1], defl, _frame_tail(mat_mj, defl))
+        state = _EpochState(t, mat_mj, omega_m, pos[0], vel[0], pos[1], vel[1], defl, _epoch_frame(mat_mj, defl))
         self._last_state = state
         return state
 
@@ -875,7 +891,10 @@ class Almanac:
         c = self.corrections
         if native.APPARENT is not None and k <= native.APPARENT_MAX_DEFLECTORS:  # compiled (the same bits)
             flags = _apparent_flags(c.proper_motion, c.parallax, c.aberration, pf)
-            return _apparent_compiled(blk.table, dt_s, np.concatenate((pos, vel, st.frame_tail)), k, flags)
+            frame = st.frame  # apparent.c's frame: this observer's state, then the epoch's part
+            frame[0:3] = pos
+            frame[3:6] = vel
+            return _apparent_compiled(blk.table, dt_s, frame, k, flags)
         return apparent_directions_j(blk.u0, blk.dist_m, blk.vel_mps, dt_s, pos, vel, st.deflectors,
                                      proper_motion=c.proper_motion, parallax=c.parallax, aberration=c.aberration,
                                      mat=st.mat_mj if pf else None)

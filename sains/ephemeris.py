@@ -28,12 +28,14 @@ relative to the Earth-Moon barycentre 3):
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from . import native
 from .constants import J2000_JD_TDB, SECONDS_PER_DAY
 from .errors import SainsInputError
 
@@ -95,7 +97,9 @@ class _ChebSegment:
         for _ in range(2, n):
             t0, t1, d0, d1 = t1, two_s * t1 - t0, d1, 2.0 * t1 + two_s * d1 - d0
             td += (t1, d1)
-        pv = c @ np.array(td).reshape(n, 2)  # (3, 2): position, d/ds
+        # (3, 2): position, d/ds, each a sum from the first coefficient to the last (accumulate adds in turn;
+        # sains/native/ephemeris.c transcribes it), where a matrix product left the order to BLAS
+        pv = np.add.accumulate(c[:, :, None] * np.array(td).reshape(1, n, 2), axis=1)[:, -1]
         return pv[:, 0], pv[:, 1] * (2.0 / self.intlen_s)
 
 
@@ -133,6 +137,15 @@ class Ephemeris:
                 (init_jd - J2000_JD_TDB) * SECONDS_PER_DAY, intlen_d * SECONDS_PER_DAY,
                 coef.shape[1], np.ascontiguousarray(np.transpose(coef, (1, 0, 2))),
                 float(seg.start_second), float(seg.end_second))
+        #: the compiled kernel's view of the segments (sains/native/ephemeris.c): per segment its four numbers
+        #: and the address of its coefficients, in the order of _seg_order; per targets, the chains' indices
+        self._seg_order = list(self._segments)
+        self._seg_table = np.array([(g.init_s, g.intlen_s, g.n_records, g.coef_km.shape[2])
+                                    for g in self._segments.values()], dtype=float).reshape(-1, 4)
+        self._seg_coef = (ctypes.c_void_p * max(len(self._segments), 1))(
+            *(g.coef_km.ctypes.data for g in self._segments.values()))
+        self._seg_table_at = self._seg_table.ctypes.data
+        self._native_chains: dict[tuple, tuple] = {}
         self.start_tdb_s = max(s.start_s for s in self._segments.values()) if self._segments else math.nan
         self.end_tdb_s = min(s.end_s for s in self._segments.values()) if self._segments else math.nan
 
@@ -168,6 +181,25 @@ class Ephemeris:
         if chains is None:
             chains = self._chains[targets] = tuple(self._chain(t) for t in targets)
         self._check_time(t_tdb_s, t)
+        kernel = native.EPHEMERIS
+        if kernel is not None and len(chains) <= 16:  # compiled: the same bits
+            nc = self._native_chains.get(targets)
+            if nc is None:
+                index = {g: j for j, g in enumerate(self._seg_order)}
+                flat = []
+                for chain in chains:
+                    flat += [len(chain), *(index[(g.centre, g.target)] for g in chain)]
+                arr = np.array(flat, dtype=np.intc)
+                nc = self._native_chains[targets] = (arr, arr.ctypes.data)
+            out = np.empty((2, len(chains), 3))
+            at = out.ctypes.data
+            if kernel(len(chains), nc[1], self._seg_table_at, self._seg_coef, t, _KM, at,
+                      at + 24 * len(chains)) == 0:
+                pos, vel = out[0], out[1]
+                pos.setflags(write=False)
+                vel.setflags(write=False)
+                self._last = (t, tuple(targets), pos, vel)
+                return pos, vel
         pos = np.zeros((len(chains), 3))
         vel = np.zeros((len(chains), 3))
         for i, chain in enumerate(chains):

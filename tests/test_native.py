@@ -581,3 +581,66 @@ def test_the_gravity_samples_kernel_gives_the_filters_python_bits(key, monkeypat
             want = gravity_samples(body, grav, nav)
             assert got == want, (degree, nav)
     assert len(calls) == 20 * (native.SH_MAX_DEGREE + 1)
+
+
+def test_the_ephemeris_kernel_gives_the_python_bits_over_the_span(monkeypatch):
+    """sains_ephemeris against Ephemeris.states in Python: the almanac's bodies (the Sun twice, as the
+    deflectors name it, and chains of two segments) at random instants over DE421's span, its first and
+    last instants and record boundaries, every component of position and velocity bit for bit; a time
+    outside the span is refused the same way with the kernel."""
+    from sains.ephemeris import load_ephemeris
+    from sains.errors import SainsInputError
+
+    eph = load_ephemeris()
+    targets = ("mars", "sun", "sun", "jupiter barycenter", "saturn barycenter", "moon", "earth")
+    rng = np.random.default_rng(63)
+    seg = eph._segments[(0, 10)]
+    bounds = seg.init_s + seg.intlen_s * rng.integers(1, seg.n_records, 20)
+    times = np.concatenate([rng.uniform(eph.start_tdb_s, eph.end_tdb_s, 200), bounds, bounds - 1e-3,
+                            [eph.start_tdb_s, eph.end_tdb_s, 0.0]])
+    counted, calls = _counting(native.EPHEMERIS)
+    for t in times.tolist():
+        got = []
+        for kern in (counted, None):
+            monkeypatch.setattr(native, "EPHEMERIS", kern)
+            eph._last = None
+            got.append(eph.states(targets, t))
+        (p1, v1), (p0, v0) = got
+        assert p1.tobytes() == p0.tobytes() and v1.tobytes() == v0.tobytes(), t
+    assert len(calls) == len(times)
+    monkeypatch.setattr(native, "EPHEMERIS", counted)
+    with pytest.raises(SainsInputError, match="outside the span"):
+        eph.states(targets, eph.end_tdb_s + 1.0)
+
+
+@pytest.mark.parametrize("mode", ["white", "per_star", "none"])
+def test_the_camera_kernel_gives_the_star_cameras_python_bits(mode, monkeypatch):
+    """sains_star_measure against StarSensor._measurements in Python: random frames of 1 to 10 stars over
+    the whole sky (rows with |s_x| >= 0.9 among them, the other tangent basis), random attitudes,
+    smears on some stars, the almanac error white, per star or off: every component bit for bit."""
+    from sains.blocks.star_sensor import StarSensor
+
+    cam = StarSensor()
+    cam.set("almanac_error_sigma_rad", 0.0 if mode == "none" else 5e-6)
+    cam.set("almanac_error_per_star", mode == "per_star")
+    cam.initialize(0.0)
+    rng = np.random.default_rng(64)
+    counted, calls = _counting(native.STAR_MEASURE)
+    sig, per_star = cam.param("almanac_error_sigma_rad"), cam.param("almanac_error_per_star")
+    for trial in range(100):
+        n = int(rng.integers(1, 11))
+        s = rng.standard_normal((n, 3))
+        s[0] = [0.95, 0.1, -0.2] if trial % 2 else s[0]
+        s /= np.linalg.norm(s, axis=1)[:, None]
+        c_cm = quat_to_mat(rotvec_to_quat(rng.uniform(-3, 3, 3)))
+        smear = np.where(rng.random(n) < 0.5, rng.uniform(0, 1e-10, n), 0.0)
+        hips = rng.integers(1, 100000, n)
+        alm = sig != 0.0 and not per_star
+        z = rng.standard_normal((n, 5 if alm else 3))
+        args = (hips, s, c_cm, smear, sig, per_star, z[:, :2] if alm else None, z[:, 2:] if alm else z)
+        monkeypatch.setattr(native, "STAR_MEASURE", counted)
+        got = cam._measurements(*args)
+        monkeypatch.setattr(native, "STAR_MEASURE", None)
+        want = cam._measurements(*args)
+        assert got.tobytes() == want.tobytes(), trial
+    assert len(calls) == 100

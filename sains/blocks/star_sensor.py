@@ -29,7 +29,8 @@ from ..block import Block, rng_from_state, rng_state
 from ..constants import ARCSEC, DEG
 from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
-from ..geodesy import cross_rows, geodetic_to_pf, mat_lm
+from .. import native
+from ..geodesy import cross_rows, geodetic_to_pf, mat3_rows, mat_lm
 from ..indexing import star_smear_variances
 from ..instruments import TriadErrors
 from ..units import ppm_to_ratio
@@ -41,6 +42,12 @@ __all__ = ["StarSensor", "N_SLOTS"]
 N_SLOTS = 10  #: star slots per frame (a structural constant of the interface)
 
 
+def _norms(v: np.ndarray) -> np.ndarray:
+    """The length of each row of ``v`` (n x 3), its squares summed ``(v0 v0 + v1 v1) + v2 v2`` (the order of
+    sains/native/camera.c; ``einsum`` leaves its own to numpy)."""
+    return np.sqrt((v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]) + v[:, 2] * v[:, 2])
+
+
 def _tangent_bases(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per row of ``s`` (n x 3), two unit vectors orthogonal to it and to each other."""
     a = np.zeros_like(s)
@@ -48,7 +55,7 @@ def _tangent_bases(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     a[~near_x, 0] = 1.0
     a[near_x, 1] = 1.0
     e1 = cross_rows(s, a)
-    e1 /= np.sqrt(np.einsum("ja,ja->j", e1, e1))[:, None]
+    e1 /= _norms(e1)[:, None]
     return e1, cross_rows(s, e1)
 
 
@@ -173,7 +180,7 @@ class StarSensor(Block):
             normals = np.array([self._per_star_normals(int(h)) for h in hips])
         e1, e2 = _tangent_bases(s)
         v = s + sig * (normals[:, :1] * e1 + normals[:, 1:] * e2)
-        return v / np.sqrt(np.einsum("ja,ja->j", v, v))[:, None]
+        return v / _norms(v)[:, None]
 
     def _per_star_normals(self, hip: int) -> np.ndarray:
         n = self._per_star.get(hip)
@@ -214,9 +221,33 @@ class StarSensor(Block):
         """Eq. (7) plus the white noise of eq. (9) for each row of ``s_c_true`` (n x 3):
         ``(I + Y + Xi)(s_c + b) + u``, ``u`` the ``normals`` (n x 3) times the noise sigma; a smear adds
         ``smear_var`` (n) to the noise variance (:func:`sains.indexing.star_smear_variances`)."""
-        sigma = self.param("noise_sigma_rad") if self.param("noise_enabled") else 0.0
+        sigma = self._noise_sigma()
         sig = np.where(smear_var > 0.0, np.sqrt(sigma * sigma + smear_var), sigma)
-        return (np.asarray(s_c_true) + self.err.bias) @ self._m.T + normals * sig[:, None]
+        return mat3_rows(self._m, np.asarray(s_c_true) + self.err.bias) + normals * sig[:, None]
+
+    def _noise_sigma(self) -> float:
+        return self.param("noise_sigma_rad") if self.param("noise_enabled") else 0.0
+
+    def _measurements(self, hips, s_m: np.ndarray, c_cm: np.ndarray, smear: np.ndarray, sig: float,
+                      per_star: bool, alm_normals, noise_normals) -> np.ndarray:
+        """The frame's measured directions (n x 3, case frame) of the stars ``s_m`` (n x 3, planet-fixed):
+        :meth:`_almanac_errors`, the turn into the case frame by ``c_cm``, then :meth:`measure_frame`;
+        compiled when the kernels are (sains/native/camera.c, the same bits)."""
+        kernel = native.STAR_MEASURE
+        if kernel is None:
+            s_true = self._almanac_errors(hips, s_m, sig, per_star, alm_normals)
+            return self.measure_frame(mat3_rows(c_cm, s_true), smear, noise_normals)
+        if sig != 0.0 and per_star:
+            alm_normals = np.array([self._per_star_normals(int(h)) for h in hips])
+        n = len(s_m)
+        prm = np.concatenate((np.ravel(c_cm), self.err.bias, np.ravel(self._m), (sig, self._noise_sigma())))
+        s_m = np.ascontiguousarray(s_m, dtype=float)
+        smear = np.ascontiguousarray(smear, dtype=float)
+        out = np.empty((n, 3))
+        alm = noise_normals if alm_normals is None else alm_normals
+        kernel(n, s_m.ctypes.data, alm.ctypes.data, alm.strides[0] // 8, noise_normals.ctypes.data,
+               noise_normals.strides[0] // 8, smear.ctypes.data, prm.ctypes.data, out.ctypes.data)
+        return out
 
     def take_frame(self, frame_time_s: float) -> None:
         lat, lon, h = (self.value(n) for n in ("lat_true_rad", "lon_true_rad", "h_true_m"))
@@ -247,8 +278,8 @@ class StarSensor(Block):
             # the draws in the order of one star at a time: its almanac error (when drawn), then its noise
             alm = sig != 0.0 and not per_star
             z = self.rng.standard_normal((n, 5 if alm else 3))
-            s_true = self._almanac_errors(hip[:n], s_m[:n], sig, per_star, z[:, :2] if alm else None)
-            slots_s[:n] = self.measure_frame(s_true @ c_cm.T, smear[:n], z[:, 2:] if alm else z)
+            slots_s[:n] = self._measurements(hip[:n], s_m[:n], c_cm, smear[:n], sig, per_star,
+                                             z[:, :2] if alm else None, z[:, 2:] if alm else z)
             slots_hip[:n] = hip[:n]
             slots_v[:n] = 1
         tag = frame_time_s + self.param("time_tag_bias_s")

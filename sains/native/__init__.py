@@ -1,6 +1,6 @@
 """Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
 
-Eight C files, transcriptions of Python functions that stay the reference:
+Ten C files, transcriptions of Python functions that stay the reference:
 
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
@@ -23,7 +23,12 @@ Eight C files, transcriptions of Python functions that stay the reference:
 * ``imu.c``: the simulated IMU's increments of a step from the normals its generator drew
   (``sains.blocks.imu.Imu.step``): the truth's model;
 * ``apparent.c``: the almanac's apparent places of stars (:func:`sains.almanac.apparent_directions_j`),
-  for the camera's almanac and the filter's, each with its own catalogue, ephemeris and rotation.
+  for the camera's almanac and the filter's, each with its own catalogue, ephemeris and rotation;
+* ``ephemeris.c``: the barycentric states of the almanac's bodies from the Chebyshev segments of the
+  JPL kernel (:meth:`sains.ephemeris.Ephemeris.states` with ``_ChebSegment.state``);
+* ``camera.c``: the simulated star camera's measurements of a frame's stars, its almanac error, eq. (7)
+  and noise from the normals its generator drew (``sains.blocks.star_sensor.StarSensor._measurements``):
+  the truth's model.
 
 ``pip install`` compiles them into ``_kernels*.so`` beside this file (``[tool.setuptools]
 ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
@@ -56,8 +61,10 @@ __all__ = [
     "APPARENT_PARALLAX",
     "APPARENT_PROPER_MOTION",
     "APPARENT_TURN",
+    "CAMERA_PARAM_SIZE",
     "COVARIANCE_DUE",
     "DONE",
+    "EPHEMERIS",
     "GRAVITY_MOVE",
     "GRAVITY_SAMPLES",
     "GRAVITY_SAMPLES_SIZE",
@@ -74,6 +81,7 @@ __all__ = [
     "SH_MAX_DEGREE",
     "SH_SCALAR",
     "STAR_LAYOUT",
+    "STAR_MEASURE",
     "STAR_PREDICTIONS",
     "STATE_SIZE",
     "TURNING",
@@ -89,7 +97,7 @@ __all__ = [
 
 #: the kernels' interface version (``SAINS_NATIVE_VERSION`` in mechanization.c): a library of another
 #: version (a stale build) is not used
-VERSION = 5
+VERSION = 6
 #: why ``sains_mechanize`` returned (mechanization.c)
 DONE, COVARIANCE_DUE, TURNING, GRAVITY_MOVE = 0, 1, 2, 3
 #: the lengths of its state and parameter arrays (mechanization.c's ST_LAST and P_LAST)
@@ -119,6 +127,8 @@ GRAVITY_SAMPLES_SIZE = 8
 SH_MAX_DEGREE = 14
 #: the length of ``sains_imu_increments``'s array of constant errors (imu.c's IP_LAST)
 IMU_PARAM_SIZE = 24
+#: the length of ``sains_star_measure``'s array of the frame's constants (camera.c's CM_LAST)
+CAMERA_PARAM_SIZE = 23
 #: the switches of ``sains_apparent`` (apparent.c's AP_*), read from the library (0 without it)
 APPARENT_PROPER_MOTION = APPARENT_PARALLAX = APPARENT_ABERRATION = APPARENT_TURN = 0
 #: the length of apparent.c's frame before the deflectors (FM_DEFL), of a deflector's part (DF_LAST) and the
@@ -144,6 +154,8 @@ _SIGNATURES = (
     ("SENSE_STATIC", "sains_sense_static", None, [_I, _P, _D] + [_P] * 5),
     ("IMU_INCREMENTS", "sains_imu_increments", None, [_I] * 2 + [_P] * 5 + [_D] * 3 + [_P] * 4),
     ("APPARENT", "sains_apparent", _I, [_I, _P, _D, _D, _P, _I, _I, _P]),
+    ("EPHEMERIS", "sains_ephemeris", _I, [_I, _P, _P, _P, _D, _D, _P, _P]),
+    ("STAR_MEASURE", "sains_star_measure", None, [_I, _P, _P, _I, _P, _I, _P, _P, _P]),
 )
 
 
@@ -162,7 +174,8 @@ def _load() -> tuple[dict, str]:
                     or lib.sains_apparent_layout(4) != _APPARENT_ROW
                     or lib.sains_update_max_stars() != UPDATE_MAX_STARS
                     or lib.sains_imu_param_size() != IMU_PARAM_SIZE
-                    or lib.sains_gravity_samples_size() != GRAVITY_SAMPLES_SIZE):
+                    or lib.sains_gravity_samples_size() != GRAVITY_SAMPLES_SIZE
+                    or lib.sains_camera_param_size() != CAMERA_PARAM_SIZE):
                 continue
             kernels = {}
             for name, symbol, restype, argtypes in _SIGNATURES:
@@ -189,7 +202,7 @@ def _load() -> tuple[dict, str]:
 
 _KERNELS, _STATUS = _load()
 (MECHANIZATION, SH_SCALAR, GRAVITY_SAMPLES, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
- SENSE_STATIC, IMU_INCREMENTS, APPARENT) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
+ SENSE_STATIC, IMU_INCREMENTS, APPARENT, EPHEMERIS, STAR_MEASURE) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
 
 
 def describe() -> str:
