@@ -68,6 +68,11 @@ def rot3(angle_rad: float) -> np.ndarray:
     return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def _radians_floats(*deg: float) -> tuple[float, ...]:
+    """``np.radians`` of each, in floats: its factor, pi / 180 (numpy's npy_radians)."""
+    return tuple(float(d) * DEG for d in deg)
+
+
 def _poly(coef: np.ndarray, x: float) -> tuple[float, float]:
     """Value and derivative of ``sum_n coef[n] x**n``."""
     val = sum(c * x**n for n, c in enumerate(coef))
@@ -126,8 +131,8 @@ class RotationModel:
                     dec, ddec = dec + val, ddec + der
                 else:
                     w, dw = w + val, dw + der
-        angles = np.radians([ra, dec, w])
-        rates = np.radians([dra, ddec, dw]) / SECONDS_PER_DAY
+        angles = np.array(_radians_floats(ra, dec, w))
+        rates = np.array(_radians_floats(dra, ddec, dw)) / SECONDS_PER_DAY
         return angles, rates
 
     def mat_ij(self, t_tdb_s: float) -> np.ndarray:
@@ -137,8 +142,7 @@ class RotationModel:
 
     def mat_mj(self, t_tdb_s: float) -> np.ndarray:
         """J2000 to planet-fixed."""
-        (ra, dec, w), _ = self.euler_angles(t_tdb_s)
-        return rot3(w) @ rot1(np.pi / 2 - dec) @ rot3(np.pi / 2 + ra)
+        return np.array(self.mat_mj_and_omega(t_tdb_s)[0])
 
     def mat_mj_and_omega(self, t_tdb_s: float) -> tuple[np.ndarray, np.ndarray]:
         """``mat_mj`` and the angular velocity of m relative to j, in m (rad/s); read-only arrays.
@@ -150,12 +154,16 @@ class RotationModel:
         last = self.__dict__.get("_last")
         if last is not None and last[0] == t_tdb_s:
             return last[1], last[2]
-        (ra, dec, w), (dra, ddec, dw) = self.euler_angles(t_tdb_s)
-        r3w = rot3(w)
-        r1 = rot1(np.pi / 2 - dec)
-        mat = r3w @ r1 @ rot3(np.pi / 2 + ra)
-        omega_m = (np.array([0.0, 0.0, dw]) + r3w @ np.array([-ddec, 0.0, 0.0])
-                   + r3w @ r1 @ np.array([0.0, 0.0, dra]))
+        (ra, dec, w), (dra, ddec, dw) = (x.tolist() for x in self.euler_angles(t_tdb_s))
+        # R3(W) R1(pi/2 - dec) R3(pi/2 + ra) and the rate (0, 0, dW) + R3(W) (-ddec, 0, 0) + R3(W) R1 (0, 0, dra),
+        # multiplied out: the products of a rotation's zeros left out (a matrix product adds them, in an
+        # order BLAS chooses)
+        cw, sw = math.cos(w), math.sin(w)
+        cb, sb = _cos_sin(np.pi / 2 - dec)
+        ca, sa = _cos_sin(np.pi / 2 + ra)
+        a = ((cw, sw * cb, sw * sb), (-sw, cw * cb, cw * sb), (0.0, -sb, cb))  # R3(W) R1
+        mat = np.array([[r[0] * ca - r[1] * sa, r[0] * sa + r[1] * ca, r[2]] for r in a])
+        omega_m = np.array([cw * -ddec + a[0][2] * dra, -sw * -ddec + a[1][2] * dra, dw + cb * dra])
         mat.setflags(write=False)
         omega_m.setflags(write=False)
         object.__setattr__(self, "_last", (float(t_tdb_s), mat, omega_m))

@@ -122,8 +122,10 @@ class Imu(Block):
         self._dt_sub = self.out("dt_sub_s")
         # the compiled increments' buffers (sains/native/imu.c): the samples per sub-interval, the totals
         self._counts = np.zeros(len(self._dt_sub), dtype=np.int64)
-        self._counts_address = self._counts.ctypes.data
         self._totals = np.zeros(6)
+        # their addresses and those of the outputs it writes (the stores are never reallocated)
+        self._addresses = tuple(a.ctypes.data for a in (self._counts, self._dv_sub, self._dth_sub, self._dt_sub,
+                                                        self._totals))
         self._imu_prm = None
         for pre, err, suf in (("accel", self.acc_err, "_mps2"), ("gyro", self.gyr_err, "_radps")):
             self.out(f"{pre}_bias_true{suf}")[:] = err.bias
@@ -185,24 +187,25 @@ class Imu(Block):
         """The rest of :meth:`step` without faults, its arithmetic in C (sains/native/imu.c: the same
         draws and bits)."""
         n_sub = len(ends)
-        counts = self._counts
         prev = self.samples_done
-        for j, e in enumerate(ends):
-            counts[j] = e - prev
+        each = []
+        for e in ends:
+            each.append(e - prev)
             prev = e
+        self._counts[:n_sub] = each
         self.samples_done = ends[-1]
-        total = int(counts[:n_sub].clip(min=0).sum())  # the sub-intervals with samples
+        total = sum(c for c in each if c > 0)  # the sub-intervals with samples
         z = self.rng.standard_normal((2 * total, 3)) if total > 0 else _NO_DRAWS
         if self._imu_prm is None:  # the constant errors, packed for the kernel (after setup or a restore)
             self._imu_prm = np.concatenate([self.acc_err.bias, self.gyr_err.bias, np.ravel(self._m_acc),
                                             np.ravel(self._m_gyr)]).astype(float)
+            self._imu_prm_at = self._imu_prm.ctypes.data
         f_sub = np.ascontiguousarray(f_sub, dtype=float)
         w_sub = np.ascontiguousarray(w_sub, dtype=float)
         tot = self._totals
-        native.IMU_INCREMENTS(n_sub, len(self._dt_sub), self._counts_address, z.ctypes.data, f_sub.ctypes.data,
-                              w_sub.ctypes.data, self._imu_prm.ctypes.data, ts, noise_a, noise_g,
-                              self._dv_sub.ctypes.data, self._dth_sub.ctypes.data, self._dt_sub.ctypes.data,
-                              tot.ctypes.data)
+        at = self._addresses
+        native.IMU_INCREMENTS(n_sub, len(self._dt_sub), at[0], z.ctypes.data, f_sub.ctypes.data, w_sub.ctypes.data,
+                              self._imu_prm_at, ts, noise_a, noise_g, at[1], at[2], at[3], at[4])
         self._write_step(n_sub, tot[:3], tot[3:], total, ts)
 
     def _noise_sums(self, counts: np.ndarray) -> np.ndarray:

@@ -184,6 +184,8 @@ class Vehicle(Block):
             self.gravity = CachedGravity(self.gravity)
         self._iau = self.param("rotation") == "iau"
         self._static_frames = None
+        #: what _write writes of a case at rest besides its specific force and rate (made at its first step)
+        self._write_const: tuple | None = None
         if self._static and type(self).attitude_profile is Vehicle.attitude_profile:
             q, w_lc_c = self.attitude_profile(0.0)
             self._static_frames = (quat_to_mat(q), mat_lm(self.lat, self.lon), r_l(self.body, self.lat, self.h),
@@ -421,18 +423,25 @@ class Vehicle(Block):
         return f, w
 
     def _write(self, t_s: float, f_c: np.ndarray, w_c: np.ndarray) -> None:
-        lat, lon, h, v = self.site_at(t_s)
-        q, _ = self.attitude_profile(t_s)
-        self.out("f_ic_c_mps2")[:] = f_c
-        self.out("omega_ic_c_radps")[:] = w_c
-        self.out("v_true_l_mps")[:] = v
-        self.out("q_lc_true")[:] = quat_normalize(q)
-        self.out("astro_lat_true_rad")[0], self.out("astro_lon_true_rad")[0] = self._astronomic(lat, lon, h)
+        c = self._write_const
+        if c is None:
+            lat, lon, h, v = self.site_at(t_s)
+            q, _ = self.attitude_profile(t_s)
+            c = (lat, lon, h, v, quat_normalize(q), self._astronomic(lat, lon, h), float(np.linalg.norm(v)))
+            if self._static_frames is not None:  # a case at rest in its static frames: the same at every step
+                self._write_const = c
+        lat, lon, h, v, q, astro, speed = c
+        out = self.v
+        out["f_ic_c_mps2"][:] = f_c
+        out["omega_ic_c_radps"][:] = w_c
+        out["v_true_l_mps"][:] = v
+        out["q_lc_true"][:] = q
+        out["astro_lat_true_rad"][0], out["astro_lon_true_rad"][0] = astro
         if self.traverse is not None:
-            self.out("distance_true_m")[0] = self.traverse.motion(t_s)[0]
+            out["distance_true_m"][0] = self.traverse.motion(t_s)[0]
         for name, val in (("lat_true_rad", lat), ("lon_true_rad", lon), ("h_true_m", h),
-                          ("speed_true_mps", float(np.linalg.norm(v))), ("t_tdb_s", self.epoch_tdb_s + t_s)):
-            self.out(name)[0] = val
+                          ("speed_true_mps", speed), ("t_tdb_s", self.epoch_tdb_s + t_s)):
+            out[name][0] = val
 
     def step(self, t_s: float, dt_s: float) -> None:
         n = self._substeps
@@ -476,3 +485,4 @@ class Vehicle(Block):
         self._g_cache = None
         self._astro_cache = None
         self._w_nodes = None
+        self._write_const = None
