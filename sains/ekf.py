@@ -847,6 +847,8 @@ _NATIVE_FITS = (native.UPDATE_SIZE == N_ERR and native.UPDATE_MAX_ROWS == SMALL_
 #: the consider states as a byte mask, for the compiled update
 _CONSIDER_MASK = np.zeros(N_ERR, dtype=np.uint8)
 _CONSIDER_MASK[CONSIDER] = 1
+#: the error-state rows of east, north and up (longitude, latitude, height)
+_ENU_ROWS = [1, 0, 2]
 #: the rows of the altimeter's and the zero-velocity update's H: constant, read-only
 _H_ALT = np.zeros((1, N_ERR))
 _H_ALT[0, 2] = 1.0
@@ -1531,11 +1533,20 @@ class SainsEkf:
         return ok
 
     # -- outputs ----------------------------------------------------------------------
-    def position_cov_enu_m2(self) -> np.ndarray:
+    def enu_scales(self) -> tuple[float, float]:
+        """``(a, b)``: metres per radian of longitude east, ``(R_p + h) cos(lat)``, and of latitude north,
+        ``R_m + h``."""
         rm, rp = radii_of_curvature(self.body, self.nav.lat_rad)
         h = self.nav.h_m
-        J = np.array([[0.0, (rp + h) * math.cos(self.nav.lat_rad), 0.0], [rm + h, 0.0, 0.0], [0.0, 0.0, 1.0]])
-        return J @ self.P[:3, :3] @ J.T
+        return (rp + h) * math.cos(self.nav.lat_rad), rm + h
+
+    def position_cov_enu_m2(self) -> np.ndarray:
+        """``J P J^T`` of the position block with ``J = [[0, a, 0], [b, 0, 0], [0, 0, 1]]``
+        (:meth:`enu_scales`), multiplied out: entry ``(i, j)`` is ``(s_i P[p_i, p_j]) s_j``, ``s = (a, b, 1)``,
+        ``p = (1, 0, 2)`` (a matrix product adds the zeros' products too, which change nothing)."""
+        a, b = self.enu_scales()
+        s = np.array([a, b, 1.0])
+        return (s[:, None] * self.P[np.ix_(_ENU_ROWS, _ENU_ROWS)]) * s[None, :]
 
     def astronomic(self) -> tuple[float, float, float, float]:
         """``(Phi, Lambda, sigma_north_m, sigma_east_m)``: the astronomic position the stars and the

@@ -115,9 +115,10 @@ class HealthMonitor:
         self.pending[sensor] = True
         return True
 
-    def code(self, filt) -> int:
-        """The health code: 0 when healthy (see :data:`HEALTH_BITS`)."""
-        c = 0 if filt.healthy() else 1
+    def code(self, filt, healthy: bool | None = None) -> int:
+        """The health code: 0 when healthy (see :data:`HEALTH_BITS`); ``healthy``: ``filt.healthy()`` when
+        the caller has it."""
+        c = 0 if (filt.healthy() if healthy is None else healthy) else 1
         for k, s in enumerate(SENSORS):
             if self.lost[s]:
                 c |= 2 << k

@@ -644,3 +644,43 @@ def test_the_camera_kernel_gives_the_star_cameras_python_bits(mode, monkeypatch)
         want = cam._measurements(*args)
         assert got.tobytes() == want.tobytes(), trial
     assert len(calls) == 100
+
+
+def test_the_outputs_kernel_writes_the_filter_blocks_python_outputs(monkeypatch):
+    """sains_filter_outputs against SainsEkfBlock._write in Python, on the block of a short run given random
+    covariances and estimates (a negative variance, a NaN, an infinite estimate among them): every output
+    of the block's stores, and its health code, bit for bit."""
+    from orchestrator.run import make_adapters, run_scenario
+    from orchestrator.scenario import load_scenario
+
+    cap = {}
+
+    def factory(system):
+        cap.update(make_adapters(system, "inprocess"))
+        return cap
+
+    run_scenario(load_scenario("mars_mimu").with_overrides(duration_s=20.0), None, write=False, plot=False,
+                 adapters_factory=factory)
+    blk = cap["ekf"].block
+    f = blk.filter
+    rng = np.random.default_rng(65)
+    counted, calls = _counting(native.FILTER_OUTPUTS)
+    for trial in range(60):
+        P = _random_covariance(rng)
+        nav = _random_nav(rng, 2.0)
+        sens = rng.standard_normal(f.sens.shape) * 1e-4
+        if trial % 10 == 3:
+            P[7, 7] = -1e-9
+        if trial % 10 == 5:
+            P[4, 11] = math.nan
+        if trial % 10 == 7:
+            sens[2] = math.inf
+        stores = []
+        for kern in (counted, None):
+            monkeypatch.setattr(native, "FILTER_OUTPUTS", kern)
+            f.P, f.nav, f.sens = P.copy(), _copy_nav(nav), sens.copy()
+            f.p_version += 1
+            blk._write()
+            stores.append((blk.r.tobytes(), blk.i.tobytes()))
+        assert stores[0] == stores[1], trial
+    assert len(calls) == 60

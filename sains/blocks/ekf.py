@@ -21,7 +21,8 @@ import numpy as np
 
 from ..block import Block
 from ..constants import ARCSEC
-from ..ekf import COUNTERS, N_ERR, N_SENS, FilterConfig, SainsEkf, inject
+from .. import native
+from ..ekf import _NATIVE_FITS, COUNTERS, N_ERR, N_SENS, FilterConfig, SainsEkf, inject
 from ..health import HealthMonitor, known_hips
 from ..ins import NavState
 from .altimeter import Altimeter
@@ -241,6 +242,8 @@ class SainsEkfBlock(Block):
         self.last = {"frame": int(self.value("frame_count")), "h": int(self.value("h_count")),
                      "speed": int(self.value("speed_count"))}
         self._lay = self._layout_slots()
+        # the store's address (never reallocated) and the slots sains_filter_outputs writes, for the kernel
+        self._r_at, self._native_slots_at = self.r.ctypes.data, self._lay["native"].ctypes.data
         self._p_written = -1
         self._write()
 
@@ -338,9 +341,18 @@ class SainsEkfBlock(Block):
 
     def _write(self) -> None:
         f = self.filter
+        lay = self._lay
+        kernel = native.FILTER_OUTPUTS
+        if kernel is not None and f.p_version != self._p_written and _NATIVE_FITS:  # compiled: the same bits
+            a = f._kernel_args()
+            a.load(f.nav, f.sens)
+            P = np.ascontiguousarray(f.P, dtype=float)
+            ok = kernel(P.ctypes.data, a.st_at, a.sens_at, *f.enu_scales(), self._r_at, self._native_slots_at)
+            self._p_written = f.p_version
+            self._write_rest(ok == 1)
+            return
         nav = f.nav
         r = self.r
-        lay = self._lay
         r[lay["lat"]] = nav.lat_rad
         r[lay["lon"]] = nav.lon_rad
         r[lay["h"]] = nav.h_m
@@ -359,8 +371,16 @@ class SainsEkfBlock(Block):
             r[lay["sig_e"]], r[lay["sig_n"]], r[lay["sig_u"]] = d[0], d[1], d[2]
             self._p_written = f.p_version
             self._health_dirty = True
-        if self._health_dirty:
-            code = self.health.code(f)
+        self._write_rest(None)
+
+    def _write_rest(self, healthy: bool | None) -> None:
+        """The outputs besides the estimate and its covariance's; ``healthy``: the filter's
+        ``healthy()`` when its covariance changed (else None: the health code only when dirty)."""
+        f = self.filter
+        r = self.r
+        lay = self._lay
+        if healthy is not None or self._health_dirty:
+            code = self.health.code(f, healthy)
             self.i[lay["code"]] = code
             self.i[lay["ok"]] = 1 if code == 0 else 0
             self._health_dirty = False
@@ -398,7 +418,17 @@ class SainsEkfBlock(Block):
                 "counts": np.array(counts), "ok": one("filter_ok"), "code": one("health_code"),
                 "recoveries": np.array([one(f"n_recoveries_{k}") for k in ("star", "alt", "odometer")]),
                 "astro": [one(n) for n in ("astro_lat_rad", "astro_lon_rad", "sigma_astro_north_m",
-                                           "sigma_astro_east_m")]}
+                                           "sigma_astro_east_m")],
+                # the slots sains_filter_outputs writes (sains/native/outputs.c): the sigmas, the ENU covariance by
+                # rows, its sigmas (east, north, up), the estimate (lat, lon, h, v_l, q_lc), the instrument estimates
+                "native": np.array([*range(sig_pos.start, sig_pos.stop), *range(rs("sigma_v_l_mps").start,
+                                    rs("sigma_v_l_mps").stop), *range(rs("sigma_att_l_rad").start,
+                                    rs("sigma_att_l_rad").stop), *range(sig_sens.start, sig_sens.stop),
+                                    *range(rs("cov_enu_m2").start, rs("cov_enu_m2").stop), one("sigma_east_m"),
+                                    one("sigma_north_m"), one("sigma_up_m"), one("lat_rad"), one("lon_rad"), one("h_m"),
+                                    *range(rs("v_l_mps").start, rs("v_l_mps").stop),
+                                    *range(rs("q_lc").start, rs("q_lc").stop), *range(sens.start, sens.stop)],
+                                   dtype=np.intc)}
 
     # -- state ------------------------------------------------------------------------------
     def _internal_state(self) -> dict:

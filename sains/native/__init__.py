@@ -1,6 +1,6 @@
 """Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
 
-Ten C files, transcriptions of Python functions that stay the reference:
+Eleven C files, transcriptions of Python functions that stay the reference:
 
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
@@ -28,7 +28,9 @@ Ten C files, transcriptions of Python functions that stay the reference:
   JPL kernel (:meth:`sains.ephemeris.Ephemeris.states` with ``_ChebSegment.state``);
 * ``camera.c``: the simulated star camera's measurements of a frame's stars, its almanac error, eq. (7)
   and noise from the normals its generator drew (``sains.blocks.star_sensor.StarSensor._measurements``):
-  the truth's model.
+  the truth's model;
+* ``outputs.c``: the filter block's outputs of its estimate and covariance, written into its store
+  (``sains.blocks.ekf.SainsEkfBlock._write``: ``SainsEkf.sigmas``, ``position_cov_enu_m2``, ``healthy``).
 
 ``pip install`` compiles them into ``_kernels*.so`` beside this file (``[tool.setuptools]
 ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
@@ -53,6 +55,7 @@ from pathlib import Path
 
 __all__ = [
     "ACCEPTED",
+    "OUTPUT_SLOTS",
     "APPARENT",
     "APPARENT_ABERRATION",
     "APPARENT_DEFLECTOR",
@@ -65,6 +68,7 @@ __all__ = [
     "COVARIANCE_DUE",
     "DONE",
     "EPHEMERIS",
+    "FILTER_OUTPUTS",
     "GRAVITY_MOVE",
     "GRAVITY_SAMPLES",
     "GRAVITY_SAMPLES_SIZE",
@@ -127,6 +131,9 @@ GRAVITY_SAMPLES_SIZE = 8
 SH_MAX_DEGREE = 14
 #: the length of ``sains_imu_increments``'s array of constant errors (imu.c's IP_LAST)
 IMU_PARAM_SIZE = 24
+#: the store slots ``sains_filter_outputs`` writes (outputs.c's OUT_SLOTS): the 53 sigmas, the 9 entries of the
+#: position covariance, its 3 sigmas, the 10 numbers of the estimate and the 44 instrument estimates
+OUTPUT_SLOTS = 53 + 9 + 3 + 10 + 44
 #: the length of ``sains_star_measure``'s array of the frame's constants (camera.c's CM_LAST)
 CAMERA_PARAM_SIZE = 23
 #: the switches of ``sains_apparent`` (apparent.c's AP_*), read from the library (0 without it)
@@ -156,6 +163,7 @@ _SIGNATURES = (
     ("APPARENT", "sains_apparent", _I, [_I, _P, _D, _D, _P, _I, _I, _P]),
     ("EPHEMERIS", "sains_ephemeris", _I, [_I, _P, _P, _P, _D, _D, _P, _P]),
     ("STAR_MEASURE", "sains_star_measure", None, [_I, _P, _P, _I, _P, _I, _P, _P, _P]),
+    ("FILTER_OUTPUTS", "sains_filter_outputs", _I, [_P, _P, _P, _D, _D, _P, _P]),
 )
 
 
@@ -175,7 +183,8 @@ def _load() -> tuple[dict, str]:
                     or lib.sains_update_max_stars() != UPDATE_MAX_STARS
                     or lib.sains_imu_param_size() != IMU_PARAM_SIZE
                     or lib.sains_gravity_samples_size() != GRAVITY_SAMPLES_SIZE
-                    or lib.sains_camera_param_size() != CAMERA_PARAM_SIZE):
+                    or lib.sains_camera_param_size() != CAMERA_PARAM_SIZE
+                    or lib.sains_outputs_slots() != OUTPUT_SLOTS):
                 continue
             kernels = {}
             for name, symbol, restype, argtypes in _SIGNATURES:
@@ -202,7 +211,7 @@ def _load() -> tuple[dict, str]:
 
 _KERNELS, _STATUS = _load()
 (MECHANIZATION, SH_SCALAR, GRAVITY_SAMPLES, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
- SENSE_STATIC, IMU_INCREMENTS, APPARENT, EPHEMERIS, STAR_MEASURE) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
+ SENSE_STATIC, IMU_INCREMENTS, APPARENT, EPHEMERIS, STAR_MEASURE, FILTER_OUTPUTS) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
 
 
 def describe() -> str:
