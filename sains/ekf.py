@@ -73,8 +73,7 @@ from .bodies import Body
 from .chi2 import chi2_quantile
 from .constants import ARCSEC
 from .gravity import GravityModel, check_geodetic
-from .geodesy import geodetic_to_pf, mat3_rows, mat_lm, radii_of_curvature, skew
-from .indexing import star_smear_variances
+from .geodesy import cross_rows, geodetic_to_pf, mat3_rows, mat_lm, radii_of_curvature, skew
 from .ins import Mechanization, NavState
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 
@@ -923,6 +922,29 @@ def star_predictions_fast(nav: NavState, sens: np.ndarray, s_m: np.ndarray) -> t
     return y, H
 
 
+def star_frame_setup(nav: NavState, sens: np.ndarray, s_m: np.ndarray, s_meas: np.ndarray, r_star: float,
+                     r_almanac: float, exposure_s: float, omega_c: np.ndarray):
+    """A star frame's innovations ``r`` (3n), stacked ``H`` (3n x N_ERR) and block-diagonal ``R`` (3n x 3n) from
+    the almanac's directions ``s_m`` and the measured ``s_meas`` (n x 3 each): :func:`star_predictions`, then per
+    star white noise ``r_star`` (with the smear of a camera turning at ``omega_c`` over ``exposure_s``) on every
+    axis and the almanac's error ``r_almanac`` across the line of sight, ``white I + r_almanac (I - u u^T)``.
+    The norms sum in the order of :func:`_dot3` (``sains/native/predict.c``)."""
+    y, H = star_predictions(nav, sens, s_m)
+    n = len(y)
+    r = (s_meas - y).reshape(3 * n)
+    u = y / np.sqrt((y[:, 0] * y[:, 0] + y[:, 1] * y[:, 1]) + y[:, 2] * y[:, 2])[:, None]
+    smear = np.zeros(n)
+    if exposure_s > 0.0:
+        streak = exposure_s * cross_rows(omega_c, u)
+        smear = ((streak[:, 0] * streak[:, 0] + streak[:, 1] * streak[:, 1]) + streak[:, 2] * streak[:, 2]) / 12.0
+    white = r_star + smear
+    blocks_r = white[:, None, None] * np.eye(3) + r_almanac * (np.eye(3) - u[:, :, None] * u[:, None, :])
+    R = np.zeros((n, 3, n, 3))
+    stars = np.arange(n)
+    R[stars, :, stars, :] = blocks_r
+    return r, H, R.reshape(3 * n, 3 * n)
+
+
 def _mm3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a @ b`` of 3x3 matrices (broadcast over leading axes) with each sum in one order,
     ``(a_i0 b_0j + a_i1 b_1j) + a_i2 b_2j`` (``@`` leaves its order to BLAS)."""
@@ -966,11 +988,13 @@ class _KernelArgs:
         self.dx, self.nis, self.ok = np.empty(n), np.empty(STACKED_MAX_STARS), np.empty(STACKED_MAX_STARS, np.uint8)
         self.work = np.empty(native.UPDATE_STARS_WORK)
         self.mech_prm = np.empty(native.PARAM_SIZE)
+        self.s_m, self.s_meas, self.frame_prm = np.empty(m), np.empty(m), np.empty(6)
         self.prop_prm = np.empty(native.PROPAGATE_SIZE - 100 * N_ERR)
         self.g, self.f, self.w, self.qc = np.empty(21), np.empty(3), np.empty(3), np.empty(N_ERR)
         self.nis1, self.why = ctypes.c_double(), ctypes.c_int(0)
         self.nis1_ref, self.why_ref = ctypes.byref(self.nis1), ctypes.byref(self.why)
-        for name in ("P", "st", "sens", "H", "R", "innov", "dx", "nis", "ok", "work", "mech_prm", "prop_prm", "g", "f", "w", "qc"):
+        for name in ("P", "st", "sens", "H", "R", "innov", "dx", "nis", "ok", "work", "mech_prm", "prop_prm", "g", "f", "w", "qc",
+                     "s_m", "s_meas", "frame_prm"):
             setattr(self, name + "_at", getattr(self, name).ctypes.data)
 
     def load(self, nav: NavState, sens: np.ndarray, P: np.ndarray | None = None) -> None:
@@ -1389,19 +1413,9 @@ class SainsEkf:
         site = geodetic_to_pf(self.body, self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)
         s_m_all = np.atleast_2d(self.star_directions_pf(t_tdb_s, site, [hips[k] for k in good]))
         n = len(good)
-        y, H = star_predictions_fast(self.nav, self.sens, s_m_all)
-        r = (s_meas[good] - y).reshape(3 * n)
-        u = y / np.sqrt(np.einsum("ja,ja->j", y, y))[:, None]
-        # white noise (with the smear of a turning camera) on every axis, the almanac error across the line of sight
-        white = self._r_star + star_smear_variances(self.cfg.star_exposure_s, self._omega_c, u)
-        blocks_r = white[:, None, None] * np.eye(3) + self._r_almanac * (np.eye(3) - u[:, :, None] * u[:, None, :])
-        R = np.zeros((n, 3, n, 3))
-        stars = np.arange(n)
-        R[stars, :, stars, :] = blocks_r
-        R = R.reshape(3 * n, 3 * n)
         # the frame's S, formed once: each star's gate is its own 3x3 block, and the stacked update
         # of the stars that pass takes its rows and columns (the same sums as forming them anew)
-        ok, nis = self._star_frame(r, H, R)
+        r, H, R, ok, nis = self._star_frame(s_m_all, s_meas[good])
         # a star gated out at the prior gets a second look at the updated estimate, one at a time (what
         # the sequential update does): a large prior error (the first frames) makes the prior's
         # linearisation of a good star too far off, where an outlier stays out
@@ -1418,19 +1432,27 @@ class SainsEkf:
         self.last_star_innov = r
         return acc, rej + n_bad
 
-    def _star_frame(self, r: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Gate each star of a frame at the prior and update with those that pass: ``(ok, nis)`` per star.
+    def _star_frame(self, s_m: np.ndarray, s_meas: np.ndarray):
+        """Gate each star of a frame (almanac directions ``s_m``, measured ``s_meas``, n x 3 each) at the prior
+        and update with those that pass: ``(r, H, R, ok, nis)``, the frame's innovations, stacked ``H`` and
+        ``R`` (:func:`star_frame_setup`) and per star whether it passed and its NIS.
 
         Two or more stars: :func:`stacked_update` of their rows and columns of the frame's products
-        (:func:`star_frame_products`), compiled when the kernels are (sains/native/update.c, the same
-        bits); one star: :meth:`_apply` (a small update).  A stacked update that cannot be made (``S``
+        (:func:`star_frame_products`), compiled when the kernels are (sains/native/predict.c and update.c, the
+        same bits); one star: :meth:`_apply` (a small update).  A stacked update that cannot be made (``S``
         not positive definite) applies nothing and leaves every star to its second look."""
-        n = len(r) // 3
-        kernel = native.UPDATE_STARS
-        if kernel is not None and _NATIVE_FITS and self.recorder is None and n <= STACKED_MAX_STARS:
+        n = len(s_m)
+        kernel, setup = native.UPDATE_STARS, native.STAR_FRAME_SETUP
+        if (kernel is not None and setup is not None and _NATIVE_FITS and self.recorder is None
+                and n <= STACKED_MAX_STARS and self.sens.shape == (N_SENS,)):
             a = self._kernel_args()
-            a.measurement(r, H, R)
             a.load(self.nav, self.sens, self.P)
+            m = 3 * n
+            a.s_m[:m] = np.ravel(s_m)
+            a.s_meas[:m] = np.ravel(s_meas)
+            a.frame_prm[:] = (self._r_star, self._r_almanac, self.cfg.star_exposure_s, *self._omega_c.tolist())
+            setup(a.st_at, a.sens_at, a.s_m_at, a.s_meas_at, n, a.frame_prm_at, a.innov_at, a.H_at, a.R_at)
+            r, H, R = a.innov[:m].copy(), a.H[:m * N_ERR].reshape(m, N_ERR).copy(), a.R[:m * m].reshape(m, m).copy()
             a.ok[:n] = 0
             status = kernel(a.P_at, a.H_at, a.R_at, a.innov_at, n, self.gate[3], _CONSIDER_AT, a.st_at, a.sens_at,
                             a.ok_at, a.nis_at, a.work_at)
@@ -1438,11 +1460,13 @@ class SainsEkf:
             nis = a.nis[:n].copy()
             if status > 0:
                 self._take_estimate(_nav_from_state(a.st), a.sens.copy(), a.P.copy())
-                return ok, nis
+                return r, H, R, ok, nis
             if status < 0:
                 ok[:] = False
-                return ok, nis
+                return r, H, R, ok, nis
         else:
+            r, H, R = star_frame_setup(self.nav, self.sens, s_m, s_meas, self._r_star, self._r_almanac,
+                                       self.cfg.star_exposure_s, self._omega_c)
             PHt, S = star_frame_products(self.P, H, R)
             nis = _star_gates(S, r)
             ok = np.isfinite(nis) & (nis <= self.gate[3])
@@ -1453,15 +1477,15 @@ class SainsEkf:
                                                        math.inf)
                 if not applied:
                     ok[:] = False
-                    return ok, nis
+                    return r, H, R, ok, nis
                 self._take_update(P1, K, dx, Hs, Rs, "star")
-                return ok, nis
+                return r, H, R, ok, nis
         if ok.any():  # one star: a small update
             sel = np.repeat(ok, 3)
             applied, _ = self._apply(r[sel], H[sel], R[np.ix_(sel, sel)], math.inf, "star")
             if not applied:  # a singular S: nothing applied
                 ok[:] = False
-        return ok, nis
+        return r, H, R, ok, nis
 
     def update_altitude(self, h_meas_m: float) -> bool:
         self.propagate_covariance()

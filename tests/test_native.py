@@ -435,48 +435,47 @@ def test_more_deflectors_than_the_kernel_takes_go_to_the_python(monkeypatch):
 
 
 def _star_frame_case(rng, ekf, n):
-    """A frame of ``n`` stars at the filter's estimate: random directions about the zenith, their
-    predictions and stacked Jacobian (star_predictions), the noise blocks update_stars forms, and
-    innovations of a few arcseconds with some stars off by arcminutes (which the gate rejects)."""
+    """A frame of ``n`` stars at the filter's estimate: random directions about the zenith and their
+    measurements, the prediction (star_predictions) plus innovations of a few arcseconds, some stars off
+    by arcminutes (which the gate rejects)."""
     from sains.ekf import star_predictions
 
     s_m = rng.standard_normal((n, 3)) * 0.15 + mat_lm(ekf.nav.lat_rad, ekf.nav.lon_rad)[2]  # about the zenith
     s_m /= np.linalg.norm(s_m, axis=1)[:, None]
-    y, H = star_predictions(ekf.nav, ekf.sens, s_m)
-    u = y / np.linalg.norm(y, axis=1)[:, None]
-    white = rng.uniform(1e-12, 1e-10, n)
-    blocks = white[:, None, None] * np.eye(3) + 2e-11 * (np.eye(3) - u[:, :, None] * u[:, None, :])
-    R = np.zeros((3 * n, 3 * n))
-    for j in range(n):
-        R[3 * j:3 * j + 3, 3 * j:3 * j + 3] = blocks[j]
-    r = rng.standard_normal(3 * n) * 1e-5 * 10.0 ** rng.uniform(-1, 0.5)
-    off = rng.random(n) < 0.2
-    r[np.repeat(off, 3)] *= 30.0
-    return r, H, R
+    y, _ = star_predictions(ekf.nav, ekf.sens, s_m)
+    r = rng.standard_normal((n, 3)) * 1e-5 * 10.0 ** rng.uniform(-1, 0.5)
+    r[rng.random(n) < 0.2] *= 30.0
+    return s_m, y + r
 
 
 def test_the_star_frame_kernel_gives_the_python_bits_for_random_frames(monkeypatch):
     """600 star frames of 1-10 stars from random states and covariances (the filter's initial one
-    grown and correlated): each star's gate at the prior (some rejected), the stacked update of those
-    that pass (one star alone goes to the small update), and the state and covariance after it, with the
-    kernel and in pure Python (every kernel off), bit for bit; frames whose S is not positive definite
-    (a negative noise) apply nothing either way."""
+    grown and correlated), random noise variances, a turning camera's smear in a third of them: the
+    innovations, H and R (star_frame_setup), each star's gate at the prior (some rejected), the stacked
+    update of those that pass (one star alone goes to the small update), and the state and covariance
+    after it, with the kernels and in pure Python (every kernel off), bit for bit; frames whose S is not
+    positive definite (a negative noise) apply nothing either way."""
+    import dataclasses
+
     body = get_body("mars")
     grav = GravityModel(body, "gmm3", 5)
     rng = np.random.default_rng(20261223)
     a = _filter(body, grav, 0.3, 1.1, 0.0)
     b = _filter(body, grav, 0.3, 1.1, 0.0)
     P0 = a.P.copy()
-    kernels = {k: getattr(native, k) for k in ("UPDATE_STARS", "UPDATE_SMALL", "INJECT_RESET")}
+    kernels = {k: getattr(native, k) for k in ("UPDATE_STARS", "UPDATE_SMALL", "INJECT_RESET", "STAR_FRAME_SETUP")}
+    cfg0 = a.cfg
     outcomes = {"stacked": 0, "single": 0, "none": 0}
     for i in range(600):
         nav = _random_nav(rng, 0.0)
         sens = rng.uniform(-1e-4, 1e-4, a.sens.shape)
         a.nav, a.sens = nav, sens
         n = int(rng.integers(1, 11))
-        r, H, R = _star_frame_case(rng, a, n)
-        if i % 50 == 7:
-            R[0, 0] = -1.0  # S not positive definite
+        s_m, s_meas = _star_frame_case(rng, a, n)
+        r_star = -1.0 if i % 50 == 7 else rng.uniform(1e-12, 1e-10)  # -1: S not positive definite
+        r_alm = rng.uniform(0.0, 4e-11)
+        cfg = dataclasses.replace(cfg0, star_exposure_s=0.5 if i % 3 == 0 else 0.0)
+        omega_c = rng.uniform(-0.05, 0.05, 3)
         G = rng.standard_normal((53, 53)) * 1e-3
         P = P0 * rng.uniform(0.5, 4.0) + G @ G.T * 1e-6
         got = []
@@ -484,10 +483,11 @@ def test_the_star_frame_kernel_gives_the_python_bits_for_random_frames(monkeypat
             for k, f in kernels.items():
                 monkeypatch.setattr(native, k, f if on else None)
             ekf.nav, ekf.sens, ekf.P = _copy_nav(nav), sens.copy(), P.copy()
-            ok, nis = ekf._star_frame(r.copy(), H, R)
-            got.append((ok.tolist(), nis.tobytes(), _state(ekf)))
+            ekf._r_star, ekf._r_almanac, ekf.cfg, ekf._omega_c = r_star, r_alm, cfg, omega_c.copy()
+            r, H, R, ok, nis = ekf._star_frame(s_m, s_meas)
+            got.append((r.tobytes(), H.tobytes(), R.tobytes(), ok.tolist(), nis.tobytes(), _state(ekf)))
         assert got[0] == got[1], f"frame {i} ({n} stars)"
-        n_ok = sum(got[0][0])
+        n_ok = sum(got[0][3])
         outcomes["stacked" if n_ok >= 2 else "single" if n_ok == 1 else "none"] += 1
     assert min(outcomes.values()) >= 10, outcomes  # every path was compared
 

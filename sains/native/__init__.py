@@ -19,7 +19,8 @@ Eleven C files, transcriptions of Python functions that stay the reference:
   sub-intervals (``sains.blocks.vehicle.Vehicle._sense_static``): the truth's model, which shares only
   the library with the filter's;
 * ``predict.c``: the filter's star predictions and their stacked Jacobian
-  (:func:`sains.ekf.star_predictions`);
+  (:func:`sains.ekf.star_predictions`), and a frame's innovations and noise with them
+  (:func:`sains.ekf.star_frame_setup`);
 * ``imu.c``: the simulated IMU's increments of a step from the normals its generator drew
   (``sains.blocks.imu.Imu.step``): the truth's model;
 * ``apparent.c``: the almanac's apparent places of stars (:func:`sains.almanac.apparent_directions_j`),
@@ -84,6 +85,7 @@ __all__ = [
     "SENSING_SIZE",
     "SH_MAX_DEGREE",
     "SH_SCALAR",
+    "STAR_FRAME_SETUP",
     "STAR_LAYOUT",
     "STAR_MEASURE",
     "STAR_PREDICTIONS",
@@ -164,6 +166,7 @@ _SIGNATURES = (
     ("EPHEMERIS", "sains_ephemeris", _I, [_I, _P, _P, _P, _D, _D, _P, _P]),
     ("STAR_MEASURE", "sains_star_measure", None, [_I, _P, _P, _I, _P, _I, _P, _P, _P]),
     ("FILTER_OUTPUTS", "sains_filter_outputs", _I, [_P, _P, _P, _D, _D, _P, _P]),
+    ("STAR_FRAME_SETUP", "sains_star_frame_setup", _I, [_P] * 4 + [_I] + [_P] * 4),
 )
 
 
@@ -184,7 +187,8 @@ def _load() -> tuple[dict, str]:
                     or lib.sains_imu_param_size() != IMU_PARAM_SIZE
                     or lib.sains_gravity_samples_size() != GRAVITY_SAMPLES_SIZE
                     or lib.sains_camera_param_size() != CAMERA_PARAM_SIZE
-                    or lib.sains_outputs_slots() != OUTPUT_SLOTS):
+                    or lib.sains_outputs_slots() != OUTPUT_SLOTS
+                    or lib.sains_star_frame_size() != UPDATE_MAX_STARS * 100 + 6):
                 continue
             kernels = {}
             for name, symbol, restype, argtypes in _SIGNATURES:
@@ -211,7 +215,7 @@ def _load() -> tuple[dict, str]:
 
 _KERNELS, _STATUS = _load()
 (MECHANIZATION, SH_SCALAR, GRAVITY_SAMPLES, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
- SENSE_STATIC, IMU_INCREMENTS, APPARENT, EPHEMERIS, STAR_MEASURE, FILTER_OUTPUTS) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
+ SENSE_STATIC, IMU_INCREMENTS, APPARENT, EPHEMERIS, STAR_MEASURE, FILTER_OUTPUTS, STAR_FRAME_SETUP) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
 
 
 def describe() -> str:

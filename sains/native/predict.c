@@ -143,3 +143,47 @@ void sains_star_predictions(const double *nav, const double *sens, const double 
         h[2 * N_ERR + I_NS + 5] = u[0];
     }
 }
+
+/* star_frame_setup (sains.ekf): the frame's innovations r (3n), stacked H (3n x N_ERR) and block-diagonal R
+ * (3n x 3n, written whole) from the almanac's s_m and the measured s_meas (n x 3 each, n <= FRAME_MAX);
+ * prm: the white variance, the almanac's, the exposure and the camera's rate (3): FS_LAST numbers */
+enum { FS_R_STAR, FS_R_ALMANAC, FS_EXPOSURE, FS_OMEGA, FS_LAST = FS_OMEGA + 3 };
+#define FRAME_MAX 10
+
+int sains_star_frame_size(void) { return FRAME_MAX * 100 + FS_LAST; }
+
+int sains_star_frame_setup(const double *nav, const double *sens, const double *s_m, const double *s_meas, int n,
+                           const double *prm, double *r, double *H, double *R)
+{
+    double y[3 * FRAME_MAX];
+    if (n < 1 || n > FRAME_MAX)
+        return -1;
+    sains_star_predictions(nav, sens, s_m, n, y, H);
+    const double r_star = prm[FS_R_STAR], r_alm = prm[FS_R_ALMANAC], exposure = prm[FS_EXPOSURE];
+    const double *w = prm + FS_OMEGA;
+    const int m = 3 * n;
+    for (int k = 0; k < m * m; k++)
+        R[k] = 0.0;
+    for (int j = 0; j < n; j++) {
+        const double *yj = y + 3 * j;
+        double u[3];
+        double nrm = sqrt((yj[0] * yj[0] + yj[1] * yj[1]) + yj[2] * yj[2]);
+        for (int a = 0; a < 3; a++) {
+            r[3 * j + a] = s_meas[3 * j + a] - yj[a];
+            u[a] = yj[a] / nrm;
+        }
+        double smear = 0.0;
+        if (exposure > 0.0) {
+            double st[3] = {exposure * (w[1] * u[2] - w[2] * u[1]), exposure * (w[2] * u[0] - w[0] * u[2]),
+                            exposure * (w[0] * u[1] - w[1] * u[0])};
+            smear = ((st[0] * st[0] + st[1] * st[1]) + st[2] * st[2]) / 12.0;
+        }
+        double white = r_star + smear;
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++) {
+                double d = a == b ? 1.0 : 0.0;
+                R[(3 * j + a) * m + 3 * j + b] = white * d + r_alm * (d - u[a] * u[b]);
+            }
+    }
+    return 0;
+}
