@@ -161,6 +161,15 @@ class Master:
                     sel = [(rb, pos_src[ra]) for rb, src, ra in items if src == a]
                     plan.append((a, k, np.array([rb for rb, _ in sel]), np.array([p for _, p in sel])))
             self.in_plan[b] = plan
+        #: the plan by kind, for _transfer_into: (kind, [(source, dst, pos_src or None for all of the source's
+        #: connected outputs in order, sent key)], the concatenated dst of each combination of sources met)
+        self._in_groups: dict[str, list] = {}
+        for b, plan in self.in_plan.items():
+            groups: dict[str, list] = {}
+            for a, k, dst, pos_src in plan:
+                whole = np.array_equal(pos_src, np.arange(len(outs[a][k])))
+                groups.setdefault(k, []).append((a, dst, None if whole else pos_src, (b, a, k)))
+            self._in_groups[b] = [(k, parts, {}) for k, parts in groups.items()]
         self.fetch_count = {n: 0 for n in self.order}
         self.sent: dict[tuple, int] = {}
         self.step_index = 0
@@ -212,22 +221,34 @@ class Master:
         """Set ``name``'s inputs from its sources' fetched outputs: those of the sources that have new
         values since the last transfer, in one set call per kind."""
         ad = self.adapters[name]
-        pending: dict[str, list] = {}
-        for a, k, dst, pos_src in self.in_plan[name]:
-            if k not in self.out_vals[a]:
-                if partial:
-                    continue  # upstream not initialised yet (initialisation order)
-                raise RuntimeError(f"{a} has no outputs yet")
-            key = (name, a, k)
-            if not force and self.sent.get(key) == self.fetch_count[a]:
-                continue  # unchanged since the last transfer
-            pending.setdefault(k, []).append((dst, self.out_vals[a][k][pos_src]))
-            self.sent[key] = self.fetch_count[a]
-        for k, parts in pending.items():
-            if len(parts) == 1:
-                ad.set(k, *parts[0])
-            else:
-                ad.set(k, np.concatenate([d for d, _ in parts]), np.concatenate([v for _, v in parts]))
+        out_vals, fetch_count, sent = self.out_vals, self.fetch_count, self.sent
+        for k, parts, dst_of in self._in_groups[name]:
+            chosen = []
+            for j, (a, _, _, key) in enumerate(parts):
+                if k not in out_vals[a]:
+                    if partial:
+                        continue  # upstream not initialised yet (initialisation order)
+                    raise RuntimeError(f"{a} has no outputs yet")
+                count = fetch_count[a]
+                if not force and sent.get(key) == count:
+                    continue  # unchanged since the last transfer
+                sent[key] = count
+                chosen.append(j)
+            if not chosen:
+                continue
+            values = []
+            for j in chosen:
+                a, _, pos_src, _ = parts[j]
+                v = out_vals[a][k]
+                values.append(v if pos_src is None else v[pos_src])
+            if len(chosen) == 1:
+                ad.set(k, parts[chosen[0]][1], values[0])
+                continue
+            combo = tuple(chosen)
+            dst = dst_of.get(combo)
+            if dst is None:
+                dst = dst_of[combo] = np.concatenate([parts[j][1] for j in chosen])
+            ad.set(k, dst, np.concatenate(values))
 
     def step(self) -> None:
         """One communication step of the whole system."""

@@ -858,7 +858,7 @@ class Almanac:
     @staticmethod
     def _site(site_r_m) -> np.ndarray:
         r = np.asarray(site_r_m, dtype=float)
-        if r.shape != (3,) or not np.all(np.isfinite(r)):
+        if r.shape != (3,) or not (math.isfinite(r[0]) and math.isfinite(r[1]) and math.isfinite(r[2])):
             raise SainsInputError("site_r_m", site_r_m,
                                   "must be a finite planet-fixed position, 3 numbers (m)")
         return r
@@ -905,7 +905,7 @@ class Almanac:
         if hip is not None:
             return self.catalogue.index_of(hip)
         rows = np.atleast_1d(np.asarray(index))
-        if rows.ndim != 1 or not np.issubdtype(rows.dtype, np.integer) or (
+        if rows.ndim != 1 or rows.dtype.kind not in "iu" or (
                 rows.size and (rows.min() < 0 or rows.max() >= len(self.catalogue))):
             raise SainsInputError("index", index, f"must be catalogue rows in [0, {len(self.catalogue)})")
         return rows
@@ -963,16 +963,24 @@ class Almanac:
         pos, vel = self._observer(st, self._site(site_r_m))
         # Light time: the Sun at t - lt.  It moves ~13 m/s about the barycentre with an
         # acceleration < 3e-7 m/s^2, so S(t - lt) = S(t) - V lt to 0.1 m over lt ~ 800 s.
-        g = st.sun_pos_m - pos
+        # in floats (three numbers: numpy's calls cost more than the arithmetic), the sums in _dot3's order
+        gx, gy, gz = (st.sun_pos_m - pos).tolist()
+        vx, vy, vz = st.sun_vel_mps.tolist()
         lt = 0.0
         for _ in range(3):  # a contraction by |V|/c = 4e-8 each step
-            p = g - st.sun_vel_mps * lt
-            lt = float(np.sqrt(p @ p)) / C_MPS
-        p = g - st.sun_vel_mps * lt
-        u = (p / np.sqrt(p @ p))[None, :]
-        if self.corrections.aberration:
-            u = aberrate(u, vel)
-        return u[0]
+            px, py, pz = gx - vx * lt, gy - vy * lt, gz - vz * lt
+            lt = math.sqrt((px * px + py * py) + pz * pz) / C_MPS
+        px, py, pz = gx - vx * lt, gy - vy * lt, gz - vz * lt
+        n = math.sqrt((px * px + py * py) + pz * pz)
+        u = (px / n, py / n, pz / n)
+        if self.corrections.aberration:  # aberrate() of one direction, the same operations
+            b0, b1, b2 = (x / C_MPS for x in vel.tolist())
+            bm1 = math.sqrt(1.0 - ((b0 * b0 + b1 * b1) + b2 * b2))
+            f = 1.0 + ((u[0] * b0 + u[1] * b1) + u[2] * b2) / (1.0 + bm1)
+            o = (bm1 * u[0] + f * b0, bm1 * u[1] + f * b1, bm1 * u[2] + f * b2)
+            m = math.sqrt((o[0] * o[0] + o[1] * o[1]) + o[2] * o[2])
+            u = (o[0] / m, o[1] / m, o[2] / m)
+        return np.array(u)
 
     def sun_pf(self, t_tdb_s: float, lat_rad: float, lon_rad: float, h_m: float) -> SunPF:
         """Apparent planet-fixed unit vector of the Sun, its azimuth and elevation at a site."""
