@@ -73,6 +73,8 @@ class FmuComponent:
             raise SainsInputError(f"components.{name}", str(self.path), "has a binary that cannot be loaded "
                                   f"({' '.join(str(exc).split())[:200]})") from None
         self._cache: dict[tuple, tuple] = {}
+        #: the same entries by the identity of the caller's array of references (kept with them)
+        self._by_id: dict[tuple, tuple] = {}
         self._instantiate()
         self._raw = self._raw_functions()
 
@@ -180,6 +182,9 @@ class FmuComponent:
         self._call("fmi2ExitInitializationMode", f.fmi2ExitInitializationMode, f.component)
 
     def _arrays(self, kind: str, refs: np.ndarray):
+        last = self._by_id.get((kind, id(refs)))
+        if last is not None and last[0] is refs:  # the master's arrays of references persist: one look-up
+            return last[1]
         key = (kind, refs.tobytes())
         hit = self._cache.get(key)
         if hit is None:
@@ -190,6 +195,9 @@ class FmuComponent:
             hit = (vr, buf, n, self._raw[getter], self._raw[setter],
                    np.frombuffer(buf, dtype=np.float64 if kind == "r" else np.int32))
             self._cache[key] = hit
+        if len(self._by_id) >= 256:  # a caller that makes its arrays afresh: keep the table bounded
+            self._by_id.clear()
+        self._by_id[(kind, id(refs))] = (refs, hit)  # keeps refs alive, so its id is not reused
         return hit
 
     def get(self, kind: str, refs: np.ndarray) -> np.ndarray:

@@ -1217,10 +1217,8 @@ class SainsEkf:
         a = self._kernel_args()
         a.load(self.nav, self.sens)
         st = a.st
-        st[10], st[11] = self.t_nav_s, self._acc_dt
-        st[12:15] = self._acc_dv
-        st[15:18] = self._acc_dth
-        st[18:21] = self._omega_c
+        st[10:21] = (self.t_nav_s, self._acc_dt, *self._acc_dv.tolist(), *self._acc_dth.tolist(),
+                     *self._omega_c.tolist())
         body, mech = self.body, self.mech
         prm = a.mech_prm
         prm[:] = (body.a_m, body.e2, body.omega_radps, *g, *mech.deflection_rad, mech.dg_up_mps2,

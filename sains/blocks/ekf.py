@@ -325,9 +325,10 @@ class SainsEkfBlock(Block):
     def _propagate_sub(self, dv_c: np.ndarray, dth_c: np.ndarray, dt_imu: np.ndarray) -> None:
         """:meth:`_propagate` of each sub-interval in turn (n x 3 increments, n intervals); when all are
         finite and positive, the filter corrects them at once."""
-        ok = np.isfinite(dt_imu + dv_c.sum(axis=1) + dth_c.sum(axis=1)) & (dt_imu > 0.0)
-        if ok.all():
-            self.filter.propagate_intervals(dv_c.copy(), dth_c.copy(), dt_imu.copy())
+        # all finite when their sum is (a NaN or infinity makes it one; a sum that is not finite goes to the
+        # interval-by-interval path, which settles each); all positive when the least is
+        if math.isfinite(float(dt_imu.sum()) + float(dv_c.sum()) + float(dth_c.sum())) and float(dt_imu.min()) > 0.0:
+            self.filter.propagate_intervals(dv_c, dth_c, dt_imu)
             return
         for j in range(len(dt_imu)):
             self._propagate(dv_c[j], dth_c[j], float(dt_imu[j]))

@@ -70,7 +70,7 @@ class Odometer(PeriodicSensor, Block):
 
     def sample(self, t1: float) -> None:
         v = np.asarray(self.inp("v_true_l_mps"), dtype=float)
-        if not np.all(np.isfinite(v)):
+        if not all(map(math.isfinite, v.tolist())):
             raise SainsInputError(f"{self.instance_name}.v_true_l_mps", v.tolist(), "must be finite")
         speed = float(math.sqrt(v @ v))
         noise = self.rng.standard_normal() * self.param("sigma_mps")

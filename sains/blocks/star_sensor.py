@@ -191,7 +191,10 @@ class StarSensor(Block):
     def select(self, t_tdb_s: float, lat: float, lon: float, h: float, c_lc: np.ndarray):
         """Stars visible to the camera: (hip, mag, s_m) sorted brightest first."""
         c_lm = mat_lm(lat, lon)
-        c_cm = c_lc.T @ c_lm
+        return self._select(t_tdb_s, lat, lon, h, c_lm, c_lc.T @ c_lm)
+
+    def _select(self, t_tdb_s: float, lat: float, lon: float, h: float, c_lm: np.ndarray, c_cm: np.ndarray):
+        """:meth:`select` with the site's ``mat_lm`` and the camera's ``c_cm = c_lc^T c_lm``."""
         fov = self.param("fov_half_angle_rad")
         mask = math.sin(self.param("elevation_mask_rad"))
         margin = 1e-3  # rad; the coarse places are good to ~25"
@@ -250,15 +253,17 @@ class StarSensor(Block):
         return out
 
     def take_frame(self, frame_time_s: float) -> None:
-        lat, lon, h = (self.value(n) for n in ("lat_true_rad", "lon_true_rad", "h_true_m"))
+        lat, lon, h = self.value("lat_true_rad"), self.value("lon_true_rad"), self.value("h_true_m")
         q = np.asarray(self.inp("q_lc_true"), dtype=float)
-        if not (np.all(np.isfinite(q)) and math.isfinite(lat) and math.isfinite(lon) and math.isfinite(h)):
+        if not (all(map(math.isfinite, q.tolist())) and math.isfinite(lat) and math.isfinite(lon)
+                and math.isfinite(h)):
             raise SainsInputError(f"{self.instance_name} input", "NaN", "true position and attitude must be finite")
         c_lc = quat_to_mat(q / np.linalg.norm(q))
         t_tdb = self.epoch_tdb_s + frame_time_s
-        hip, _, s_m = self.select(t_tdb, lat, lon, h, c_lc)
+        c_lm = mat_lm(lat, lon)
+        c_cm = c_lc.T @ c_lm
+        hip, _, s_m = self._select(t_tdb, lat, lon, h, c_lm, c_cm)
         n = min(len(hip), self.param("max_stars"))
-        c_cm = c_lc.T @ mat_lm(lat, lon)
         slots_hip = self.out("star_hip")
         slots_s = self.out("s_c")
         slots_v = self.out("star_valid")
