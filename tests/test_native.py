@@ -32,8 +32,8 @@ pytestmark = pytest.mark.skipif(os.environ.get("SAINS_NATIVE", "1").strip() == "
 def test_the_kernels_are_built_and_loaded():
     """pip install compiled them (a C compiler is required by the FMU build anyway): a missing or
     stale library would leave every comparison below comparing the Python code with itself."""
-    assert None not in (native.MECHANIZATION, native.SH_SCALAR, native.UPDATE_SMALL, native.INJECT_RESET,
-                        native.PROPAGATE, native.SENSE_STATIC, native.APPARENT), native.describe()
+    missing = [name for name, *_ in native._SIGNATURES if getattr(native, name) is None]
+    assert not missing, (missing, native.describe())
     assert native.describe().startswith("compiled")
     from sains.ekf import _NATIVE_FITS
     assert _NATIVE_FITS  # the compiled update and propagation are written for this error state
@@ -684,3 +684,23 @@ def test_the_outputs_kernel_writes_the_filter_blocks_python_outputs(monkeypatch)
             stores.append((blk.r.tobytes(), blk.i.tobytes()))
         assert stores[0] == stores[1], trial
     assert len(calls) == 60
+
+
+def test_the_avx2_build_gives_the_baseline_builds_bits(tmp_path):
+    """Where the CPU has AVX2 the loader takes _kernels_avx2 (the same sources with -mavx2, no fused
+    multiply-adds): a whole run, its timeseries byte for byte that of the baseline library
+    (SAINS_NATIVE=baseline), and each run's record names the library it used."""
+    import json
+
+    libs = sorted(p.name for p in (native._HERE).glob("_kernels*.so"))
+    if not any(n.startswith("_kernels_avx2") for n in libs) or "avx2" not in native.describe():
+        pytest.skip(f"no AVX2 library in use here ({native.describe()}; built: {libs})")
+    out = {}
+    for choice in ("1", "baseline"):
+        d = tmp_path / choice
+        subprocess.run([sys.executable, "-m", "orchestrator.cli", "mars_mimu", "--duration-s", "120", "--backend",
+                        "inprocess", "--no-plot", "--out", str(d)], env={**os.environ, "SAINS_NATIVE": choice},
+                       capture_output=True, text=True, check=True, cwd=tmp_path)
+        out[choice] = ((d / "timeseries.csv").read_bytes(), json.dumps(json.loads((d / "summary.json").read_text())))
+    assert out["1"][0] == out["baseline"][0]
+    assert "_kernels_avx2" in out["1"][1] and "_kernels_avx2" not in out["baseline"][1]

@@ -35,7 +35,9 @@ Eleven C files, transcriptions of Python functions that stay the reference:
 
 ``pip install`` compiles them into ``_kernels*.so`` beside this file (``[tool.setuptools]
 ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
-it).  The library is loaded with ctypes: plain C, no Python API, so one build serves every
+it), and again with ``-mavx2`` into ``_kernels_avx2*.so``, which is loaded where the CPU has AVX2
+(the baseline library's ``sains_cpu_avx2`` says so; ``SAINS_NATIVE=baseline`` keeps the baseline): the
+same operations four doubles at a time, no fused multiply-adds, the same bits.  The library is loaded with ctypes: plain C, no Python API, so one build serves every
 interpreter and every FMU that carries this package (``fmus/build.py`` copies the package whole).
 
 Each kernel does only what it transcribes and hands the rest back (a turning case, a gravity
@@ -170,12 +172,30 @@ _SIGNATURES = (
 )
 
 
+def _candidates(choice: str) -> list[Path]:
+    """The libraries to try, in turn: the one built for AVX2 first when the baseline library says this
+    CPU runs it (and ``SAINS_NATIVE`` is not ``baseline``), then the baseline ones."""
+    found = sorted(_HERE.glob("_kernels*.so"))
+    wide = [p for p in found if p.name.startswith("_kernels_avx2")]
+    base = [p for p in found if p not in wide]
+    if choice == "baseline" or not wide:
+        return base
+    for path in base:
+        try:
+            if ctypes.CDLL(str(path)).sains_cpu_avx2() == 1:
+                return wide + base
+        except (OSError, AttributeError):
+            continue
+    return base
+
+
 def _load() -> tuple[dict, str]:
     """The library's kernels by name, ready to call, and what was loaded; none, and why, when the
     kernels are off, missing or of another version."""
-    if os.environ.get("SAINS_NATIVE", "1").strip() == "0":
+    choice = os.environ.get("SAINS_NATIVE", "1").strip()
+    if choice == "0":
         return {}, "off (SAINS_NATIVE=0): the Python kernels"
-    for path in sorted(_HERE.glob("_kernels*.so")):
+    for path in _candidates(choice):
         try:
             lib = ctypes.CDLL(str(path))
             if (lib.sains_native_version() != VERSION or lib.sains_native_state_size() != STATE_SIZE

@@ -33,6 +33,18 @@ enum { P_A, P_E2, P_OMEGA, P_LAT0, P_LON0, P_H0, P_RM0, P_RP0, P_COS0, P_G0E, P_
 enum { DONE = 0, COVARIANCE_DUE = 1, TURNING = 2, GRAVITY_MOVE = 3 };
 
 int sains_native_version(void) { return SAINS_NATIVE_VERSION; }
+
+/* whether this CPU (and its OS) runs AVX2: the loader asks the baseline library before it loads the one
+ * built with -mavx2 (_kernels_avx2), whose own code this CPU might not run */
+int sains_cpu_avx2(void)
+{
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") ? 1 : 0;
+#else
+    return 0;
+#endif
+}
 int sains_native_state_size(void) { return ST_LAST; }
 int sains_native_param_size(void) { return P_LAST; }
 
