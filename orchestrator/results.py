@@ -133,12 +133,16 @@ def derive(table: dict[str, np.ndarray], body_name: str, pck: str = "pck00008.tp
     t["sigma_horizontal_m"] = np.hypot(t["sigma_north_m"], t["sigma_east_m"])
     e = np.stack([t["error_east_m"], t["error_north_m"], t["error_up_m"]], axis=1)
     cov = np.stack([t[f"cov_enu_m2[{i},{j}]"] for i in (1, 2, 3) for j in (1, 2, 3)], axis=1).reshape(-1, 3, 3)
-    nees = np.full(len(e), np.nan)
-    for k in range(len(e)):
-        try:
-            nees[k] = float(e[k] @ np.linalg.solve(cov[k], e[k]))
-        except np.linalg.LinAlgError:
-            pass
+    try:  # every row at once (LAPACK's solve of each matrix, as one at a time)
+        x = np.linalg.solve(cov, e[:, :, None])[:, :, 0] if len(e) else np.zeros((0, 3))
+        nees = (e[:, 0] * x[:, 0] + e[:, 1] * x[:, 1]) + e[:, 2] * x[:, 2]  # e.x as a row's e @ x sums it
+    except np.linalg.LinAlgError:  # a singular covariance in some row: those rows NaN
+        nees = np.full(len(e), np.nan)
+        for k in range(len(e)):
+            try:
+                nees[k] = float(e[k] @ np.linalg.solve(cov[k], e[k]))
+            except np.linalg.LinAlgError:
+                pass
     t["nees_pos"] = nees
     if "astro_lat_rad" in t and "astro_lat_true_rad" in t:  # the astronomic solution: free of the deflection
         t["astro_error_north_m"] = (t["astro_lat_rad"] - t["astro_lat_true_rad"]) * (rm + h)

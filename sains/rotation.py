@@ -103,6 +103,11 @@ class RotationModel:
 
     def euler_angles(self, t_tdb_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(alpha0, delta0, W) in radians and their rates in rad/s."""
+        angles, rates = self._euler_floats(t_tdb_s)
+        return np.array(angles), np.array(rates)
+
+    def _euler_floats(self, t_tdb_s: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """:meth:`euler_angles` as two tuples of floats (the same operations)."""
         d = t_tdb_s / SECONDS_PER_DAY
         T = d / DAYS_PER_JULIAN_CENTURY
         ra, dra = _poly(self.pole_ra_deg, T)
@@ -131,8 +136,8 @@ class RotationModel:
                     dec, ddec = dec + val, ddec + der
                 else:
                     w, dw = w + val, dw + der
-        angles = np.array(_radians_floats(ra, dec, w))
-        rates = np.array(_radians_floats(dra, ddec, dw)) / SECONDS_PER_DAY
+        angles = _radians_floats(ra, dec, w)
+        rates = tuple(x / SECONDS_PER_DAY for x in _radians_floats(dra, ddec, dw))
         return angles, rates
 
     def mat_ij(self, t_tdb_s: float) -> np.ndarray:
@@ -154,7 +159,7 @@ class RotationModel:
         last = self.__dict__.get("_last")
         if last is not None and last[0] == t_tdb_s:
             return last[1], last[2]
-        (ra, dec, w), (dra, ddec, dw) = (x.tolist() for x in self.euler_angles(t_tdb_s))
+        (ra, dec, w), (dra, ddec, dw) = self._euler_floats(t_tdb_s)
         # R3(W) R1(pi/2 - dec) R3(pi/2 + ra) and the rate (0, 0, dW) + R3(W) (-ddec, 0, 0) + R3(W) R1 (0, 0, dra),
         # multiplied out: the products of a rotation's zeros left out (a matrix product adds them, in an
         # order BLAS chooses)

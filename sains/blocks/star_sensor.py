@@ -201,7 +201,8 @@ class StarSensor(Block):
         b_m = c_cm.T @ self.boresight
         coarse = self.almanac.coarse_cosines(t_tdb_s, np.array([b_m, c_lm[2]]))
         cos = coarse.cos
-        cand = np.flatnonzero((cos[:, 0] >= math.cos(min(fov + margin, np.pi))) & (cos[:, 1] >= mask - margin))
+        cand = np.flatnonzero(cos[:, 0] >= math.cos(min(fov + margin, np.pi)))  # in the field, then above the mask
+        cand = cand[cos[cand, 1] >= mask - margin]
         if cand.size == 0:
             return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
         hip = coarse.hip[cand]
