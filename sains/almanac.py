@@ -173,16 +173,26 @@ class Catalogue:
                          mag_max=self.mag_max if mag_max is None else mag_max,
                          epoch_jd_tt=self.epoch_jd_tt)
 
+    def _row_of(self) -> dict[int, int]:
+        """The row of each HIP number (made on first use)."""
+        rows = self.__dict__.get("_rows_by_hip")
+        if rows is None:
+            rows = dict(zip(self.hip.tolist(), range(len(self.hip))))
+            object.__setattr__(self, "_rows_by_hip", rows)
+        return rows
+
+    def known(self, hip: np.ndarray) -> np.ndarray:
+        """Whether each of the integer HIP numbers ``hip`` (1-d) is in this catalogue (a boolean mask)."""
+        rows = self._row_of()
+        return np.array([h in rows for h in np.asarray(hip, dtype=np.int64).tolist()], dtype=bool)
+
     def index_of(self, hip) -> np.ndarray:
         """Row indices of HIP numbers (array-like or scalar -> 1-d int array).
 
         Raises SainsInputError('hip', ...) for a number not in this catalogue.
         """
         if type(hip) is list and all(type(h) is int for h in hip):  # the filter's: a row table's look-ups
-            rows = self.__dict__.get("_row_of")
-            if rows is None:
-                rows = dict(zip(self.hip.tolist(), range(len(self.hip))))
-                object.__setattr__(self, "_row_of", rows)
+            rows = self._row_of()
             found = [rows.get(h, -1) for h in hip]
             if -1 not in found:
                 return np.array(found, dtype=np.intp)

@@ -1400,24 +1400,28 @@ class SainsEkf:
         ("Measured speed", batched star updates).
         """
         self.propagate_covariance()
-        hips = [int(h) for h in hips]
+        hips = hips.tolist() if isinstance(hips, np.ndarray) and hips.dtype.kind in "iu" else [int(h) for h in hips]
         s_meas = np.asarray(s_meas, dtype=float).reshape(-1, 3)
-        good = np.flatnonzero(np.isfinite(s_meas).all(axis=1) & (np.array(hips, dtype=np.int64) > 0)).tolist()
+        if hips and math.isfinite(float(s_meas.sum())) and min(hips) > 0:  # every star valid (the usual)
+            good = list(range(len(hips)))
+        else:
+            good = np.flatnonzero(np.isfinite(s_meas).all(axis=1) & (np.array(hips, dtype=np.int64) > 0)).tolist()
         n_bad = len(hips) - len(good)
         self.counts["star_invalid"] += n_bad
         self.counts["star_rejected"] += n_bad
         if not good:
             return 0, n_bad
         site = geodetic_to_pf(self.body, self.nav.lat_rad, self.nav.lon_rad, self.nav.h_m)
-        s_m_all = np.atleast_2d(self.star_directions_pf(t_tdb_s, site, [hips[k] for k in good]))
+        every = n_bad == 0
+        s_m_all = np.atleast_2d(self.star_directions_pf(t_tdb_s, site, hips if every else [hips[k] for k in good]))
         n = len(good)
         # the frame's S, formed once: each star's gate is its own 3x3 block, and the stacked update
         # of the stars that pass takes its rows and columns (the same sums as forming them anew)
-        r, H, R, ok, nis = self._star_frame(s_m_all, s_meas[good])
+        r, _, R, ok, nis = self._star_frame(s_m_all, s_meas if every else s_meas[good])
         # a star gated out at the prior gets a second look at the updated estimate, one at a time (what
         # the sequential update does): a large prior error (the first frames) makes the prior's
         # linearisation of a good star too far off, where an outlier stays out
-        for j in np.flatnonzero(~ok):
+        for j in ([] if ok.all() else np.flatnonzero(~ok)):
             y, Hj = star_prediction(self.nav, self.sens, s_m_all[j])
             rows = slice(3 * j, 3 * j + 3)
             r[rows] = s_meas[good[j]] - y
@@ -1426,7 +1430,8 @@ class SainsEkf:
         rej = n - acc
         self.counts["star_accepted"] += acc
         self.counts["star_rejected"] += rej
-        self.last_nis["star"] = float(nis[ok].mean()) if acc else float("nan")
+        # the mean's sum and division (np.mean: add.reduce, then / count), without its wrappers
+        self.last_nis["star"] = float(np.add.reduce(nis if acc == n else nis[ok])) / acc if acc else float("nan")
         self.last_star_innov = r
         return acc, rej + n_bad
 

@@ -35,8 +35,7 @@ import math
 
 import numpy as np
 
-__all__ = ["HealthMonitor", "SENSORS", "AFFECTED", "INFLATION_FACTOR", "describe_health", "HEALTH_BITS",
-           "known_hips"]
+__all__ = ["HealthMonitor", "SENSORS", "AFFECTED", "INFLATION_FACTOR", "describe_health", "HEALTH_BITS"]
 
 #: the sensors whose rejection runs are watched, in the order of the health-code bits
 SENSORS = ("star", "alt", "odometer")
@@ -59,18 +58,6 @@ def describe_health(code: int) -> str:
     """One phrase per set bit of an EKF's ``health_code``."""
     parts = [text for bit, text in HEALTH_BITS.items() if int(code) & bit]
     return "; ".join(parts) if parts else "healthy"
-
-
-def known_hips(catalogue_hip: np.ndarray, hips: np.ndarray) -> np.ndarray:
-    """Mask of the HIP numbers present in a sorted catalogue column."""
-    hips = np.asarray(hips, dtype=np.int64)
-    if not len(catalogue_hip):
-        return np.zeros(hips.shape, bool)
-    # the query in the column's own dtype: searchsorted would otherwise convert the whole column (118k numbers)
-    info = np.iinfo(catalogue_hip.dtype)
-    query = np.clip(hips, info.min, info.max).astype(catalogue_hip.dtype)
-    idx = np.minimum(np.searchsorted(catalogue_hip, query), len(catalogue_hip) - 1)
-    return catalogue_hip[idx] == hips
 
 
 class HealthMonitor:

@@ -23,7 +23,7 @@ from ..block import Block
 from ..constants import ARCSEC
 from .. import native
 from ..ekf import _NATIVE_FITS, COUNTERS, N_ERR, N_SENS, FilterConfig, SainsEkf, inject
-from ..health import HealthMonitor, known_hips
+from ..health import HealthMonitor
 from ..ins import NavState
 from .altimeter import Altimeter
 from .common import (SUB_MAX, body_ports, boolean, checked_sub_count, gravity_ports, integer, make_gravity,
@@ -267,7 +267,7 @@ class SainsEkfBlock(Block):
                 hips = np.asarray(self.inp("star_hip"))[valid]
                 s = np.asarray(self.inp("s_c"), dtype=float)[valid]
                 self.out("innov_s_c")[:] = 0.0
-                known = known_hips(self.almanac.catalogue.hip, hips)
+                known = self.almanac.catalogue.known(hips)
                 if not known.all():  # an unknown star ID is an invalid measurement: counted, never fatal
                     n_unknown = int((~known).sum())
                     f.counts["star_invalid"] += n_unknown

@@ -58,7 +58,6 @@ from pathlib import Path
 
 __all__ = [
     "ACCEPTED",
-    "OUTPUT_SLOTS",
     "APPARENT",
     "APPARENT_ABERRATION",
     "APPARENT_DEFLECTOR",
@@ -79,6 +78,7 @@ __all__ = [
     "IMU_PARAM_SIZE",
     "INJECT_RESET",
     "MECHANIZATION",
+    "OUTPUT_SLOTS",
     "PARAM_SIZE",
     "PROPAGATE",
     "PROPAGATE_LAYOUT",
