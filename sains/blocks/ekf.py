@@ -64,6 +64,11 @@ SENSOR_PORTS = (
 
 
 
+def _norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a vector: what it computes (``sqrt(v.dot(v))``), without its wrapper."""
+    return math.sqrt(float(v.dot(v)))
+
+
 class SainsEkfBlock(Block):
     NAME = "ekf"
     DESCRIPTION = "SAINS error-state extended Kalman filter (stars, altitude, speed / zero-velocity updates)"
@@ -280,7 +285,9 @@ class SainsEkfBlock(Block):
                     innov = f.last_star_innov.reshape(-1, 3)
                     self.out("innov_s_c")[np.flatnonzero(valid)[:len(innov)]] = innov
                     gated = rej - (f.counts["star_invalid"] - inv0)
-                    rms = float(np.sqrt(np.mean(np.sum(innov ** 2, axis=1)))) if len(innov) else 0.0
+                    # np.sqrt(np.mean(np.sum(innov ** 2, axis=1))) without the wrappers: the same reductions
+                    rms = (math.sqrt(float(np.add.reduce(np.add.reduce(innov * innov, axis=1))) / len(innov))
+                           if len(innov) else 0.0)
                     self._observe("star", acc, gated, rms)
         hc = int(v["h_count"][0])
         if hc != self.last["h"]:
@@ -298,10 +305,10 @@ class SainsEkfBlock(Block):
                 n0 = f.counts["zupt_rejected"] + f.counts["speed_rejected"] - f.counts["invalid_input"]
                 a0 = f.counts["zupt_accepted"] + f.counts["speed_accepted"]
                 if self.value("wheels_still") and math.isfinite(self.value("speed_mps")):  # NaN: invalid
-                    innov = float(np.linalg.norm(f.nav.v_l_mps))
+                    innov = _norm(f.nav.v_l_mps)
                     f.update_zupt()
                 else:
-                    innov = abs(self.value("speed_mps") - float(np.linalg.norm(f.nav.v_l_mps)))
+                    innov = abs(self.value("speed_mps") - _norm(f.nav.v_l_mps))
                     if self.param("odometer_body_update"):
                         f.update_body_velocity(self.value("speed_mps"))
                     else:

@@ -193,9 +193,12 @@ class Vehicle(Block):
             c_lc, m_lm, r, g, _ = self._static_frames
             # the same frames packed for sains/native/sensing.c
             self._static_packed = np.concatenate([np.ravel(m_lm), r, g, np.ravel(c_lc.T), w_lc_c]).astype(float)
+            self._static_packed_at = self._static_packed.ctypes.data
         self._substeps = int(self.param("substeps"))  # in [1, SUB_MAX]: Block.validate
         self._f_sub = self.out("f_sub_ic_c_mps2")
         self._w_sub = self.out("omega_sub_ic_c_radps")
+        self._sub_at = (self._f_sub.ctypes.data, self._w_sub.ctypes.data)  # the stores are never reallocated
+        self._nodes_at: tuple | None = None  # the rate nodes' arrays and addresses (sains/native/sensing.c)
         self.out("sub_count")[0] = self._substeps
         f, w = self._sense(0.0)
         self._f_sub[: self._substeps] = f  # before the first step: the values at the start, as f_ic_c_mps2
@@ -344,9 +347,10 @@ class Vehicle(Block):
         cen = -cross3(w_il, cross3(w_il, r_l(self.body, lat, h)))
         return -self._gravitation_l(lat, lon, h) - cen, w_il
 
-    def _sense_static(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _sense_static(self, t_s: np.ndarray, into: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_sense` at the times ``t_s`` (n) of a case at rest in its static frames (n x 3 each): the
-        same arithmetic for one time as for many, the constant factors computed once."""
+        same arithmetic for one time as for many, the constant factors computed once.  ``into``: the
+        compiled kernel writes into the first n rows of the sub-interval outputs (and returns views of them)."""
         c_lc, m_lm, r, g, w_lc_c = self._static_frames
         if self._iau:
             k = math.floor(t_s[0])
@@ -355,10 +359,20 @@ class Vehicle(Block):
                 _, w0, w1 = self._w_nodes
                 if native.SENSE_STATIC is not None:  # the rest in C, the same bits
                     t = np.ascontiguousarray(t_s, dtype=float)
-                    w0, w1 = np.ascontiguousarray(w0, dtype=float), np.ascontiguousarray(w1, dtype=float)
-                    f, w = np.empty((len(t), 3)), np.empty((len(t), 3))
-                    native.SENSE_STATIC(len(t), t.ctypes.data, float(k), w0.ctypes.data, w1.ctypes.data,
-                                        self._static_packed.ctypes.data, f.ctypes.data, w.ctypes.data)
+                    n = len(t)
+                    nodes = self._nodes_at
+                    if nodes is None or nodes[0] is not w0 or nodes[1] is not w1:  # the node arrays' addresses
+                        nodes = self._nodes_at = (w0, w1, np.ascontiguousarray(w0, dtype=float),
+                                                  np.ascontiguousarray(w1, dtype=float))
+                        nodes = self._nodes_at = (*nodes, nodes[2].ctypes.data, nodes[3].ctypes.data)
+                    if into:
+                        f, w = self._f_sub[:n], self._w_sub[:n]
+                        f_at, w_at = self._sub_at
+                    else:
+                        f, w = np.empty((n, 3)), np.empty((n, 3))
+                        f_at, w_at = f.ctypes.data, w.ctypes.data
+                    native.SENSE_STATIC(n, t.ctypes.data, float(k), nodes[4], nodes[5], self._static_packed_at,
+                                        f_at, w_at)
                     return f, w
                 w_m = w0 + (t_s - k)[:, None] * (w1 - w0)
             else:
@@ -448,8 +462,9 @@ class Vehicle(Block):
         h = dt_s / n
         bounds = sub_interval_bounds(t_s, dt_s, n)
         if self._static and self._static_frames is not None:  # every sub-interval's mean at once
-            f_all, w_all = self._sense_static(np.array([b + 0.5 * h for b in bounds[:n]]))
-            self._f_sub[:n], self._w_sub[:n] = f_all, w_all
+            f_all, w_all = self._sense_static(np.array([b + 0.5 * h for b in bounds[:n]]), into=True)
+            if f_all.base is not self._f_sub.base:  # not written in place (the Python path)
+                self._f_sub[:n], self._w_sub[:n] = f_all, w_all
             self._write(bounds[n], f_all[-1], w_all[-1])
             return
         for j in range(n):
