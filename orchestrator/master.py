@@ -21,6 +21,7 @@ component and carrying its logged message.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -279,6 +280,16 @@ class Master:
             realtime_factor: float | None = None, status: RunStatus | None = None) -> RunStatus:
         """Run ``n_steps`` steps; stop at the first component error (recorded in the status)."""
         st = status or RunStatus()
+        # what exists now lives through the loop: out of the collector's full passes (gc.freeze), which
+        # would scan it again and again (the FMU backend's modules and fmpy's objects: 22 ms a run)
+        gc.freeze()
+        try:
+            self._run(n_steps, on_step, realtime_factor, st)
+        finally:
+            gc.unfreeze()
+        return st
+
+    def _run(self, n_steps: int, on_step, realtime_factor: float | None, st: RunStatus) -> None:
         wall0 = time.perf_counter()
         sim0 = self.time_s
         for _ in range(n_steps):
@@ -301,7 +312,6 @@ class Master:
             if on_step is not None:
                 on_step(self.step_index, self.time_s)
         st.wall_s += time.perf_counter() - wall0
-        return st
 
     def get_state(self) -> dict:
         return {"step_index": self.step_index, "t0_s": self.t0_s,
