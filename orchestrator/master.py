@@ -172,6 +172,8 @@ class Master:
                 groups.setdefault(k, []).append((a, dst, None if whole else pos_src, (b, a, k)))
             self._in_groups[b] = [(k, parts, {}) for k, parts in groups.items()]
         self.fetch_count = {n: 0 for n in self.order}
+        #: per component: its adapter's get, its value tables and (kind, refs, connected count) (_fetch)
+        self._fetch_plans: dict[str, tuple] = {}
         self.sent: dict[tuple, int] = {}
         self.step_index = 0
 
@@ -208,14 +210,19 @@ class Master:
                 cur.append(r)
             pos.append(cur.index(r))
         self.out_refs[name][kind] = np.array(cur)
+        self._fetch_plans.clear()
         return np.array(pos, dtype=np.int64)
 
     def _fetch(self, name: str) -> None:
-        ad = self.adapters[name]
-        vals, allv, n_conn = self.out_vals[name], self.fetch_vals[name], self._n_connected[name]
-        for k, refs in self.out_refs[name].items():
-            v = allv[k] = ad.get(k, refs)
-            vals[k] = v if len(v) == n_conn[k] else v[:n_conn[k]]
+        plan = self._fetch_plans.get(name)
+        if plan is None:  # made at the first fetch, after every watch (watch clears them)
+            n_conn = self._n_connected[name]
+            plan = self._fetch_plans[name] = (self.adapters[name].get, self.out_vals[name], self.fetch_vals[name],
+                                              [(k, refs, n_conn[k]) for k, refs in self.out_refs[name].items()])
+        get, vals, allv, items = plan
+        for k, refs, n in items:
+            v = allv[k] = get(k, refs)
+            vals[k] = v if len(v) == n else v[:n]
         self.fetch_count[name] += 1
 
     def _transfer_into(self, name: str, partial: bool = False, force: bool = False) -> None:
