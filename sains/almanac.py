@@ -71,6 +71,7 @@ from .constants import (AU_M, C_MPS, GM_SUN_M3PS2, J2000_JD_TDB, JULIAN_YEAR_S, 
 from .ephemeris import Ephemeris, load_ephemeris
 from .errors import SainsInputError, check_finite, check_range
 from .geodesy import azimuth_elevation, cross3, geodetic_to_pf, mat_lm
+from .geodesy import dot3_rows as _dot3  # the order sains/native/apparent.c sums in
 
 __all__ = [
     "Catalogue", "load_catalogue", "catalogue_cache_dir", "HIP2_EPOCH_JD_TT",
@@ -524,12 +525,6 @@ else:  # pragma: no cover - numpy 1.26
         return np.einsum("ij,ij->i", a, b)
 
 
-def _dot3(a: np.ndarray, b) -> np.ndarray:
-    """Row-wise dot products over the last axis (3) in one order, ``(a0 b0 + a1 b1) + a2 b2``: the
-    order ``sains/native/apparent.c`` sums in (numpy's ``vecdot`` and ``@`` leave theirs to BLAS)."""
-    return (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]) + a[..., 2] * b[..., 2]
-
-
 def _sum_columns(x: np.ndarray) -> np.ndarray:
     """The sum over the last axis, first to last (the order of apparent.c)."""
     s = x[..., 0]
@@ -592,6 +587,17 @@ def aberrate(u: np.ndarray, obs_vel_mps: np.ndarray) -> np.ndarray:
     f = 1.0 + _dot3(u, b) / (1.0 + bm1)
     out = bm1 * u + f[:, None] * b
     return out / np.sqrt(_dot3(out, out))[:, None]
+
+
+def _aberrate_one(u: tuple, obs_vel_mps: list) -> tuple:
+    """:func:`aberrate` of one direction, in floats: its operations, in its order (the same bits), without
+    numpy's calls (three numbers: the calls cost more than the arithmetic)."""
+    b0, b1, b2 = (x / C_MPS for x in obs_vel_mps)
+    bm1 = math.sqrt(1.0 - ((b0 * b0 + b1 * b1) + b2 * b2))
+    f = 1.0 + ((u[0] * b0 + u[1] * b1) + u[2] * b2) / (1.0 + bm1)
+    o = (bm1 * u[0] + f * b0, bm1 * u[1] + f * b1, bm1 * u[2] + f * b2)
+    m = math.sqrt((o[0] * o[0] + o[1] * o[1]) + o[2] * o[2])
+    return o[0] / m, o[1] / m, o[2] / m
 
 
 def apparent_directions_j(u0: np.ndarray, dist_m: np.ndarray, vel_mps: np.ndarray, dt_epoch_s: float,
@@ -983,13 +989,8 @@ class Almanac:
         px, py, pz = gx - vx * lt, gy - vy * lt, gz - vz * lt
         n = math.sqrt((px * px + py * py) + pz * pz)
         u = (px / n, py / n, pz / n)
-        if self.corrections.aberration:  # aberrate() of one direction, the same operations
-            b0, b1, b2 = (x / C_MPS for x in vel.tolist())
-            bm1 = math.sqrt(1.0 - ((b0 * b0 + b1 * b1) + b2 * b2))
-            f = 1.0 + ((u[0] * b0 + u[1] * b1) + u[2] * b2) / (1.0 + bm1)
-            o = (bm1 * u[0] + f * b0, bm1 * u[1] + f * b1, bm1 * u[2] + f * b2)
-            m = math.sqrt((o[0] * o[0] + o[1] * o[1]) + o[2] * o[2])
-            u = (o[0] / m, o[1] / m, o[2] / m)
+        if self.corrections.aberration:
+            u = _aberrate_one(u, vel.tolist())
         return np.array(u)
 
     def sun_pf(self, t_tdb_s: float, lat_rad: float, lon_rad: float, h_m: float) -> SunPF:

@@ -73,7 +73,7 @@ from .bodies import Body
 from .chi2 import chi2_quantile
 from .constants import ARCSEC
 from .gravity import GravityModel, check_geodetic
-from .geodesy import cross_rows, geodetic_to_pf, mat3_rows, mat_lm, radii_of_curvature, skew
+from .geodesy import cross_rows, dot3_rows, geodetic_to_pf, mat3_rows, mat_lm, radii_of_curvature, skew
 from .ins import Mechanization, NavState
 from .instruments import nonorthogonality_jacobian, nonorthogonality_matrix
 
@@ -928,15 +928,15 @@ def star_frame_setup(nav: NavState, sens: np.ndarray, s_m: np.ndarray, s_meas: n
     the almanac's directions ``s_m`` and the measured ``s_meas`` (n x 3 each): :func:`star_predictions`, then per
     star white noise ``r_star`` (with the smear of a camera turning at ``omega_c`` over ``exposure_s``) on every
     axis and the almanac's error ``r_almanac`` across the line of sight, ``white I + r_almanac (I - u u^T)``.
-    The norms sum in the order of :func:`_dot3` (``sains/native/predict.c``)."""
+    The norms sum in the order of :func:`sains.geodesy.dot3_rows` (``sains/native/predict.c``)."""
     y, H = star_predictions(nav, sens, s_m)
     n = len(y)
     r = (s_meas - y).reshape(3 * n)
-    u = y / np.sqrt((y[:, 0] * y[:, 0] + y[:, 1] * y[:, 1]) + y[:, 2] * y[:, 2])[:, None]
+    u = y / np.sqrt(dot3_rows(y, y))[:, None]
     smear = np.zeros(n)
-    if exposure_s > 0.0:
+    if exposure_s > 0.0:  # sains.indexing.star_smear_variances, its sum in dot3_rows's order
         streak = exposure_s * cross_rows(omega_c, u)
-        smear = ((streak[:, 0] * streak[:, 0] + streak[:, 1] * streak[:, 1]) + streak[:, 2] * streak[:, 2]) / 12.0
+        smear = dot3_rows(streak, streak) / 12.0
     white = r_star + smear
     blocks_r = white[:, None, None] * np.eye(3) + r_almanac * (np.eye(3) - u[:, :, None] * u[:, None, :])
     R = np.zeros((n, 3, n, 3))
@@ -988,13 +988,13 @@ class _KernelArgs:
         self.dx, self.nis, self.ok = np.empty(n), np.empty(STACKED_MAX_STARS), np.empty(STACKED_MAX_STARS, np.uint8)
         self.work = np.empty(native.UPDATE_STARS_WORK)
         self.mech_prm = np.empty(native.PARAM_SIZE)
-        self.s_m, self.s_meas, self.frame_prm = np.empty(m), np.empty(m), np.empty(6)
+        self.s_m, self.s_meas, self.frame_prm = np.empty(m), np.empty(m), np.empty(native.STAR_FRAME_PARAM_SIZE)
         self.prop_prm = np.empty(native.PROPAGATE_SIZE - 100 * N_ERR)
         self.g, self.f, self.w, self.qc = np.empty(21), np.empty(3), np.empty(3), np.empty(N_ERR)
         self.nis1, self.why = ctypes.c_double(), ctypes.c_int(0)
         self.nis1_ref, self.why_ref = ctypes.byref(self.nis1), ctypes.byref(self.why)
-        for name in ("P", "st", "sens", "H", "R", "innov", "dx", "nis", "ok", "work", "mech_prm", "prop_prm", "g", "f", "w", "qc",
-                     "s_m", "s_meas", "frame_prm"):
+        for name in ("P", "st", "sens", "H", "R", "innov", "dx", "nis", "ok", "work", "mech_prm", "prop_prm", "g",
+                     "f", "w", "qc", "s_m", "s_meas", "frame_prm"):
             setattr(self, name + "_at", getattr(self, name).ctypes.data)
 
     def load(self, nav: NavState, sens: np.ndarray, P: np.ndarray | None = None) -> None:

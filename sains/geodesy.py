@@ -18,6 +18,7 @@ from .bodies import Body
 __all__ = [
     "radii_of_curvature", "position_rate", "omega_im_l", "omega_ml_l", "r_l",
     "geodetic_to_pf", "pf_to_geodetic", "mat_lm", "azimuth_elevation", "skew", "cross3", "mat3_rows", "cross_rows",
+    "dot3_rows",
 ]
 
 
@@ -26,6 +27,13 @@ def cross3(a, b) -> np.ndarray:
     a0, a1, a2 = as_floats(a)
     b0, b1, b2 = as_floats(b)
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def dot3_rows(a: np.ndarray, b) -> np.ndarray:
+    """Row-wise dot products over the last axis (3) in one order, ``(a0 b0 + a1 b1) + a2 b2``: the order
+    of the compiled kernels' ``dot3`` (sains/native/vec3.h); numpy's ``vecdot``, ``einsum`` and ``@``
+    leave theirs to BLAS."""
+    return (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]) + a[..., 2] * b[..., 2]
 
 
 def mat3_rows(m: np.ndarray, x: np.ndarray) -> np.ndarray:

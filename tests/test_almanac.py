@@ -616,3 +616,16 @@ def test_coarse_places_use_the_epoch_rotation_and_need_no_ephemeris(almanacs):
         fresh.star_directions_pf(far, [3.39e6, 0.0, 0.0], [32349])
     s = fresh.coarse_pf(far).s_m
     np.testing.assert_allclose(np.linalg.norm(s, axis=1), 1.0, atol=1e-12)
+
+
+def test_the_suns_aberration_in_floats_is_aberrates_bits():
+    """Almanac.sun_direction_j aberrates its one direction in floats (_aberrate_one, for speed): the bits of
+    aberrate() itself, for random directions and observer velocities to 60 km/s."""
+    from sains.almanac import _aberrate_one, aberrate
+
+    rng = np.random.default_rng(592)
+    for _ in range(500):
+        u = rng.standard_normal(3)
+        u /= np.linalg.norm(u)
+        v = rng.uniform(-6e4, 6e4, 3)
+        assert np.array(_aberrate_one(tuple(u.tolist()), v.tolist())).tobytes() == aberrate(u[None, :], v)[0].tobytes()

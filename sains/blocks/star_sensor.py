@@ -30,7 +30,7 @@ from ..constants import ARCSEC, DEG
 from ..errors import SainsInputError
 from ..faults import FaultSet, faults_port
 from .. import native
-from ..geodesy import cross_rows, geodetic_to_pf, mat3_rows, mat_lm
+from ..geodesy import cross_rows, dot3_rows, geodetic_to_pf, mat3_rows, mat_lm
 from ..indexing import star_smear_variances
 from ..instruments import TriadErrors
 from ..units import ppm_to_ratio
@@ -43,9 +43,8 @@ N_SLOTS = 10  #: star slots per frame (a structural constant of the interface)
 
 
 def _norms(v: np.ndarray) -> np.ndarray:
-    """The length of each row of ``v`` (n x 3), its squares summed ``(v0 v0 + v1 v1) + v2 v2`` (the order of
-    sains/native/camera.c; ``einsum`` leaves its own to numpy)."""
-    return np.sqrt((v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]) + v[:, 2] * v[:, 2])
+    """The length of each row of ``v`` (n x 3), its squares summed in the order of sains/native/camera.c."""
+    return np.sqrt(dot3_rows(v, v))
 
 
 def _tangent_bases(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -177,10 +176,14 @@ class StarSensor(Block):
         if sig == 0.0:
             return s
         if per_star:  # each star's own draw, kept
-            normals = np.array([self._per_star_normals(int(h)) for h in hips])
+            normals = self._kept_normals(hips)
         e1, e2 = _tangent_bases(s)
         v = s + sig * (normals[:, :1] * e1 + normals[:, 1:] * e2)
         return v / _norms(v)[:, None]
+
+    def _kept_normals(self, hips) -> np.ndarray:
+        """The almanac-error normals of the stars ``hips`` (n x 2), each star's own (almanac_error_per_star)."""
+        return np.array([self._per_star_normals(int(h)) for h in hips])
 
     def _per_star_normals(self, hip: int) -> np.ndarray:
         n = self._per_star.get(hip)
@@ -242,7 +245,7 @@ class StarSensor(Block):
             s_true = self._almanac_errors(hips, s_m, sig, per_star, alm_normals)
             return self.measure_frame(mat3_rows(c_cm, s_true), smear, noise_normals)
         if sig != 0.0 and per_star:
-            alm_normals = np.array([self._per_star_normals(int(h)) for h in hips])
+            alm_normals = self._kept_normals(hips)
         n = len(s_m)
         prm = np.concatenate((np.ravel(c_cm), self.err.bias, np.ravel(self._m), (sig, self._noise_sigma())))
         s_m = np.ascontiguousarray(s_m, dtype=float)

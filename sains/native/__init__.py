@@ -37,14 +37,14 @@ Eleven C files, transcriptions of Python functions that stay the reference:
 ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
 it), and again with ``-mavx2`` into ``_kernels_avx2*.so``, which is loaded where the CPU has AVX2
 (the baseline library's ``sains_cpu_avx2`` says so; ``SAINS_NATIVE=baseline`` keeps the baseline): the
-same operations four doubles at a time, no fused multiply-adds, the same bits.  The library is loaded with ctypes: plain C, no Python API, so one build serves every
-interpreter and every FMU that carries this package (``fmus/build.py`` copies the package whole).
+same operations four doubles at a time, no fused multiply-adds, the same bits.  The library is loaded
+with ctypes: plain C, no Python API, so one build serves every interpreter and every FMU that carries this package (``fmus/build.py`` copies the package whole).
 
 Each kernel does only what it transcribes and hands the rest back (a turning case, a gravity
 refresh, the end of a covariance interval), and ``tests/test_native.py`` checks that the two give the
 same bits.  The Python references of ``update.c`` and ``propagate.c`` write their sums out in one
 order (scalar sums, :func:`sains.ekf.matmul_in_order`), and so do the almanac's
-(``sains.almanac._dot3``), where they used numpy's matrix products, whose
+(``sains.geodesy.dot3_rows``), where they used numpy's matrix products, whose
 order BLAS chooses by CPU: a reordering against the code before them, bounded in README ("Measured
 speed") with ``benchmarks/compare_results.py``.  ``SAINS_NATIVE=0`` in the environment turns the kernels off (read at import); the functions
 below are then None, as when the library is missing or of another interface version.
@@ -87,6 +87,7 @@ __all__ = [
     "SENSING_SIZE",
     "SH_MAX_DEGREE",
     "SH_SCALAR",
+    "STAR_FRAME_PARAM_SIZE",
     "STAR_FRAME_SETUP",
     "STAR_LAYOUT",
     "STAR_MEASURE",
@@ -138,6 +139,8 @@ IMU_PARAM_SIZE = 24
 #: the store slots ``sains_filter_outputs`` writes (outputs.c's OUT_SLOTS): the 53 sigmas, the 9 entries of the
 #: position covariance, its 3 sigmas, the 10 numbers of the estimate and the 44 instrument estimates
 OUTPUT_SLOTS = 53 + 9 + 3 + 10 + 44
+#: the length of ``sains_star_frame_setup``'s array of the frame's noise parameters (predict.c's FS_LAST)
+STAR_FRAME_PARAM_SIZE = 6
 #: the length of ``sains_star_measure``'s array of the frame's constants (camera.c's CM_LAST)
 CAMERA_PARAM_SIZE = 23
 #: the switches of ``sains_apparent`` (apparent.c's AP_*), read from the library (0 without it)
@@ -208,7 +211,7 @@ def _load() -> tuple[dict, str]:
                     or lib.sains_gravity_samples_size() != GRAVITY_SAMPLES_SIZE
                     or lib.sains_camera_param_size() != CAMERA_PARAM_SIZE
                     or lib.sains_outputs_slots() != OUTPUT_SLOTS
-                    or lib.sains_star_frame_size() != UPDATE_MAX_STARS * 100 + 6):
+                    or lib.sains_star_frame_size() != UPDATE_MAX_STARS * 100 + STAR_FRAME_PARAM_SIZE):
                 continue
             kernels = {}
             for name, symbol, restype, argtypes in _SIGNATURES:
@@ -235,7 +238,8 @@ def _load() -> tuple[dict, str]:
 
 _KERNELS, _STATUS = _load()
 (MECHANIZATION, SH_SCALAR, GRAVITY_SAMPLES, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
- SENSE_STATIC, IMU_INCREMENTS, APPARENT, EPHEMERIS, STAR_MEASURE, FILTER_OUTPUTS, STAR_FRAME_SETUP) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
+ SENSE_STATIC, IMU_INCREMENTS, APPARENT, EPHEMERIS, STAR_MEASURE, FILTER_OUTPUTS,
+ STAR_FRAME_SETUP) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
 
 
 def describe() -> str:

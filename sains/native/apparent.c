@@ -33,12 +33,6 @@ int sains_apparent_layout(int which)
     return which >= 0 && which < 8 ? v[which] : -1;
 }
 
-/* np.maximum: the first argument when it is not below the second or is NaN, else the second */
-static double np_maximum(double a, double b)
-{
-    return (a >= b || a != a) ? a : b;
-}
-
 /* deflect() for one unit direction u (in place), the k deflectors of the frame */
 static void deflect1(double u[3], const double *obs, int k, const double *defl, double c_mps)
 {

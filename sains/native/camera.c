@@ -22,13 +22,6 @@ enum { CM_C = 0, CM_B = 9, CM_M = 12, CM_SIG_ALM = 21, CM_SIGMA = 22, CM_LAST = 
 
 int sains_camera_param_size(void) { return CM_LAST; }
 
-static void cross(const double *a, const double *b, double *out)
-{
-    out[0] = a[1] * b[2] - a[2] * b[1];
-    out[1] = a[2] * b[0] - a[0] * b[2];
-    out[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 void sains_star_measure(int n, const double *s_m, const double *alm, int alm_stride, const double *noise,
                         int noise_stride, const double *smear, const double *prm, double *out)
 {
@@ -43,11 +36,11 @@ void sains_star_measure(int n, const double *s_m, const double *alm, int alm_str
                 a[1] = 1.0;
             else
                 a[0] = 1.0;
-            cross(s, a, e1);
+            cross3(s, a, e1);
             double m1 = sqrt(dot3(e1, e1));
             for (int k = 0; k < 3; k++)
                 e1[k] = e1[k] / m1;
-            cross(s, e1, e2);
+            cross3(s, e1, e2);
             for (int k = 0; k < 3; k++)
                 v[k] = s[k] + sig_alm * (z[0] * e1[k] + z[1] * e2[k]);
             double mv = sqrt(dot3(v, v));

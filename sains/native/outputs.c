@@ -18,13 +18,13 @@
 
 #include <math.h>
 
+#include "vec3.h"
+
 #define N_ERR 53
 #define N_SENS (N_ERR - 9)
 #define OUT_SLOTS (N_ERR + 9 + 3 + 10 + N_SENS)
 
 int sains_outputs_slots(void) { return OUT_SLOTS; }
-
-static double np_maximum0(double d) { return (d >= 0.0 || isnan(d)) ? d : 0.0; }
 
 int sains_filter_outputs(const double *P, const double *st, const double *sens, double a, double b, double *r,
                          const int *dst)
@@ -34,7 +34,7 @@ int sains_filter_outputs(const double *P, const double *st, const double *sens, 
         double d = P[k * N_ERR + k];
         if (!(d >= 0.0))
             ok = 0;
-        r[dst[k]] = sqrt(np_maximum0(d));
+        r[dst[k]] = sqrt(np_maximum(d, 0.0));
     }
     const int *dc = dst + N_ERR;
     double s[3] = {a, b, 1.0};
@@ -47,7 +47,7 @@ int sains_filter_outputs(const double *P, const double *st, const double *sens, 
         }
     const int *de = dc + 9;
     for (int i = 0; i < 3; i++)
-        r[de[i]] = sqrt(np_maximum0(cov[i][i]));
+        r[de[i]] = sqrt(np_maximum(cov[i][i], 0.0));
     const int *dn = de + 3;
     for (int k = 0; k < 10; k++) {
         r[dn[k]] = st[k];

@@ -10,6 +10,7 @@
 #include <math.h>
 
 #include "quaternion.h"
+#include "vec3.h"
 
 #define N_ERR 53
 /* the error-state indices of the star camera's states and the frame rotation (sains.ekf.IDX) */
@@ -167,16 +168,18 @@ int sains_star_frame_setup(const double *nav, const double *sens, const double *
     for (int j = 0; j < n; j++) {
         const double *yj = y + 3 * j;
         double u[3];
-        double nrm = sqrt((yj[0] * yj[0] + yj[1] * yj[1]) + yj[2] * yj[2]);
+        double nrm = sqrt(dot3(yj, yj));
         for (int a = 0; a < 3; a++) {
             r[3 * j + a] = s_meas[3 * j + a] - yj[a];
             u[a] = yj[a] / nrm;
         }
         double smear = 0.0;
         if (exposure > 0.0) {
-            double st[3] = {exposure * (w[1] * u[2] - w[2] * u[1]), exposure * (w[2] * u[0] - w[0] * u[2]),
-                            exposure * (w[0] * u[1] - w[1] * u[0])};
-            smear = ((st[0] * st[0] + st[1] * st[1]) + st[2] * st[2]) / 12.0;
+            double c[3], st[3];
+            cross3(w, u, c);
+            for (int a = 0; a < 3; a++)
+                st[a] = exposure * c[a];
+            smear = dot3(st, st) / 12.0;
         }
         double white = r_star + smear;
         for (int a = 0; a < 3; a++)

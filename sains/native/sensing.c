@@ -16,14 +16,6 @@ enum { FR_LM = 0, FR_R = 9, FR_G = 12, FR_CL = 15, FR_WLC = 24, FR_LAST = 27 };
 
 int sains_sensing_size(void) { return FR_LAST; }
 
-/* cross_rows: a x b */
-static void cross(const double a[3], const double b[3], double out[3])
-{
-    out[0] = a[1] * b[2] - a[2] * b[1];
-    out[1] = a[2] * b[0] - a[0] * b[2];
-    out[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 /* n times t_s (s since the epoch) in the second [k, k + 1): the planet's rate w_m = w0 + (t - k) (w1 - w0)
  * and then f (n x 3) and w (n x 3) in the case frame. */
 void sains_sense_static(int n, const double *t_s, double k, const double *w0, const double *w1,
@@ -37,8 +29,8 @@ void sains_sense_static(int n, const double *t_s, double k, const double *w0, co
         for (int i = 0; i < 3; i++)
             w_m[i] = w0[i] + dt * dw[i];
         rows3(m_lm, w_m, w_il);
-        cross(w_il, r, t1);
-        cross(w_il, t1, t2);
+        cross3(w_il, r, t1);
+        cross3(w_il, t1, t2);
         for (int i = 0; i < 3; i++)
             a[i] = -g[i] - -t2[i]; /* -g - cen, cen = -(w x (w x r)) */
         rows3(c_cl, a, f_out + 3 * j);
