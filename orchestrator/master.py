@@ -152,25 +152,22 @@ class Master:
         self.out_vals: dict[str, dict[str, np.ndarray]] = {n: {} for n in self.order}
         self.fetch_vals: dict[str, dict[str, np.ndarray]] = {n: {} for n in self.order}
         self._n_connected = {n: {k: len(v) for k, v in d.items()} for n, d in outs.items()}
-        # one transfer per (destination, source, kind); sent only when the source has new values
-        self.in_plan: dict[str, list] = {}
+        # per destination and kind, its sources: (source, dst, pos_src, or None when the source's connected
+        # outputs go all and in order; the key of what was sent), and the concatenated dst of each combination
+        # of sources met (_transfer_into: one set per kind, a source's values sent only when they are new)
+        self._in_groups: dict[str, list] = {}
         for b, kinds in ins.items():
-            plan = []
+            groups = []
             for k, items in kinds.items():
+                parts = []
                 for a in dict.fromkeys(src for _, src, _ in items):
                     pos_src = {r: j for j, r in enumerate(outs[a][k])}
                     sel = [(rb, pos_src[ra]) for rb, src, ra in items if src == a]
-                    plan.append((a, k, np.array([rb for rb, _ in sel]), np.array([p for _, p in sel])))
-            self.in_plan[b] = plan
-        #: the plan by kind, for _transfer_into: (kind, [(source, dst, pos_src or None for all of the source's
-        #: connected outputs in order, sent key)], the concatenated dst of each combination of sources met)
-        self._in_groups: dict[str, list] = {}
-        for b, plan in self.in_plan.items():
-            groups: dict[str, list] = {}
-            for a, k, dst, pos_src in plan:
-                whole = np.array_equal(pos_src, np.arange(len(outs[a][k])))
-                groups.setdefault(k, []).append((a, dst, None if whole else pos_src, (b, a, k)))
-            self._in_groups[b] = [(k, parts, {}) for k, parts in groups.items()]
+                    pos = np.array([p for _, p in sel])
+                    whole = np.array_equal(pos, np.arange(len(outs[a][k])))
+                    parts.append((a, np.array([rb for rb, _ in sel]), None if whole else pos, (b, a, k)))
+                groups.append((k, parts, {}))
+            self._in_groups[b] = groups
         self.fetch_count = {n: 0 for n in self.order}
         #: per component: its adapter's get, its value tables and (kind, refs, connected count) (_fetch)
         self._fetch_plans: dict[str, tuple] = {}

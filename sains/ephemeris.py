@@ -138,8 +138,8 @@ class Ephemeris:
                 coef.shape[1], np.ascontiguousarray(np.transpose(coef, (1, 0, 2))),
                 float(seg.start_second), float(seg.end_second))
         #: the compiled kernel's view of the segments (sains/native/ephemeris.c): per segment its four numbers
-        #: and the address of its coefficients, in the order of _seg_order; per targets, the chains' indices
-        self._seg_order = list(self._segments)
+        #: and the address of its coefficients, in the segments' order (_seg_index); per targets, the chains' indices
+        self._seg_index = {pair: j for j, pair in enumerate(self._segments)}
         self._seg_table = np.array([(g.init_s, g.intlen_s, g.n_records, g.coef_km.shape[2])
                                     for g in self._segments.values()], dtype=float).reshape(-1, 4)
         self._seg_coef = (ctypes.c_void_p * max(len(self._segments), 1))(
@@ -185,10 +185,9 @@ class Ephemeris:
         if kernel is not None and len(chains) <= 16:  # compiled: the same bits
             nc = self._native_chains.get(targets)
             if nc is None:
-                index = {g: j for j, g in enumerate(self._seg_order)}
                 flat = []
                 for chain in chains:
-                    flat += [len(chain), *(index[(g.centre, g.target)] for g in chain)]
+                    flat += [len(chain), *(self._seg_index[(g.centre, g.target)] for g in chain)]
                 arr = np.array(flat, dtype=np.intc)
                 nc = self._native_chains[targets] = (arr, arr.ctypes.data)
             out = np.empty((2, len(chains), 3))

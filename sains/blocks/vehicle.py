@@ -349,8 +349,9 @@ class Vehicle(Block):
 
     def _sense_static(self, t_s: np.ndarray, into: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_sense` at the times ``t_s`` (n) of a case at rest in its static frames (n x 3 each): the
-        same arithmetic for one time as for many, the constant factors computed once.  ``into``: the
-        compiled kernel writes into the first n rows of the sub-interval outputs (and returns views of them)."""
+        same arithmetic for one time as for many, the constant factors computed once.  ``into``: the results
+        go into the first n rows of the sub-interval outputs (the compiled kernel writes them there), and
+        views of those rows are returned."""
         c_lc, m_lm, r, g, w_lc_c = self._static_frames
         if self._iau:
             k = math.floor(t_s[0])
@@ -362,9 +363,8 @@ class Vehicle(Block):
                     n = len(t)
                     nodes = self._nodes_at
                     if nodes is None or nodes[0] is not w0 or nodes[1] is not w1:  # the node arrays' addresses
-                        nodes = self._nodes_at = (w0, w1, np.ascontiguousarray(w0, dtype=float),
-                                                  np.ascontiguousarray(w1, dtype=float))
-                        nodes = self._nodes_at = (*nodes, nodes[2].ctypes.data, nodes[3].ctypes.data)
+                        c0, c1 = np.ascontiguousarray(w0, dtype=float), np.ascontiguousarray(w1, dtype=float)
+                        nodes = self._nodes_at = (w0, w1, c0, c1, c0.ctypes.data, c1.ctypes.data)
                     if into:
                         f, w = self._f_sub[:n], self._w_sub[:n]
                         f_at, w_at = self._sub_at
@@ -382,7 +382,12 @@ class Vehicle(Block):
             w_il = np.tile(self._omega_mj_l(float(t_s[0]), self.lat, self.lon), (len(t_s), 1))
         cen = -cross_rows(w_il, cross_rows(w_il, r))
         c_cl = c_lc.T
-        return mat3_rows(c_cl, -g - cen), mat3_rows(c_cl, w_il) + w_lc_c
+        f, w = mat3_rows(c_cl, -g - cen), mat3_rows(c_cl, w_il) + w_lc_c
+        if into:
+            n = len(t_s)
+            self._f_sub[:n], self._w_sub[:n] = f, w
+            return self._f_sub[:n], self._w_sub[:n]
+        return f, w
 
     def _sense(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Instantaneous true specific force and inertial rate of the case, case frame."""
@@ -463,8 +468,6 @@ class Vehicle(Block):
         bounds = sub_interval_bounds(t_s, dt_s, n)
         if self._static and self._static_frames is not None:  # every sub-interval's mean at once
             f_all, w_all = self._sense_static(np.array([b + 0.5 * h for b in bounds[:n]]), into=True)
-            if f_all.base is not self._f_sub.base:  # not written in place (the Python path)
-                self._f_sub[:n], self._w_sub[:n] = f_all, w_all
             self._write(bounds[n], f_all[-1], w_all[-1])
             return
         for j in range(n):
