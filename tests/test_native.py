@@ -704,3 +704,21 @@ def test_the_avx2_build_gives_the_baseline_builds_bits(tmp_path):
         out[choice] = ((d / "timeseries.csv").read_bytes(), json.dumps(json.loads((d / "summary.json").read_text())))
     assert out["1"][0] == out["baseline"][0]
     assert "_kernels_avx2" in out["1"][1] and "_kernels_avx2" not in out["baseline"][1]
+
+
+def test_the_baseline_and_avx2_builds_compile_the_same_sources():
+    """pyproject.toml declares the kernels twice (TOML has no shared lists): the AVX2 build must compile the
+    baseline's sources, headers and flags, with -mavx2 added and nothing else, or the two would differ."""
+    import tomllib
+    from pathlib import Path
+
+    ext = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "ext-modules"]
+    by_name = {e["name"]: e for e in ext}
+    base, wide = by_name["sains.native._kernels"], by_name["sains.native._kernels_avx2"]
+    assert wide["sources"] == base["sources"] and wide["depends"] == base["depends"]
+    assert wide["libraries"] == base["libraries"] and wide["optional"] and base["optional"]
+    assert wide["extra-compile-args"] == [*base["extra-compile-args"], "-mavx2"]
+    on_disk = sorted(str(p.relative_to(Path(__file__).resolve().parents[1]))
+                     for p in (Path(__file__).resolve().parents[1] / "sains" / "native").glob("*.c"))
+    assert sorted(base["sources"]) == on_disk  # every C file is built
