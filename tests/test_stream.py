@@ -167,3 +167,28 @@ def test_budget_recorder_does_not_grow():
         assert not any(isinstance(v, (list, tuple)) and len(v) > 50 for v in vars(an).values())
         n_ops.append(an.n_prop + an.n_upd)
     assert sizes[0] == sizes[1] and n_ops[1] > 2 * n_ops[0] > 0
+
+
+def test_csv_rows_are_the_csv_writers_rows_of_each_floats_repr():
+    """csv_bytes writes each row itself: the bytes of csv.writer over repr() of each value (the format of every
+    results file since the first), for values across the double range, signed zeros, subnormals and the
+    non-finite, and the values read back exactly."""
+    import csv
+    import io
+
+    rng = np.random.default_rng(7)
+    special = [np.nan, np.inf, -np.inf, -0.0, 0.0, 5e-324, -2.2e-308, 1.7976931348623157e308, 0.1, 1 / 3, 1e16, 1e-5]
+    values = np.concatenate([rng.standard_normal(400) * 10.0 ** rng.integers(-300, 300, 400), special])
+    rng.shuffle(values)
+    table = {f"c{j}": values[j::6][:68] for j in range(6)}
+    cols = list(table)
+    for header in (True, False):
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        if header:
+            w.writerow(cols)
+        for row in np.stack([table[c] for c in cols], axis=1):
+            w.writerow([repr(float(x)) for x in row])
+        assert stream.csv_bytes(table, cols, header) == buf.getvalue().encode()
+    back = np.loadtxt(io.StringIO(stream.csv_bytes(table, cols, False).decode()), delimiter=",")
+    np.testing.assert_array_equal(back, np.stack([table[c] for c in cols], axis=1))
