@@ -233,11 +233,12 @@ def _share(tag):
         for m in [m for m in _sys.modules if m.split(".")[0] in names]:
             del _sys.modules[m]
         return
+    inside = names[0] + "."
     for m, mod in list(_sys.modules.items()):
-        own = _os.path.join(here, *m.split("."))
-        if m.split(".")[0] == names[0] and hasattr(mod, "__path__") and own not in mod.__path__ \\
-                and _os.path.isdir(own):
-            mod.__path__.append(own)
+        if (m == names[0] or m.startswith(inside)) and hasattr(mod, "__path__"):
+            own = _os.path.join(here, *m.split("."))
+            if own not in mod.__path__ and _os.path.isdir(own):
+                mod.__path__.append(own)
 
 
 _share("{tag}")  # (the names stay: pythonfmu 0.7's class finder failed when they were deleted)
