@@ -28,6 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from orchestrator.master import reader as master_reader, writer as master_writer
 from orchestrator.run import fmu_sources, make_adapters, run_scenario
 from orchestrator.scenario import load_scenario, run_substeps
 
@@ -60,6 +61,14 @@ class Timed:
 
     def do_step(self, t, dt):
         return self._timed(self._inner.do_step, t, dt)
+
+    def reader(self, kind, refs):  # the master's per-step fetch (orchestrator.master.reader), timed
+        read = master_reader(self._inner, kind, refs)
+        return lambda: self._timed(read)
+
+    def writer(self, kind, refs):
+        write = master_writer(self._inner, kind, refs)
+        return lambda values: self._timed(write, values)
 
 
 def timed_run(scn, backend: str) -> tuple[float, dict, float]:

@@ -15,6 +15,7 @@ named here too.
 from __future__ import annotations
 
 import ctypes
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,12 @@ __all__ = [
     "open_extracted",
     "open_fmu",
 ]
+
+#: an FMI function returning fmi2Status, called without argtypes (see FmuComponent._raw_functions), releasing
+#: the interpreter's lock during the call (as ctypes does) or keeping it
+_BARE = ctypes.CFUNCTYPE(ctypes.c_int)
+_BARE_KEEPING_LOCK = ctypes.PYFUNCTYPE(ctypes.c_int)
+_DO_STEP_ARGS = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
 
 _TYPES = {"r": (ctypes.c_double, "fmi2GetReal", "fmi2SetReal"),
           "i": (ctypes.c_int, "fmi2GetInteger", "fmi2SetInteger"),
@@ -79,8 +86,15 @@ class FmuComponent:
         self._raw = self._raw_functions()
 
     def _raw_functions(self) -> dict:
-        """The FMU's own fmi2Get*/Set*/DoStep entry points (no fmpy wrapper: the status is checked in _call)."""
+        """The FMU's own fmi2Get*/Set*/DoStep entry points (no fmpy wrapper: the status is checked in _call),
+        and (``<name> bare``) the same Get*/Set* without argument conversions, for :meth:`reader` and
+        :meth:`writer`, which pass ctypes objects of the right types."""
         dll = self.fmu.dll
+        # this project's FMUs (their binary is the shim of fmus/shim): Python code in this process, which takes
+        # the interpreter's lock on every call that reaches it, and the shim's direct gets and sets, which need
+        # none; their calls keep the lock (no release and take-back per call). Any other FMU's calls release it.
+        python_fmu = hasattr(dll, "sains_shim_direct")
+        bare_type = _BARE_KEEPING_LOCK if python_fmu else _BARE
         out = {}
         for name, ctype in (("fmi2GetReal", ctypes.c_double), ("fmi2SetReal", ctypes.c_double),
                             ("fmi2GetInteger", ctypes.c_int), ("fmi2SetInteger", ctypes.c_int),
@@ -89,9 +103,14 @@ class FmuComponent:
             fn.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t, ctypes.POINTER(ctype)]
             fn.restype = ctypes.c_int
             out[name] = fn
+            bare = bare_type(ctypes.cast(fn, ctypes.c_void_p).value)
+            bare.argtypes = None  # ctypes passes the objects as they are: c_void_p, arrays, c_size_t
+            out[name + " bare"] = bare
         fn = dll.fmi2DoStep
-        fn.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+        fn.argtypes = list(_DO_STEP_ARGS)
         fn.restype = ctypes.c_int
+        if python_fmu:
+            fn = ctypes.PYFUNCTYPE(ctypes.c_int, *_DO_STEP_ARGS)(ctypes.cast(fn, ctypes.c_void_p).value)
         out["fmi2DoStep"] = fn
         return out
 
@@ -215,6 +234,41 @@ class FmuComponent:
         status = setter(self.fmu.component, vr, n, buf)
         if status > 1:
             self._check("fmi2Set", status, n0)
+
+    def reader(self, kind: str, refs: np.ndarray):
+        """A function of no arguments that does :meth:`get` of ``(kind, refs)``: the master's fetch of the
+        same values every step, with everything but the FMI call and its status check done once."""
+        if type(self).get is not FmuComponent.get:  # a subclass's own get is what it reads with
+            return functools.partial(self.get, kind, refs)
+        vr, buf, n, _, _, view = self._arrays(kind, refs)
+        fn = self._raw[_TYPES[kind][1] + " bare"]
+        comp, count, messages, check = ctypes.c_void_p(self.fmu.component), ctypes.c_size_t(n), self.messages, \
+            self._check
+
+        def read() -> np.ndarray:
+            n0 = len(messages)
+            status = fn(comp, vr, count, buf)
+            if status > 1:
+                check("fmi2Get", status, n0)
+            return view.copy()
+        return read
+
+    def writer(self, kind: str, refs: np.ndarray):
+        """A function of the values that does :meth:`set` of ``(kind, refs)`` (see :meth:`reader`)."""
+        if type(self).set is not FmuComponent.set:
+            return functools.partial(self.set, kind, refs)
+        vr, buf, n, _, _, view = self._arrays(kind, refs)
+        fn = self._raw[_TYPES[kind][2] + " bare"]
+        comp, count, messages, check = ctypes.c_void_p(self.fmu.component), ctypes.c_size_t(n), self.messages, \
+            self._check
+
+        def write(values) -> None:
+            view[:] = values
+            n0 = len(messages)
+            status = fn(comp, vr, count, buf)
+            if status > 1:
+                check("fmi2Set", status, n0)
+        return write
 
     def do_step(self, t_s: float, dt_s: float) -> None:
         n0 = len(self.messages)

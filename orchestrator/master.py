@@ -21,6 +21,7 @@ component and carrying its logged message.
 
 from __future__ import annotations
 
+import functools
 import gc
 import math
 import time
@@ -46,6 +47,19 @@ class ComponentError(RuntimeError):
         self.component = component
         self.message = message
         super().__init__(f"component {component}: {message}")
+
+
+def reader(adapter, kind: str, refs: np.ndarray) -> Callable[[], np.ndarray]:
+    """``adapter.get(kind, refs)`` as a function of no arguments: the adapter's own (an FMU's does the
+    per-call work once), else the call itself."""
+    make = getattr(adapter, "reader", None)
+    return make(kind, refs) if make is not None else functools.partial(adapter.get, kind, refs)
+
+
+def writer(adapter, kind: str, refs: np.ndarray) -> Callable[[np.ndarray], None]:
+    """``adapter.set(kind, refs, values)`` as a function of the values (see :func:`reader`)."""
+    make = getattr(adapter, "writer", None)
+    return make(kind, refs) if make is not None else functools.partial(adapter.set, kind, refs)
 
 
 class InProcessComponent:
@@ -153,8 +167,9 @@ class Master:
         self.fetch_vals: dict[str, dict[str, np.ndarray]] = {n: {} for n in self.order}
         self._n_connected = {n: {k: len(v) for k, v in d.items()} for n, d in outs.items()}
         # per destination and kind, its sources: (source, dst, pos_src, or None when the source's connected
-        # outputs go all and in order; the key of what was sent), and the concatenated dst of each combination
-        # of sources met (_transfer_into: one set per kind, a source's values sent only when they are new)
+        # outputs go all and in order; the key of what was sent), and the writer (see writer()) of the dst of
+        # each combination of sources met (_transfer_into: one set per kind, a source's values sent only when
+        # they are new)
         self._in_groups: dict[str, list] = {}
         for b, kinds in ins.items():
             groups = []
@@ -169,7 +184,7 @@ class Master:
                 groups.append((k, parts, {}))
             self._in_groups[b] = groups
         self.fetch_count = {n: 0 for n in self.order}
-        #: per component: its adapter's get, its value tables and (kind, refs, connected count) (_fetch)
+        #: per component: its value tables and (kind, reader of its refs, connected count) (_fetch)
         self._fetch_plans: dict[str, tuple] = {}
         self.sent: dict[tuple, int] = {}
         self.step_index = 0
@@ -214,11 +229,13 @@ class Master:
         plan = self._fetch_plans.get(name)
         if plan is None:  # made at the first fetch, after every watch (watch clears them)
             n_conn = self._n_connected[name]
-            plan = self._fetch_plans[name] = (self.adapters[name].get, self.out_vals[name], self.fetch_vals[name],
-                                              [(k, refs, n_conn[k]) for k, refs in self.out_refs[name].items()])
-        get, vals, allv, items = plan
-        for k, refs, n in items:
-            v = allv[k] = get(k, refs)
+            ad = self.adapters[name]
+            plan = self._fetch_plans[name] = (self.out_vals[name], self.fetch_vals[name],
+                                              [(k, reader(ad, k, refs), n_conn[k])
+                                               for k, refs in self.out_refs[name].items()])
+        vals, allv, items = plan
+        for k, read, n in items:
+            v = allv[k] = read()
             vals[k] = v if len(v) == n else v[:n]
         self.fetch_count[name] += 1
 
@@ -246,14 +263,12 @@ class Master:
                 a, _, pos_src, _ = parts[j]
                 v = out_vals[a][k]
                 values.append(v if pos_src is None else v[pos_src])
-            if len(chosen) == 1:
-                ad.set(k, parts[chosen[0]][1], values[0])
-                continue
             combo = tuple(chosen)
-            dst = dst_of.get(combo)
-            if dst is None:
-                dst = dst_of[combo] = np.concatenate([parts[j][1] for j in chosen])
-            ad.set(k, dst, np.concatenate(values))
+            write = dst_of.get(combo)
+            if write is None:
+                dst = parts[chosen[0]][1] if len(chosen) == 1 else np.concatenate([parts[j][1] for j in chosen])
+                write = dst_of[combo] = writer(ad, k, dst)
+            write(values[0] if len(values) == 1 else np.concatenate(values))
 
     def step(self) -> None:
         """One communication step of the whole system."""
@@ -334,6 +349,20 @@ class Master:
 
     def terminate(self) -> None:
         terminate_all(self.adapters[n] for n in self.order)
+
+
+@contextmanager
+def collector_paused() -> Iterator[None]:
+    """The cyclic garbage collector off inside (and back as it was after): for a run's start-up, which
+    makes many objects that live on (FMU variables, block stores, model tables) and would otherwise
+    trigger full collections that scan every object of the process again and again."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def terminate_all(adapters) -> None:

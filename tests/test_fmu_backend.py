@@ -181,3 +181,33 @@ def test_orchestrate_build_lists_every_fmu(tmp_path):
     assert r.returncode == 0, r.stderr
     for name in ("vehicle", "imu", "star_sensor", "altimeter", "odometer", "ekf"):
         assert (tmp_path / "b" / f"{name}.fmu").exists()
+
+
+def test_the_masters_readers_and_writers_of_an_fmu_are_its_get_and_set(tmp_path):
+    """orchestrator.master.reader/writer of an FMU (its bare calls of the FMI functions) give what the FMU's
+    get and set give, Real, Integer and Boolean; a bad reference and a fixed parameter set after
+    initialisation are the FMU's errors, with its message."""
+    from orchestrator.fmu_backend import FmuComponent
+    from orchestrator.master import ComponentError, reader, writer
+
+    fmu = fbuild.build_fmu("altimeter", tmp_path / "build")
+    ad = FmuComponent("alt", fmu, unzip_root=tmp_path / "unzipped")
+    try:
+        ad.set_parameters([("noise_enabled", False), ("bias_m", 2.5)])
+        ad.initialize(0.0)
+        h_in = np.array([ad.ref("h_true_m")[1]])
+        writer(ad, "r", h_in)(np.array([1234.5]))
+        np.testing.assert_array_equal(ad.get("r", h_in), [1234.5])
+        ad.do_step(0.0, 1.0)
+        for kind, names in (("r", ["h_meas_m", "h_time_s"]), ("i", ["h_count"]), ("b", ["h_valid"])):
+            refs = np.array([ad.ref(n)[1] for n in names])
+            got = reader(ad, kind, refs)()
+            np.testing.assert_array_equal(got, ad.get(kind, refs))
+        h_out = np.array([ad.ref("h_meas_m")[1]])
+        assert reader(ad, "r", h_out)()[0] == 1234.5 + 2.5  # noise off: the input plus the bias, exactly
+        with pytest.raises(ComponentError):
+            reader(ad, "r", np.array([10_000]))()  # no such variable
+        with pytest.raises(ComponentError, match="bias_m.*fixed parameter"):
+            writer(ad, "r", np.array([ad.ref("bias_m")[1]]))(np.array([1.0]))
+    finally:
+        ad.terminate()
