@@ -16,6 +16,7 @@ and exit with status 2, without a traceback.
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from pathlib import Path
 
@@ -381,5 +382,14 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
 
 
+def entry() -> None:
+    """The ``orchestrate`` program: :func:`main`, then the process's exit, whose collections skip what
+    exists then (gc.freeze): it all dies with the process, its files closed by the commands, and the
+    interpreter's last passes over it took 20-30 ms of a run's start-up figure."""
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -16,7 +16,7 @@ from sains.errors import SainsInputError
 from sains.floors import floors, site_gravity
 
 from .checkpoint import load_latest, rows_of, save_checkpoint
-from .master import ComponentError, Master, RunStatus, terminating
+from .master import ComponentError, Master, RunStatus, collector_paused, terminating
 from .outdir import prepare_out_dir, write_bytes_atomic
 from .signals import Interrupted, StopOnSignal
 from .figures import PLOT_COLUMNS, draw_run_figures
@@ -187,13 +187,14 @@ class ScenarioRun:
         self.sensor_log = SensorLog(self.master, self.sensor_stream) if self.record_sensors else None
 
     def start(self) -> "ScenarioRun":
-        self._build()
-        try:
-            self.master.initialize(0.0)
-        except ComponentError as exc:
-            self.status.error = exc
-            self.failed_initialising = True
-            return self
+        with collector_paused():
+            self._build()
+            try:
+                self.master.initialize(0.0)
+            except ComponentError as exc:
+                self.status.error = exc
+                self.failed_initialising = True
+                return self
         self.rec.record(0.0)
         if self.sensor_log is not None:
             self.sensor_log.record(0.0)

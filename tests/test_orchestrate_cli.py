@@ -142,3 +142,33 @@ def test_bad_arguments(args, text):
 def test_missing_scenario_file(tmp_path):
     r = orchestrate(str(tmp_path / "none.toml"))
     assert r.returncode == 2 and "does not exist" in r.stderr
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_a_runs_start_up_pauses_the_collector_and_gives_it_back_as_it_was(monkeypatch, enabled):
+    """The cyclic collector is off while a run builds and initialises its components (orchestrator.master.
+    collector_paused), on through the steps, and as the caller had it afterwards."""
+    import gc
+
+    from orchestrator.master import Master
+    seen = {}
+    init, run = Master.initialize, Master.run
+
+    def initialize(self, *a, **k):
+        seen["initialising"] = gc.isenabled()
+        return init(self, *a, **k)
+
+    def stepping(self, *a, **k):
+        seen["stepping"] = gc.isenabled()
+        return run(self, *a, **k)
+
+    monkeypatch.setattr(Master, "initialize", initialize)
+    monkeypatch.setattr(Master, "run", stepping)
+    (gc.enable if enabled else gc.disable)()
+    try:
+        res = run_scenario(load_scenario("mars_mimu").with_overrides(duration_s=5.0), None, write=False, plot=False)
+        after = gc.isenabled()
+    finally:
+        gc.enable()
+    assert res.summary["error"] is None
+    assert seen == {"initialising": False, "stepping": enabled} and after == enabled
