@@ -31,10 +31,8 @@ Monte Carlo's workers) build once.
 
 from __future__ import annotations
 
-import ast
 import fcntl
 import hashlib
-import html
 import json
 import os
 import re
@@ -42,8 +40,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import uuid
-import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -286,6 +282,7 @@ def _stage(name: str, tag: str, into: Path) -> tuple[Path, list[Path]]:
 
 def _imports_of(path: Path) -> set[str]:
     """Every module an import statement of ``path`` names (function-level imports included), absolute."""
+    import ast  # (the build's imports: not loaded by a run that finds its FMUs up to date)
     tree = ast.parse(path.read_text())
     rel = path.relative_to(SAINS_DIR.parent).with_suffix("").parts if path.is_relative_to(SAINS_DIR) else ()
     package = list(rel[:-1])
@@ -378,6 +375,7 @@ def set_default_experiment(md_xml: bytes, start_s: float, stop_s: float, step_s:
 
 def with_default_experiment(src: Path, dest: Path, start_s: float, stop_s: float, step_s: float) -> Path:
     """Copy the FMU ``src`` to ``dest`` with a scenario's DefaultExperiment (same GUID: see content_guid)."""
+    import zipfile
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             data = zin.read(item.filename)
@@ -390,6 +388,7 @@ def with_default_experiment(src: Path, dest: Path, start_s: float, stop_s: float
 def content_guid(entries: dict[str, bytes]) -> str:
     """A GUID from what the FMU carries: every entry, the model description without its GUID, time and
     DefaultExperiment (a default for the host, not part of the model: an exported copy keeps the GUID)."""
+    import uuid
     h = hashlib.sha256()
     for n in sorted(entries):
         data = entries[n]
@@ -401,6 +400,7 @@ def content_guid(entries: dict[str, bytes]) -> str:
 
 
 def _documentation(md_xml: bytes, reqs: list[str], name: str, tag: str) -> str:
+    import html
     import xml.etree.ElementTree as ET
 
     root = ET.fromstring(md_xml)
@@ -502,6 +502,8 @@ def build_fmu(name: str, out_dir: Path = DEFAULT_BUILD_DIR, force: bool = False,
     with _locked(out_dir):
         if not force and _up_to_date(dest, stamp, digest):
             return dest
+        import zipfile
+
         from pythonfmu import FmuBuilder
 
         tag = build_tag(package)
