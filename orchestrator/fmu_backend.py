@@ -56,13 +56,44 @@ _TYPES = {"r": (ctypes.c_double, "fmi2GetReal", "fmi2SetReal"),
           "b": (ctypes.c_int, "fmi2GetBoolean", "fmi2SetBoolean")}
 
 
+_SLAVE: list = []  # the FMU2Slave subclass of _slave_class, made at the first use (fmpy is imported then)
+
+
+def _slave_class():
+    """fmpy's FMU2Slave, reading the ctypes signatures of the FMI 2 functions from fmpy once per process.
+
+    fmpy derives every function's argument and result types from the annotations of its own methods
+    (``inspect.signature`` of 34 methods) for each FMU it loads: 1.3 ms of the 1.7 ms an FMU's load
+    took, measured, the same every time.  The first FMU loads as fmpy does; the others get the types it
+    derived, set on their own library's functions, as fmpy sets them."""
+    if _SLAVE:
+        return _SLAVE[0]
+    from fmpy.fmi2 import FMU2Slave
+
+    class FMU2SlaveTyped(FMU2Slave):  # fmpy picks the fmi2 functions by the class name's "FMU2"
+        signatures: dict = {}  # FMI function name -> (argnames, argtypes, restype), as fmpy derived them
+
+        def _loadFunctions(self) -> None:
+            known = FMU2SlaveTyped.signatures
+            if not known:
+                super()._loadFunctions()
+                known.update({n: (f.argnames, f.argtypes, f.restype) for n, f in self._functions.items()})
+                return
+            for n, (argnames, argtypes, restype) in known.items():
+                f = getattr(self.dll, n)
+                f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
+                self._functions[n] = f
+
+    _SLAVE.append(FMU2SlaveTyped)
+    return FMU2SlaveTyped
+
+
 class FmuComponent:
     """One FMU instance driven by the master."""
 
     backend = "fmu"
 
     def __init__(self, name: str, fmu_path: Path, unzip_root: Path | None = None):
-        from fmpy.fmi2 import FMU2Slave
         try:  # the host's pythonfmu first: else the FMU's bundled copy (no binaries) is imported, and a later
             import pythonfmu  # noqa: F401  # build in this process (fmus.build) made FMUs without binaries
         except ImportError:
@@ -74,8 +105,8 @@ class FmuComponent:
         self.messages: list[tuple[int, str]] = []
         self.vars = {v.name: v for v in self.md.modelVariables}
         try:
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(unzip),
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+            self.fmu = _slave_class()(guid=self.md.guid, unzipDirectory=str(unzip),
+                                      modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         except Exception as exc:  # noqa: BLE001 - fmpy: "Cannot find shared library", OSError of a bad .so
             raise SainsInputError(f"components.{name}", str(self.path), "has a binary that cannot be loaded "
                                   f"({' '.join(str(exc).split())[:200]})") from None

@@ -211,3 +211,24 @@ def test_the_masters_readers_and_writers_of_an_fmu_are_its_get_and_set(tmp_path)
             writer(ad, "r", np.array([ad.ref("bias_m")[1]]))(np.array([1.0]))
     finally:
         ad.terminate()
+
+
+def test_fmpys_function_types_read_once_are_those_fmpy_derives_for_each_fmu(tmp_path):
+    """orchestrator.fmu_backend._slave_class: the FMUs after the first get the argument and result types
+    fmpy derived for the first; they are the ones fmpy derives for each FMU itself, every FMI 2 function."""
+    from fmpy.fmi2 import FMU2Slave
+
+    from orchestrator.fmu_backend import _slave_class, open_extracted
+
+    cls = _slave_class()
+    loaded = []
+    for name in ("altimeter", "odometer"):
+        md, unzip = open_extracted(fbuild.build_fmu(name, tmp_path / "build"), tmp_path / "unzipped")
+        kw = dict(guid=md.guid, unzipDirectory=str(unzip), modelIdentifier=md.coSimulation.modelIdentifier)
+        loaded.append((cls(**kw), FMU2Slave(**kw)))
+    assert cls.signatures  # the first load recorded them
+    for ours, fmpys in loaded:
+        assert set(ours._functions) == set(fmpys._functions) and len(ours._functions) > 30
+        for n, f in fmpys._functions.items():
+            g = ours._functions[n]
+            assert (g.argnames, g.argtypes, g.restype) == (f.argnames, f.argtypes, f.restype), n
