@@ -130,14 +130,27 @@ class SainsSlave(Fmi2Slave):
         self.start_time_s = 0.0
         self.failed: str | None = None
         scalars = cls.scalars()
-        n = len(scalars)
-        self._slot = np.zeros(n, dtype=np.int64)
-        self._kind = np.zeros(n, dtype="<U1")
-        self._fixed = np.zeros(n, dtype=bool)
-        self._tunable = np.zeros(n, dtype=bool)
-        self._scalars = scalars
+        self._scalars = scalars  # value reference k is scalars[k] (the order _register_variables gives)
+        kinds, slots, fixed, tunable = [], [], [], []
+        for sc in scalars:
+            p = sc.port
+            kinds.append("b" if p.type == "Boolean" else sc.kind)
+            slots.append(sc.slot)
+            fixed.append(p.causality == "parameter" and p.fmi_variability == "fixed")
+            tunable.append(p.causality == "parameter" and p.fmi_variability == "tunable")
+        self._slot = np.array(slots, dtype=np.int64)
+        self._kind = np.array(kinds, dtype="<U1")
+        self._fixed = np.array(fixed, dtype=bool)
+        self._tunable = np.array(tunable, dtype=bool)
         self._vr_cache: dict = {}
-        for vr, sc in enumerate(scalars):
+        self._attach_to_shim(kinds, fixed, tunable)
+
+    def _register_variables(self) -> None:
+        """pythonfmu's ScalarVariables, one per scalar, value reference k for scalars[k]: what its
+        model description is written from (:meth:`to_xml`, at the build).  A running FMU does not need
+        them (every get, set and state call is this shell's own), so an instance makes them only
+        when its description is asked for: 1200 objects fewer at a system's start."""
+        for vr, sc in enumerate(self._scalars):
             p = sc.port
             store = self.block.r if sc.kind == "r" else self.block.i if sc.kind == "i" else None
             if sc.kind == "s":
@@ -156,13 +169,8 @@ class SainsSlave(Fmi2Slave):
             var = _VAR[p.type](sc.name, **kw)
             self.register_variable(var, nested=False)
             assert var.value_reference == vr
-            self._slot[vr] = sc.slot
-            self._kind[vr] = "b" if p.type == "Boolean" else sc.kind
-            self._fixed[vr] = p.causality == "parameter" and p.fmi_variability == "fixed"
-            self._tunable[vr] = p.causality == "parameter" and p.fmi_variability == "tunable"
-        self._attach_to_shim()
 
-    def _attach_to_shim(self) -> bool:
+    def _attach_to_shim(self, kinds: list[str], fixed: list[bool], tunable: list[bool]) -> bool:
         """Hand the block's stores to the FMU's C shim, which then serves fmi2Get/Set of Reals,
         Integers and Booleans itself (see "Direct access" in ``fmus/shim``): the same copies as
         :meth:`get_real` and friends, without pythonfmu's conversion of every value to a Python
@@ -192,9 +200,9 @@ class SainsSlave(Fmi2Slave):
                 return False
             # kept with the slave: the shim reads and writes these arrays until the instance is freed
             self._direct_stores = (r, i)
-            kind = "".join(k if k in "rib" else "-" for k in self._kind).encode()
-            plain = bytes(0 if (f or t) else 1 for f, t in zip(self._fixed, self._tunable))
-            slot = np.ascontiguousarray(self._slot, dtype=np.int64)
+            kind = "".join(k if k in "rib" else "-" for k in kinds).encode()
+            plain = bytes(0 if (f or t) else 1 for f, t in zip(fixed, tunable))
+            slot = self._slot  # int64, contiguous (made so above)
             return bool(attach(r.ctypes.data, r.size, i.ctypes.data, i.size, len(self._slot), kind, plain,
                                slot.ctypes.data))
         finally:
@@ -333,6 +341,8 @@ class SainsSlave(Fmi2Slave):
 
     # -- model description ------------------------------------------------------------------
     def to_xml(self, model_options=dict()):
+        if not self.vars:
+            self._register_variables()
         root = super().to_xml(model_options)
         units = sorted({sc.port.unit for sc in self._scalars if sc.port.type == "Real" and sc.port.unit})
         ud = ET.Element("UnitDefinitions")
