@@ -72,6 +72,28 @@ def _data_sections(text: str) -> list[tuple[int, str]]:
     return sections
 
 
+#: a list's text when it holds only numbers (and commas, which separate nothing more than spaces do)
+_NUMBERS = re.compile(r"(?:[\s,]+|[+-]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][+-]?\d+)?)*")
+_SPACE = re.compile(r"\s*")
+
+
+def _number_list(text: str, start: int) -> tuple[list[float], int] | None:
+    """The values of a list of numbers only, whose text begins at ``start`` (after its '('), and the
+    position after its ')', taken at once: what the token by token reading gives (each piece between
+    spaces and commas a number of the grammar, converted as :func:`_parse_value` converts it). None when
+    the list holds anything else, or two numbers without a space between them: read token by token."""
+    close = text.find(")", start)
+    if close < 0:
+        return None
+    body = text[start:close]
+    if not _NUMBERS.fullmatch(body):
+        return None
+    try:
+        return [float(x) for x in body.replace(",", " ").replace("D", "E").replace("d", "e").split()], close + 1
+    except ValueError:  # numbers written together ("1.0-2.0"): the tokens tell them apart
+        return None
+
+
 def _parse_value(tok) -> float | str:
     if tok.group("num") is not None:
         return float(tok.group("num").replace("D", "E").replace("d", "e"))
@@ -88,8 +110,7 @@ def _parse_section(path: Path, first_line: int, text: str, out: dict) -> None:
         return f"{path.name} line {first_line + text.count(chr(10), 0, p)}"
 
     while True:
-        while pos < n and text[pos].isspace():
-            pos += 1
+        pos = _SPACE.match(text, pos).end()
         if pos >= n:
             return
         m = _ASSIGN.match(text, pos)
@@ -103,7 +124,10 @@ def _parse_section(path: Path, first_line: int, text: str, out: dict) -> None:
         if tok is None:
             raise SainsInputError("kernel file", str(path), f"malformed value for {name} at {where(pos)}")
         values: list[float | str] = []
-        if tok.group("lparen"):
+        fast = _number_list(text, tok.end()) if tok.group("lparen") else None
+        if fast is not None:
+            values, pos = fast
+        elif tok.group("lparen"):
             pos = tok.end()
             while True:
                 tok = _TOKEN.match(text, pos)

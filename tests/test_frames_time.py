@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -229,3 +231,33 @@ def test_unknown_body_and_bad_kernels(tmp_path):
     bad_lsk.write_text("\\begindata\nDELTET/DELTA_T_A = 32.184\n\\begintext\n")
     with pytest.raises(SainsInputError, match="leap-second kernel"):
         load_leap_seconds(bad_lsk)
+
+
+def test_a_kernels_lists_of_numbers_read_at_once_are_what_the_token_reader_gives(tmp_path, monkeypatch):
+    """sains.kernels reads a list of numbers only in one pass (_number_list) and everything else token by
+    token: the shipped kernels and lists written every way NAIF allows (D exponents, commas, signs, numbers
+    written together, strings, dates) give the same names and values, of the same types, either way."""
+    import sains.kernels as K
+
+    cases = [K.data_path(n) for n in ("naif0012.tls", "pck00008.tpc", "pck00010.tpc", "pck00011.tpc")]
+    odd = tmp_path / "odd.tpc"
+    odd.write_text("\\begindata\nA = ( 1.5D3, -2d-1 ,,+.5E+2 7. )\nB = ( 1.0-2.0 3+4 )\nC = ( 'x' 1 )\n"
+                   "D = ( @2000-JAN-01 2 )\nE = 3D0\nF += ( 1 2 )\nF += ( 3 )\nG = (\n  1\n  2\n)\n\\begintext\n")
+    cases.append(odd)
+
+    def read(path):
+        text = Path(path).read_text(encoding="latin-1")
+        out: dict = {}
+        for first, body in K._data_sections(text):
+            K._parse_section(Path(path), first, body, out)
+        return out
+
+    at_once = [read(p) for p in cases]
+    monkeypatch.setattr(K, "_number_list", lambda text, start: None)
+    for p, fast in zip(cases, at_once):
+        slow = read(p)
+        assert fast.keys() == slow.keys(), p.name
+        for k in fast:
+            assert [(type(x), x) for x in fast[k]] == [(type(x), x) for x in slow[k]], (p.name, k)
+    assert at_once[-1]["A"] == [1500.0, -0.2, 50.0, 7.0] and at_once[-1]["B"] == [1.0, -2.0, 3.0, 4.0]
+    assert at_once[-1]["F"] == [1.0, 2.0, 3.0] and at_once[-1]["C"] == ["x", 1.0]
