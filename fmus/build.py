@@ -345,9 +345,25 @@ def requirements(name: str) -> list[str]:
     return sorted(f"{d}=={md.version(d)}" for d in third)
 
 
+def _interpreter() -> str:
+    """This interpreter's path, spelled one way: ``python3`` (else ``python``) of its directory when that is
+    the same file (a venv's python, python3 and python3.11 are one interpreter, and a build recorded
+    whichever name started the process: two builds of the same sources differed)."""
+    exe = sys.executable
+    folder = os.path.dirname(exe)
+    for name in ("python3", "python"):
+        candidate = os.path.join(folder, name)
+        try:
+            if os.path.samefile(candidate, exe):
+                return candidate
+        except OSError:
+            continue
+    return exe
+
+
 def _fmu_record(tag: str) -> str:
     """resources/sains_fmu.txt: read by the shim (one key=value a line)."""
-    return (f"tag={tag}\npython={sys.executable}\n"
+    return (f"tag={tag}\npython={_interpreter()}\n"
             f"python_version={sys.version_info.major}.{sys.version_info.minor}\n")
 
 

@@ -187,3 +187,26 @@ def test_the_fmus_of_one_build_share_one_copy_that_outlives_the_first_directory(
     assert r.returncode == 0, r.stderr[-3000:]
     pkgs, from_first, done = r.stdout.split("\n")[:3]
     assert pkgs == f"sains_{tag}" and from_first == "False" and done == "done"
+
+
+def test_builds_by_one_interpreter_started_under_its_other_names_are_the_same(tmp_path):
+    """A venv's python, python3 and python3.11 are one interpreter: the FMU records it one way
+    (fmus.build._interpreter), so builds started under either name have the same bytes and GUID."""
+    import os
+
+    folder = Path(sys.executable).parent
+    names = [n for n in ("python", "python3", f"python3.{sys.version_info.minor}")
+             if (folder / n).exists() and os.path.samefile(folder / n, sys.executable)]
+    if len(names) < 2:
+        pytest.skip(f"{folder} has one name for this interpreter")
+    code = ("import sys; from pathlib import Path; import fmus.build as b; "
+            "print(b.build_fmu('altimeter', Path(sys.argv[1]), force=True).resolve())")
+    built = []
+    for n in names[:2]:
+        r = subprocess.run([str(folder / n), "-c", code, str(tmp_path / n)], capture_output=True, text=True,
+                           timeout=600, cwd=str(REPO))
+        assert r.returncode == 0, r.stderr[-3000:]
+        built.append(Path(r.stdout.strip().splitlines()[-1]))
+    assert _guid(built[0]) == _guid(built[1])
+    with zipfile.ZipFile(built[0]) as a, zipfile.ZipFile(built[1]) as b:
+        assert a.read("resources/sains_fmu.txt") == b.read("resources/sains_fmu.txt")
