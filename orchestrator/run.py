@@ -202,9 +202,10 @@ class ScenarioRun:
 
     def resume(self, ckpt: dict) -> "ScenarioRun":
         """Continue from a checkpoint (taken by :meth:`checkpoint` of an identical run)."""
-        self._build(resume_ssd=self.out_dir / "SystemStructure.ssd")
-        self.master.initialize(0.0)
-        self.master.set_state(ckpt["master"])
+        with collector_paused():  # as start: what is made here lives on
+            self._build(resume_ssd=self.out_dir / "SystemStructure.ssd")
+            self.master.initialize(0.0)
+            self.master.set_state(ckpt["master"])
         streams = ckpt.get("streams") or {}  # the rows written before it (none: an older checkpoint holds all)
         self.rec.restore(rows_of(ckpt["record_rows"]), streams.get("timeseries"))
         if self.sensor_log is not None:
