@@ -10,7 +10,9 @@ source tree (this one, and ``--baseline``'s if given): the whole process,
 time and peak resident memory (``ru_maxrss`` from ``wait4``), and from its ``summary.json``
 the run loop's wall time (the master stepping the components: the real-time factor the
 issue asks >= 1000 for FMUs and >= 2000 in-process).  Each tree runs in its own working
-directory with its own FMU build, built and unzipped by an untimed warm-up run.
+directory with its own FMU build, built and unzipped by an untimed warm-up run.  Besides the ratio
+of the medians, the FMU / in-process ratio of each round (the two backends run one after the other)
+is printed, median and range, and that of the fastest runs: the machine's slow minutes move them less.
 
 The FMI cost of a component (this tree only) is the time the master spends in its adapter
 (doStep, the value transfers) with the FMU backend minus the same with the in-process
@@ -140,6 +142,13 @@ def main() -> None:
         print(f"  {t.name:10s} fmu / inprocess: whole process "
               f"{med(x[0] for x in res[(t, 'fmu')]) / med(x[0] for x in res[(t, 'inprocess')]):.2f}, run loop "
               f"{med(x[1] for x in res[(t, 'fmu')]) / med(x[1] for x in res[(t, 'inprocess')]):.2f}")
+        # each round runs the two backends one after the other: the ratio within a round is the least
+        # touched by the machine's slow minutes, which span both or neither more often than not
+        pairs = sorted(f[0] / i[0] for f, i in zip(res[(t, "fmu")], res[(t, "inprocess")]))
+        fast = {b: min(x[0] for x in res[(t, b)]) for b in backends}
+        print(f"  {t.name:10s} fmu / inprocess of each round, whole process: median {med(pairs):.2f} "
+              f"({pairs[0]:.2f}-{pairs[-1]:.2f}); the fastest runs {fast['inprocess']:.2f} / {fast['fmu']:.2f} s "
+              f"({fast['fmu'] / fast['inprocess']:.2f})")
     if a.no_fmi_cost:
         return
     fmu_sources(scn)
