@@ -110,16 +110,18 @@ class FmuComponent:
         except Exception as exc:  # noqa: BLE001 - fmpy: "Cannot find shared library", OSError of a bad .so
             raise SainsInputError(f"components.{name}", str(self.path), "has a binary that cannot be loaded "
                                   f"({' '.join(str(exc).split())[:200]})") from None
+        #: (kind, references) -> their read and write functions (_calls)
         self._cache: dict[tuple, tuple] = {}
         #: the same entries by the identity of the caller's array of references (kept with them)
         self._by_id: dict[tuple, tuple] = {}
         self._instantiate()
+        self._comp = ctypes.c_void_p(self.fmu.component)  # the instance, as the gets and sets pass it
         self._raw = self._raw_functions()
 
     def _raw_functions(self) -> dict:
-        """The FMU's own fmi2Get*/Set*/DoStep entry points (no fmpy wrapper: the status is checked in _call),
-        and (``<name> bare``) the same Get*/Set* without argument conversions, for :meth:`reader` and
-        :meth:`writer`, which pass ctypes objects of the right types."""
+        """The FMU's own fmi2Get*/Set*/DoStep entry points (no fmpy wrapper: the status is checked by the
+        caller).  The gets and sets take no argument conversions: their callers pass ctypes objects of the
+        right types (the component as ``self._comp``, arrays, a ``c_size_t`` count)."""
         dll = self.fmu.dll
         # this project's FMUs (their binary is the shim of fmus/shim): Python code in this process, which takes
         # the interpreter's lock on every call that reaches it, and the shim's direct gets and sets, which need
@@ -127,16 +129,11 @@ class FmuComponent:
         python_fmu = hasattr(dll, "sains_shim_direct")
         bare_type = _BARE_KEEPING_LOCK if python_fmu else _BARE
         out = {}
-        for name, ctype in (("fmi2GetReal", ctypes.c_double), ("fmi2SetReal", ctypes.c_double),
-                            ("fmi2GetInteger", ctypes.c_int), ("fmi2SetInteger", ctypes.c_int),
-                            ("fmi2GetBoolean", ctypes.c_int), ("fmi2SetBoolean", ctypes.c_int)):
-            fn = getattr(dll, name)
-            fn.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t, ctypes.POINTER(ctype)]
-            fn.restype = ctypes.c_int
+        for name in ("fmi2GetReal", "fmi2SetReal", "fmi2GetInteger", "fmi2SetInteger", "fmi2GetBoolean",
+                     "fmi2SetBoolean"):
+            fn = bare_type(ctypes.cast(getattr(dll, name), ctypes.c_void_p).value)
+            fn.argtypes = None  # ctypes passes the objects as they are
             out[name] = fn
-            bare = bare_type(ctypes.cast(fn, ctypes.c_void_p).value)
-            bare.argtypes = None  # ctypes passes the objects as they are: c_void_p, arrays, c_size_t
-            out[name + " bare"] = bare
         fn = dll.fmi2DoStep
         fn.argtypes = list(_DO_STEP_ARGS)
         fn.restype = ctypes.c_int
@@ -221,7 +218,7 @@ class FmuComponent:
             n = len(refs)
             buf = (ctype * n)(*[(float(v) if kind == "r" else int(v)) for v in vals])
             n0 = len(self.messages)
-            status = self._raw[setter](self.fmu.component, (ctypes.c_uint * n)(*refs), n, buf)
+            status = self._raw[setter](self._comp, (ctypes.c_uint * n)(*refs), ctypes.c_size_t(n), buf)
             if status > 1:
                 self._check("fmi2Set of the parameters", status, n0)
 
@@ -231,7 +228,10 @@ class FmuComponent:
         self._call("fmi2EnterInitializationMode", f.fmi2EnterInitializationMode, f.component)
         self._call("fmi2ExitInitializationMode", f.fmi2ExitInitializationMode, f.component)
 
-    def _arrays(self, kind: str, refs: np.ndarray):
+    def _calls(self, kind: str, refs: np.ndarray) -> tuple:
+        """The get and the set of ``(kind, refs)`` as two functions, ``read()`` and ``write(values)``, made
+        once per distinct references: their arrays, count and FMI function are bound, so a call does the
+        FMI call, its status check and the copy of the values."""
         last = self._by_id.get((kind, id(refs)))
         if last is not None and last[0] is refs:  # the master's arrays of references persist: one look-up
             return last[1]
@@ -242,64 +242,48 @@ class FmuComponent:
             n = len(refs)
             vr = (ctypes.c_uint * n)(*[int(r) for r in refs])
             buf = (ctype * n)()
-            hit = (vr, buf, n, self._raw[getter], self._raw[setter],
-                   np.frombuffer(buf, dtype=np.float64 if kind == "r" else np.int32))
-            self._cache[key] = hit
+            view = np.frombuffer(buf, dtype=np.float64 if kind == "r" else np.int32)
+            get, put = self._raw[getter], self._raw[setter]
+            comp, count, messages, check = self._comp, ctypes.c_size_t(n), self.messages, self._check
+
+            def read() -> np.ndarray:
+                n0 = len(messages)
+                status = get(comp, vr, count, buf)
+                if status > 1:
+                    check("fmi2Get", status, n0)
+                return view.copy()
+
+            def write(values) -> None:
+                view[:] = values
+                n0 = len(messages)
+                status = put(comp, vr, count, buf)
+                if status > 1:
+                    check("fmi2Set", status, n0)
+
+            hit = self._cache[key] = (read, write)
         if len(self._by_id) >= 256:  # a caller that makes its arrays afresh: keep the table bounded
             self._by_id.clear()
         self._by_id[(kind, id(refs))] = (refs, hit)  # keeps refs alive, so its id is not reused
         return hit
 
     def get(self, kind: str, refs: np.ndarray) -> np.ndarray:
-        vr, buf, n, getter, _, view = self._arrays(kind, refs)
-        n0 = len(self.messages)
-        status = getter(self.fmu.component, vr, n, buf)
-        if status > 1:
-            self._check("fmi2Get", status, n0)
-        return view.copy()
+        return self._calls(kind, refs)[0]()
 
     def set(self, kind: str, refs: np.ndarray, values: np.ndarray) -> None:
-        vr, buf, n, _, setter, view = self._arrays(kind, refs)
-        view[:] = values
-        n0 = len(self.messages)
-        status = setter(self.fmu.component, vr, n, buf)
-        if status > 1:
-            self._check("fmi2Set", status, n0)
+        self._calls(kind, refs)[1](values)
 
     def reader(self, kind: str, refs: np.ndarray):
-        """A function of no arguments that does :meth:`get` of ``(kind, refs)``: the master's fetch of the
-        same values every step, with everything but the FMI call and its status check done once."""
+        """:meth:`get` of ``(kind, refs)`` as a function of no arguments (the master's fetch of the same
+        values every step: no look-up of the references)."""
         if type(self).get is not FmuComponent.get:  # a subclass's own get is what it reads with
             return functools.partial(self.get, kind, refs)
-        vr, buf, n, _, _, view = self._arrays(kind, refs)
-        fn = self._raw[_TYPES[kind][1] + " bare"]
-        comp, count, messages, check = ctypes.c_void_p(self.fmu.component), ctypes.c_size_t(n), self.messages, \
-            self._check
-
-        def read() -> np.ndarray:
-            n0 = len(messages)
-            status = fn(comp, vr, count, buf)
-            if status > 1:
-                check("fmi2Get", status, n0)
-            return view.copy()
-        return read
+        return self._calls(kind, refs)[0]
 
     def writer(self, kind: str, refs: np.ndarray):
-        """A function of the values that does :meth:`set` of ``(kind, refs)`` (see :meth:`reader`)."""
+        """:meth:`set` of ``(kind, refs)`` as a function of the values (see :meth:`reader`)."""
         if type(self).set is not FmuComponent.set:
             return functools.partial(self.set, kind, refs)
-        vr, buf, n, _, _, view = self._arrays(kind, refs)
-        fn = self._raw[_TYPES[kind][2] + " bare"]
-        comp, count, messages, check = ctypes.c_void_p(self.fmu.component), ctypes.c_size_t(n), self.messages, \
-            self._check
-
-        def write(values) -> None:
-            view[:] = values
-            n0 = len(messages)
-            status = fn(comp, vr, count, buf)
-            if status > 1:
-                check("fmi2Set", status, n0)
-        return write
+        return self._calls(kind, refs)[1]
 
     def do_step(self, t_s: float, dt_s: float) -> None:
         n0 = len(self.messages)

@@ -73,8 +73,8 @@ def csv_bytes(table: dict, cols: list[str], header: bool) -> bytes:
     data = np.stack([np.asarray(table[c], dtype=float) for c in cols], axis=1) if cols else np.zeros((0, 0))
     # the rows as the writer writes them: a float's repr never needs quoting (digits, '.', 'e', signs,
     # 'nan', 'inf'), so each row is its fields joined by the delimiter and ended by the line terminator
-    end = w.dialect.lineterminator
-    buf.write("".join([",".join(map(repr, row)) + end for row in data.tolist()]))
+    sep, end = w.dialect.delimiter, w.dialect.lineterminator
+    buf.write("".join([sep.join(map(repr, row)) + end for row in data.tolist()]))
     return buf.getvalue().encode()
 
 
