@@ -20,6 +20,9 @@ __all__ = ["read_text_kernel", "data_path", "resolve_kernel"]
 
 _DATA_DIR = Path(__file__).resolve().parent / "data"
 
+#: a number of the format: D or E exponents (converted by :data:`_EXPONENT`)
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][+-]?\d+)?"
+_EXPONENT = str.maketrans("Dd", "Ee")
 _TOKEN = re.compile(
     r"""\s*(?:
         (?P<lparen>\() |
@@ -27,7 +30,7 @@ _TOKEN = re.compile(
         (?P<comma>,) |
         (?P<str>'(?:[^']|'')*') |
         (?P<date>@[^\s,()]+) |
-        (?P<num>[+-]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][+-]?\d+)?)
+        (?P<num>""" + _NUMBER + r""")
     )""",
     re.VERBOSE,
 )
@@ -73,7 +76,7 @@ def _data_sections(text: str) -> list[tuple[int, str]]:
 
 
 #: a list's text when it holds only numbers (and commas, which separate nothing more than spaces do)
-_NUMBERS = re.compile(r"(?:[\s,]+|[+-]?(?:\d+\.?\d*|\.\d+)(?:[EeDd][+-]?\d+)?)*")
+_NUMBERS = re.compile(r"(?:[\s,]+|" + _NUMBER + r")*")
 _SPACE = re.compile(r"\s*")
 
 
@@ -89,14 +92,14 @@ def _number_list(text: str, start: int) -> tuple[list[float], int] | None:
     if not _NUMBERS.fullmatch(body):
         return None
     try:
-        return [float(x) for x in body.replace(",", " ").replace("D", "E").replace("d", "e").split()], close + 1
+        return [float(x) for x in body.replace(",", " ").translate(_EXPONENT).split()], close + 1
     except ValueError:  # numbers written together ("1.0-2.0"): the tokens tell them apart
         return None
 
 
 def _parse_value(tok) -> float | str:
     if tok.group("num") is not None:
-        return float(tok.group("num").replace("D", "E").replace("d", "e"))
+        return float(tok.group("num").translate(_EXPONENT))
     if tok.group("str") is not None:
         return tok.group("str")[1:-1].replace("''", "'")
     return tok.group("date")
