@@ -184,9 +184,9 @@ def test_orchestrate_build_lists_every_fmu(tmp_path):
 
 
 def test_the_masters_readers_and_writers_of_an_fmu_are_its_get_and_set(tmp_path):
-    """orchestrator.master.reader/writer of an FMU (its bare calls of the FMI functions) give what the FMU's
-    get and set give, Real, Integer and Boolean; a bad reference and a fixed parameter set after
-    initialisation are the FMU's errors, with its message."""
+    """orchestrator.master.reader/writer of an FMU (its bare calls of the FMI functions) read and write what
+    fmpy's own getters and setters of the same instance do, Real, Integer and Boolean; a bad reference and
+    a fixed parameter set after initialisation are the FMU's errors, with its message."""
     from orchestrator.fmu_backend import FmuComponent
     from orchestrator.master import ComponentError, reader, writer
 
@@ -197,12 +197,14 @@ def test_the_masters_readers_and_writers_of_an_fmu_are_its_get_and_set(tmp_path)
         ad.initialize(0.0)
         h_in = np.array([ad.ref("h_true_m")[1]])
         writer(ad, "r", h_in)(np.array([1234.5]))
-        np.testing.assert_array_equal(ad.get("r", h_in), [1234.5])
+        assert ad.fmu.getReal(h_in.tolist()) == [1234.5]
         ad.do_step(0.0, 1.0)
+        fmpy_get = {"r": ad.fmu.getReal, "i": ad.fmu.getInteger, "b": ad.fmu.getBoolean}
         for kind, names in (("r", ["h_meas_m", "h_time_s"]), ("i", ["h_count"]), ("b", ["h_valid"])):
             refs = np.array([ad.ref(n)[1] for n in names])
             got = reader(ad, kind, refs)()
-            np.testing.assert_array_equal(got, ad.get(kind, refs))
+            assert got.tolist() == [int(x) if kind != "r" else x for x in fmpy_get[kind](refs.tolist())], kind
+        assert ad.fmu.getInteger([int(ad.ref("h_count")[1])]) == [1]  # one sample taken: a true count
         h_out = np.array([ad.ref("h_meas_m")[1]])
         assert reader(ad, "r", h_out)()[0] == 1234.5 + 2.5  # noise off: the input plus the bias, exactly
         with pytest.raises(ComponentError):
