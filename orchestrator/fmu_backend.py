@@ -56,9 +56,7 @@ _TYPES = {"r": (ctypes.c_double, "fmi2GetReal", "fmi2SetReal"),
           "b": (ctypes.c_int, "fmi2GetBoolean", "fmi2SetBoolean")}
 
 
-_SLAVE: list = []  # the FMU2Slave subclass of _slave_class, made at the first use (fmpy is imported then)
-
-
+@functools.cache  # one class a process, made at the first use (fmpy is imported then)
 def _slave_class():
     """fmpy's FMU2Slave, reading the ctypes signatures of the FMI 2 functions from fmpy once per process.
 
@@ -66,8 +64,6 @@ def _slave_class():
     (``inspect.signature`` of 34 methods) for each FMU it loads: 1.3 ms of the 1.7 ms an FMU's load
     took, measured, the same every time.  The first FMU loads as fmpy does; the others get the types it
     derived, set on their own library's functions, as fmpy sets them."""
-    if _SLAVE:
-        return _SLAVE[0]
     from fmpy.fmi2 import FMU2Slave
 
     class FMU2SlaveTyped(FMU2Slave):  # fmpy picks the fmi2 functions by the class name's "FMU2"
@@ -84,7 +80,6 @@ def _slave_class():
                 f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
                 self._functions[n] = f
 
-    _SLAVE.append(FMU2SlaveTyped)
     return FMU2SlaveTyped
 
 
