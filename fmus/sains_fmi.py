@@ -13,7 +13,9 @@ block class; everything else is derived from the block's declared ports:
   per-variable getters are a third of its call overhead), and the stores handed
   to the C shim at instantiation, which then serves the gets and sets of Reals,
   Integers and Booleans itself (:meth:`SainsSlave._attach_to_shim`; parameters,
-  bad references and Strings still come here);
+  bad references and Strings still come here), and a step function the shim
+  calls for ``fmi2DoStep`` in place of pythonfmu's (:meth:`SainsSlave._step_direct`;
+  a failed step still goes to pythonfmu, which reports it);
 * the whole block state (stores, random generators, covariance) in
   ``fmi2GetFMUstate``/``fmi2SerializeFMUstate``, serialized by :mod:`sains.state_codec`
   (JSON and npz, versioned and checksummed: a state from elsewhere cannot run code).
@@ -203,8 +205,16 @@ class SainsSlave(Fmi2Slave):
             kind = "".join(k if k in "rib" else "-" for k in kinds).encode()
             plain = bytes(0 if (f or t) else 1 for f, t in zip(fixed, tunable))
             slot = self._slot  # int64, contiguous (made so above)
-            return bool(attach(r.ctypes.data, r.size, i.ctypes.data, i.size, len(self._slot), kind, plain,
-                               slot.ctypes.data))
+            if not attach(r.ctypes.data, r.size, i.ctypes.data, i.size, len(self._slot), kind, plain,
+                          slot.ctypes.data):
+                return False
+            attach_step = getattr(lib, "sains_shim_attach_step", None)
+            if attach_step is not None:  # the shim makes the steps too ("Direct steps" in fmus/shim)
+                attach_step.restype = ctypes.c_int
+                attach_step.argtypes = [ctypes.py_object]
+                self._direct_step = self._step_direct  # kept: the shim calls this object while the slave lives
+                attach_step(self._direct_step)
+            return True
         finally:
             _ctypes.dlclose(lib._handle)  # give back the reference CDLL took: the host owns the library
 
@@ -309,6 +319,20 @@ class SainsSlave(Fmi2Slave):
             self._fail(f"doStep at t={current_time:g} s", exc)
             raise
         return True
+
+    def _step_direct(self, current_time: float, step_size: float) -> int:
+        """fmi2DoStep as the FMU's shim calls it (see "Direct steps" in ``fmus/shim``): 0 when the block
+        stepped; 1 when it did not, the failure held in ``failed`` and logged, after which the shim passes
+        the call to pythonfmu, whose :meth:`do_step` refuses it and reports the messages as fmi2Error.
+        Nothing escapes: an interruption in the block's step fails the instance (its state is partial)."""
+        if self.failed:
+            return 1
+        try:
+            self.block.do_step(current_time, step_size)
+        except BaseException as exc:  # noqa: BLE001 - reported through the FMI status, as do_step does
+            self._fail(f"doStep at t={current_time:g} s", exc)
+            return 1
+        return 0
 
     def terminate(self):
         close = getattr(self.block, "close", None)  # a replay block in network mode: release its port

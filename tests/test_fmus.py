@@ -393,3 +393,67 @@ def test_the_shim_serves_values_from_the_block_stores_as_the_python_path_does(fm
     assert bits(f.getReal([r for r, _ in starts])) == bits([s for _, s in starts])
     f.terminate()
     f.freeInstance()
+
+
+@pytest.mark.parametrize("name", ["imu", "star_sensor", "ekf"])
+def test_the_shim_makes_the_steps_as_pythonfmu_does(fmus, tmp_path, name):
+    """fmi2DoStep is made by the shim's direct call of the slave ("Direct steps" in fmus/shim): from one
+    FMU state, ten steps that way and ten through pythonfmu's own doStep end in the same serialized state,
+    byte for byte; fmi2LastSuccessfulTime is the end of the last step either way; a step that fails is
+    fmi2Error with the block's message first, as is the next one, and the instance still terminates and
+    is freed."""
+    import ctypes
+
+    from fmpy import extract
+
+    a = _Instance(fmus[name], Path(extract(str(fmus[name]), str(tmp_path / name))), f"{name}_step")
+    f = a.initialised()
+    fn = a.fmu.dll.sains_shim_direct_step
+    fn.argtypes, fn.restype = [ctypes.c_void_p], ctypes.c_int
+    assert fn(a.fmu.component) == 1
+    ident = a.md.coSimulation.modelIdentifier
+    inner = ctypes.CDLL(str(Path(a.fmu.unzipDirectory) / "binaries" / "linux64" / f"{ident}_pythonfmu.so"))
+    py = ctypes.cast(a.fmu.component, ctypes.POINTER(ctypes.c_void_p))[0]
+    py_step = inner.fmi2DoStep
+    py_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+    py_step.restype = ctypes.c_int
+    status = a.fmu.dll.fmi2GetRealStatus
+    status.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.POINTER(ctypes.c_double)]
+    status.restype = ctypes.c_int
+
+    def last_ok() -> float:
+        v = ctypes.c_double(-1.0)
+        assert status(a.fmu.component, 2, ctypes.byref(v)) == 0  # 2: fmi2LastSuccessfulTime
+        return v.value
+
+    def serialized() -> bytes:
+        s = f.getFMUstate()
+        try:
+            return bytes(f.serializeFMUstate(s))
+        finally:
+            f.freeFMUstate(s)
+
+    start = f.getFMUstate()
+    for k in range(10):
+        f.doStep(k * 1.0, 1.0)
+    assert last_ok() == 10.0
+    direct = serialized()
+    f.setFMUstate(start)
+    for k in range(10):
+        assert py_step(py, k * 1.0, 1.0, 1) == 0
+    assert last_ok() == 10.0  # through the shim's fmi2GetRealStatus, from pythonfmu's own record now
+    assert serialized() == direct
+    f.setFMUstate(start)
+    f.freeFMUstate(start)
+    f.doStep(0.0, 1.0)
+    assert last_ok() == 1.0
+    # a step that fails: a negative step size is refused by the block, with its message first
+    n0 = len(a.messages)
+    assert a.status(f.doStep, 1.0, -1.0) == 3
+    first = [m for s, m in a.messages[n0:] if s >= 3]
+    assert first and first[0].startswith(f"{name}_step: doStep at t=1 s: ")
+    n1 = len(a.messages)
+    assert a.status(f.doStep, 1.0, 1.0) == 3  # the instance holds its failure, and names it again
+    assert any(first[0] in m for s, m in a.messages[n1:] if s >= 3)
+    f.terminate()
+    f.freeInstance()

@@ -409,6 +409,9 @@ typedef struct {
     fmi2CallbackFunctions host;
     fmi2CallbackFunctions mine;
     Direct *direct;       /* NULL: every call goes to pythonfmu */
+    void *step;           /* the slave's direct step function (a Python callable the slave keeps), or NULL */
+    double last_ok_s;     /* the end of the last step the shim made directly */
+    int direct_last;      /* 1: the last successful step was the shim's (fmi2LastSuccessfulTime is last_ok_s) */
 } Shim;
 
 static fmi2Status S(fmi2Status s) { return s == fmi2Fatal ? fmi2Error : s; }
@@ -459,6 +462,7 @@ static void direct_free(Shim *sh)
 {
     Direct *d = sh->direct;
     sh->direct = NULL;
+    sh->step = NULL;
     if (!d) return;
     free(d->kind);
     free(d->plain);
@@ -500,6 +504,61 @@ int sains_shim_attach(double *r, size_t nr, int64_t *i, size_t ni, size_t nvr, c
 /* 1 if the instance's Real, Integer and Boolean values are served by the shim (for tests and tools). */
 int sains_shim_direct(fmi2Component c) { return c && ((Shim *)c)->direct ? 1 : 0; }
 
+/* ---- Direct steps ---------------------------------------------------------------------------
+ * pythonfmu's fmi2DoStep calls the slave's do_step by name with a format string, then builds three
+ * strings to look at the log queue (measured: 2.2-3.7 us a step above the slave's own call, against
+ * 0.3 us for the call itself; 5.5 steps of six FMUs a communication step).  The slave hands the shim a
+ * step function (SainsSlave._step_direct, through sains_shim_attach_step while this shim instantiates
+ * it, after its stores): the shim calls it with the GIL taken as pythonfmu takes it.  It returns 0 when
+ * the block stepped, 1 when the step failed: the slave then holds the failure and has logged it, and
+ * the shim passes the same call on to pythonfmu, whose doStep refuses a failed slave and reports the
+ * messages and the failure as before (fmi2Error).  A call that does not reach the slave (the arguments
+ * could not be made) goes to pythonfmu too.  The shim keeps the end of its last step for
+ * fmi2GetRealStatus(fmi2LastSuccessfulTime), which pythonfmu sets in its own doStep. */
+typedef int (*GilEnsureFn)(void);
+typedef void (*GilReleaseFn)(int);
+typedef void *(*CallFunctionFn)(void *, const char *, ...);
+typedef long (*AsLongFn)(void *);
+typedef void (*DecRefFn)(void *);
+typedef void (*ErrClearFn)(void);
+static struct {
+    GilEnsureFn ensure;
+    GilReleaseFn release;
+    CallFunctionFn call;
+    AsLongFn as_long;
+    DecRefFn decref;
+    ErrClearFn clear;
+} pyc;
+
+/* The Python functions a direct step calls, from the process's interpreter: 1 if all are there. */
+static int step_api(void)
+{
+    if (!pyc.ensure) {
+        pyc.release = (GilReleaseFn)dlsym(RTLD_DEFAULT, "PyGILState_Release");
+        pyc.call = (CallFunctionFn)dlsym(RTLD_DEFAULT, "PyObject_CallFunction");
+        pyc.as_long = (AsLongFn)dlsym(RTLD_DEFAULT, "PyLong_AsLong");
+        pyc.decref = (DecRefFn)dlsym(RTLD_DEFAULT, "Py_DecRef");
+        pyc.clear = (ErrClearFn)dlsym(RTLD_DEFAULT, "PyErr_Clear");
+        if (pyc.release && pyc.call && pyc.as_long && pyc.decref && pyc.clear)
+            pyc.ensure = (GilEnsureFn)dlsym(RTLD_DEFAULT, "PyGILState_Ensure"); /* set last: the guard */
+    }
+    return pyc.ensure != NULL;
+}
+
+/* Called by the slave's constructor after sains_shim_attach, with its step function (a borrowed
+ * reference: the slave keeps the object for as long as it lives).  Returns 1 if the shim now makes the
+ * instance's steps, 0 if not (no instantiation in progress, no direct access, or no Python API). */
+int sains_shim_attach_step(void *fn)
+{
+    Shim *sh = attaching;
+    if (!sh || !sh->direct || sh->step || !fn || !step_api()) return 0;
+    sh->step = fn;
+    return 1;
+}
+
+/* 1 if the instance's steps are made by the shim's direct call (for tests and tools). */
+int sains_shim_direct_step(fmi2Component c) { return c && ((Shim *)c)->step ? 1 : 0; }
+
 /* The Direct tables if every reference is valid, of kind k, and (for a set) not a parameter. */
 static Direct *direct_for(fmi2Component c, const fmi2ValueReference vr[], size_t n, unsigned char k, int set)
 {
@@ -523,9 +582,6 @@ static fmi2Status null_values(fmi2Component c, const char *what)
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
-
-typedef int (*GilEnsureFn)(void);
-typedef void (*GilReleaseFn)(int);
 
 /* Forget this build's modules whose files are gone (an earlier copy of the FMU, unzipped into a
  * directory that was deleted, as fmpy's simulate_fmu does).  pythonfmu imports the slave module by
@@ -712,10 +768,38 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2Integer order[], fmi2Real v[])
 { return S(p_fmi2GetRealOutputDerivatives(C(c), vr, n, order, v)); }
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior)
-{ return S(p_fmi2DoStep(C(c), t, h, noPrior)); }
+{
+    Shim *sh = (Shim *)c;
+    if (!sh) return fmi2Error;
+    if (sh->step) { /* see "Direct steps" */
+        int g = pyc.ensure();
+        void *r = pyc.call(sh->step, "dd", (double)t, (double)h);
+        long code = 1;
+        if (r) {
+            code = pyc.as_long(r);
+            pyc.decref(r);
+        }
+        if (!r || code == -1) pyc.clear();
+        pyc.release(g);
+        if (r && code == 0) {
+            sh->last_ok_s = t + h;
+            sh->direct_last = 1;
+            return fmi2OK;
+        }
+    }
+    sh->direct_last = 0;
+    return S(p_fmi2DoStep(sh->py, t, h, noPrior));
+}
 fmi2Status fmi2CancelStep(fmi2Component c) { return S(p_fmi2CancelStep(C(c))); }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) { return S(p_fmi2GetStatus(C(c), k, v)); }
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) { return S(p_fmi2GetRealStatus(C(c), k, v)); }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
+{
+    if (c && v && k == fmi2LastSuccessfulTime && ((Shim *)c)->direct_last) {
+        *v = ((Shim *)c)->last_ok_s;
+        return fmi2OK;
+    }
+    return S(p_fmi2GetRealStatus(C(c), k, v));
+}
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
 { return S(p_fmi2GetIntegerStatus(C(c), k, v)); }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
