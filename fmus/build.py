@@ -88,13 +88,20 @@ STANDARD = ("vehicle", "imu", "star_sensor", "altimeter", "odometer", "ekf")
 
 
 def _files(root: Path):
-    for p in sorted(root.rglob("*")):
-        if p.is_file() and "__pycache__" not in p.parts and not p.name.endswith((".pyc", ".tmp")):
-            yield p
+    """The files under ``root`` but byte-code caches and temporary files, in the order of their paths'
+    parts (that of ``sorted(root.rglob("*"))``, by a walk of the directories: 2.4 -> 0.6 ms for sains)."""
+    found = []
+    for d, dirs, names in os.walk(root):
+        dirs[:] = [x for x in dirs if x != "__pycache__"]
+        rel = os.path.relpath(d, root)
+        parts = () if rel == "." else tuple(rel.split(os.sep))
+        found += [(parts + (n,), os.path.join(d, n)) for n in names if not n.endswith((".pyc", ".tmp"))]
+    found.sort()
+    return [Path(p) for _, p in found if os.path.isfile(p)]
 
 
 INDEX_NAME = ".sha256-index.json"  #: the file hashes kept in a directory (see file_sha256)
-_INDEXES: dict[str, dict] = {}  # directory -> {real path: [dev, ino, size, mtime_ns, ctime_ns, sha256]}
+_INDEXES: dict[str, dict] = {}  # directory -> {absolute path: [dev, ino, size, mtime_ns, ctime_ns, sha256]}
 _UNSAVED: set[str] = set()  # the directories whose index has entries not yet written
 
 
@@ -151,14 +158,14 @@ def file_sha256(path: Path | str, index_dir: Path | None = None, save: bool = Tr
     """
     p = Path(path)
     sig = _signature(p)
-    real = os.path.realpath(p)
+    key = os.path.abspath(p)  # the signature tells the file (its device and inode): no need to resolve links
     idx = _index(index_dir)
-    hit = idx.get(real)
+    hit = idx.get(key)
     if hit is not None and hit[:5] == sig:
         return hit[5]
     digest = hashlib.sha256(p.read_bytes()).hexdigest()
     if _signature(p) == sig:  # not written meanwhile
-        idx[real] = sig + [digest]
+        idx[key] = sig + [digest]
         _UNSAVED.add(str(index_dir))
         if save:
             save_index(index_dir)

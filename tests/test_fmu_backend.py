@@ -120,7 +120,7 @@ def test_the_file_hash_index_is_trusted_only_while_the_file_is_untouched(tmp_pat
         if fresh:
             fbuild._INDEXES.clear()
         assert fbuild.file_sha256(f, tmp_path) == hashlib.sha256(b"B" * 4096).hexdigest()
-    (tmp_path / fbuild.INDEX_NAME).write_text('{"' + str(f.resolve()) + '": [1, 2, "x"], "y": 3')
+    (tmp_path / fbuild.INDEX_NAME).write_text('{"' + os.path.abspath(f) + '": [1, 2, "x"], "y": 3')
     fbuild._INDEXES.clear()
     assert fbuild.file_sha256(f, tmp_path) == hashlib.sha256(b"B" * 4096).hexdigest()
     # a file that is gone leaves the index at its next write: it does not grow with temporary builds
@@ -133,7 +133,7 @@ def test_the_file_hash_index_is_trusted_only_while_the_file_is_untouched(tmp_pat
     fbuild.file_sha256(h, tmp_path)
     import json
     assert sorted(json.loads((tmp_path / fbuild.INDEX_NAME).read_text())) == sorted(
-        str(x.resolve()) for x in (f, h))
+        os.path.abspath(x) for x in (f, h))
 
 
 def test_an_fmus_description_is_read_once_per_content_and_a_changed_fmu_is_checked_again(tmp_path, monkeypatch):
@@ -234,3 +234,23 @@ def test_fmpys_function_types_read_once_are_those_fmpy_derives_for_each_fmu(tmp_
         for n, f in fmpys._functions.items():
             g = ours._functions[n]
             assert (g.argnames, g.argtypes, g.restype) == (f.argnames, f.argtypes, f.restype), n
+
+
+def test_the_source_walk_gives_the_files_and_order_of_a_sorted_rglob(tmp_path):
+    """fmus.build._files (the files a build hashes, in the order the package hash takes them) walks the
+    directories; it must give what ``sorted(root.rglob("*"))`` gives without caches and temporary files,
+    where names sort differently as strings and as path parts ("a-b" before "a/b" as a string, after it as
+    parts), with a dangling link and a directory named like a file."""
+    import os
+
+    for rel in ("a/b.py", "a-b.py", "a.b", "A/z.txt", "a/c/d.npz", "ab/x", "ab.py", "__pycache__/m.py",
+                "a/__pycache__/m.cpython-311.pyc", "a/y.pyc", "a/w.tmp", "z"):
+        p = tmp_path / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(rel.encode())
+    os.symlink(tmp_path / "gone", tmp_path / "a" / "dangling")
+    want = [p for p in sorted(tmp_path.rglob("*")) if p.is_file() and "__pycache__" not in p.parts
+            and not p.name.endswith((".pyc", ".tmp"))]
+    assert fbuild._files(tmp_path) == want
+    assert [p.relative_to(tmp_path).as_posix() for p in want] == [
+        "A/z.txt", "a/b.py", "a/c/d.npz", "a-b.py", "a.b", "ab/x", "ab.py", "z"]
