@@ -72,6 +72,7 @@ from .ephemeris import Ephemeris, load_ephemeris
 from .errors import SainsInputError, check_finite, check_range
 from .geodesy import azimuth_elevation, cross3, geodetic_to_pf, mat_lm
 from .geodesy import dot3_rows as _dot3  # the order sains/native/apparent.c sums in
+from .kernels import cache_dir
 
 __all__ = [
     "Catalogue", "load_catalogue", "catalogue_cache_dir", "HIP2_EPOCH_JD_TT",
@@ -216,10 +217,7 @@ class Catalogue:
         return idx_c
 
 
-def catalogue_cache_dir() -> Path:
-    """``$SAINS_CACHE_DIR``, else ``~/.cache/sains``."""
-    env = os.environ.get("SAINS_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "sains"
+catalogue_cache_dir = cache_dir  #: the catalogue cache's directory (:func:`sains.kernels.cache_dir`)
 
 
 def _default_hip2_path() -> Path:

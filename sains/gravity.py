@@ -372,9 +372,9 @@ _FIELD_SCALARS = {"r_ref_m": float, "gm_m3ps2": float, "header_n_max": int, "fil
 
 def _field_cache_file(digest: str) -> Path:
     """The parsed field of the file with content ``sha256 = digest``, beside the catalogue cache."""
-    from .almanac import catalogue_cache_dir
+    from .kernels import cache_dir  # not through the almanac: a run of FMUs needs no almanac in its host
 
-    return catalogue_cache_dir() / f"field-{digest[:32]}-v{_FIELD_CACHE_VERSION}.npz"
+    return cache_dir() / f"field-{digest[:32]}-v{_FIELD_CACHE_VERSION}.npz"
 
 
 def _read_field_cache(digest: str) -> dict | None:

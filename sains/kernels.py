@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .errors import SainsInputError
 
-__all__ = ["read_text_kernel", "data_path", "resolve_kernel"]
+__all__ = ["read_text_kernel", "data_path", "resolve_kernel", "cache_dir"]
 
 _DATA_DIR = Path(__file__).resolve().parent / "data"
 
@@ -40,6 +40,15 @@ _ASSIGN = re.compile(r"\s*([A-Za-z0-9_./\-]+)\s*(\+?=)\s*")
 def data_path(name: str) -> Path:
     """Path of a data file shipped in ``sains/data``."""
     return _DATA_DIR / name
+
+
+def cache_dir() -> Path:
+    """Where what is derived from the data files is kept (the catalogue, the parsed gravity fields):
+    ``$SAINS_CACHE_DIR``, else ``~/.cache/sains``."""
+    import os
+
+    env = os.environ.get("SAINS_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "sains"
 
 
 def resolve_kernel(name_or_path: str | Path) -> Path:
