@@ -166,20 +166,83 @@ def _parse_section(path: Path, first_line: int, text: str, out: dict) -> None:
             out[name] = values
 
 
+#: layout version of the parsed-kernel cache (bump when the parser's output changes)
+_KERNEL_CACHE_VERSION = 1
+
+
+def _kernel_cache_file(digest: str) -> Path:
+    """The parsed variables of the kernel whose bytes have ``sha256 = digest`` (JSON, in :func:`cache_dir`)."""
+    return cache_dir() / f"kernel-{digest[:32]}-v{_KERNEL_CACHE_VERSION}.json"
+
+
+def _read_kernel_cache(digest: str) -> dict[str, tuple] | None:
+    """The cached parse of a kernel by its content hash, or None (absent, of another content, or damaged:
+    anything but a JSON object of lists of numbers and strings)."""
+    import json
+
+    try:
+        raw = json.loads(_kernel_cache_file(digest).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(raw, dict) or raw.get("sha256") != digest or not isinstance(raw.get("variables"), dict):
+        return None
+    out = {}
+    for name, values in raw["variables"].items():
+        if not isinstance(values, list) or not all(type(v) in (float, str) for v in values):
+            return None
+        out[name] = tuple(values)
+    return out
+
+
+def _write_kernel_cache(digest: str, variables: dict[str, tuple]) -> None:
+    """Write atomically; a cache that cannot be written only costs the next start a parse."""
+    import json
+    import os
+    import tempfile
+
+    file = _kernel_cache_file(digest)
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=file.parent, prefix=file.name + ".", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                json.dump({"sha256": digest, "variables": variables}, fh, separators=(",", ":"))
+            os.replace(tmp, file)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError:
+        pass
+
+
 @lru_cache(maxsize=16)
 def _read_cached(path_str: str, mtime_ns: int, size: int) -> dict[str, tuple]:
+    """Parse once per (path, mtime, size) in a process, and once per kernel content on this machine: the
+    parse is cached on disk (JSON: floats written as their shortest repr read back to the same bits)
+    under the sha256 of the file's bytes, so a changed file is parsed again whatever its name and time
+    stamps.  pck00008: the parse 5.0-5.6 ms, the cached read 1.7-1.8 ms (the host of a run and the FMUs'
+    copy of sains each read it)."""
+    import hashlib
+
     path = Path(path_str)
     try:
-        text = path.read_text(encoding="latin-1")
+        data = path.read_bytes()
     except OSError as exc:
         raise SainsInputError("kernel file", path_str, f"cannot be read ({exc.strerror})") from None
+    digest = hashlib.sha256(data).hexdigest()
+    cached = _read_kernel_cache(digest)
+    if cached is not None:
+        return cached
+    text = data.decode("latin-1").replace("\r\n", "\n").replace("\r", "\n")  # as a text-mode read
     sections = _data_sections(text)
     if not sections:
         raise SainsInputError("kernel file", path_str, "is not a NAIF text kernel (no \\begindata section)")
     out: dict[str, list] = {}
     for first_line, body in sections:
         _parse_section(path, first_line, body, out)
-    return {k: tuple(v) for k, v in out.items()}
+    variables = {k: tuple(v) for k, v in out.items()}
+    _write_kernel_cache(digest, variables)
+    return variables
 
 
 def read_text_kernel(path: str | Path) -> dict[str, tuple]:

@@ -261,3 +261,61 @@ def test_a_kernels_lists_of_numbers_read_at_once_are_what_the_token_reader_gives
             assert [(type(x), x) for x in fast[k]] == [(type(x), x) for x in slow[k]], (p.name, k)
     assert at_once[-1]["A"] == [1500.0, -0.2, 50.0, 7.0] and at_once[-1]["B"] == [1.0, -2.0, 3.0, 4.0]
     assert at_once[-1]["F"] == [1.0, 2.0, 3.0] and at_once[-1]["C"] == ["x", 1.0]
+
+
+def test_a_kernels_parse_is_kept_by_its_content_and_read_back_to_the_bit(tmp_path, monkeypatch):
+    """sains.kernels keeps each kernel's parse on disk under the sha256 of its bytes (JSON): read back, the
+    shipped kernels and one with strings, dates and CR LF line ends give the parse's names, values (to the
+    bit) and types, with no parse; the same file changed in one digit, its size and time stamps kept, is
+    parsed again; a damaged cache, or one written for other bytes, is not trusted."""
+    import json
+    import os
+    import shutil
+    import struct
+
+    import sains.kernels as K
+
+    monkeypatch.setenv("SAINS_CACHE_DIR", str(tmp_path / "cache"))
+    odd = tmp_path / "odd.tpc"
+    odd.write_bytes(b"\\begindata\r\nA = ( 1.5D3, -2d-1 ,,+.5E+2 7. -0.0 1D-320 )\r\nC = ( 'x''y' 1 )\r\n"
+                    b"D = ( @2000-JAN-01 2 )\r\n\\begintext\r\n")
+    cases = [K.data_path(n) for n in ("naif0012.tls", "pck00008.tpc", "pck00010.tpc", "pck00011.tpc")] + [odd]
+
+    def read(path):  # the parse itself, of the file read in text mode (no cache)
+        text = Path(path).read_text(encoding="latin-1")
+        out: dict = {}
+        for first, body in K._data_sections(text):
+            K._parse_section(Path(path), first, body, out)
+        return {k: tuple(v) for k, v in out.items()}
+
+    def exact(d):
+        return {k: [(type(x), struct.pack("<d", x) if isinstance(x, float) else x) for x in v] for k, v in d.items()}
+
+    parsed = [read(p) for p in cases]
+    first = [K._read_cached.__wrapped__(str(p), 0, 0) for p in cases]  # parses and writes the cache
+    assert len(list((tmp_path / "cache").glob("kernel-*.json"))) == len(cases)
+    real_parse = K._parse_section
+    monkeypatch.setattr(K, "_parse_section", lambda *a: pytest.fail("parsed again"))
+    for p, ref, one in zip(cases, parsed, first):
+        again = K._read_cached.__wrapped__(str(p), 0, 0)
+        assert exact(one) == exact(ref) == exact(again), p.name
+    assert parsed[-1]["C"] == ("x'y", 1.0) and parsed[-1]["D"] == ("@2000-JAN-01", 2.0)
+    monkeypatch.setattr(K, "_parse_section", real_parse)
+    # the same bytes count: a digit changed, size and times kept, is another content
+    copy = tmp_path / "pck00008.tpc"
+    shutil.copy(cases[1], copy)
+    st = copy.stat()
+    text = copy.read_bytes()
+    assert text.count(b"317.68143   -0.1061") == 1
+    copy.write_bytes(text.replace(b"317.68143   -0.1061", b"317.68144   -0.1061"))
+    os.utime(copy, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert K._read_cached.__wrapped__(str(copy), 0, 0)["BODY499_POLE_RA"][0] == 317.68144
+    # a damaged cache, and one holding another file's parse under this file's name, are parsed past
+    import hashlib
+
+    digest = hashlib.sha256(cases[1].read_bytes()).hexdigest()
+    cache = K._kernel_cache_file(digest)
+    for bad in ("{not json", json.dumps({"sha256": "0" * 64, "variables": {"BODY499_POLE_RA": [0.0]}}),
+                json.dumps({"sha256": digest, "variables": {"BODY499_POLE_RA": [{"x": 1}]}})):
+        cache.write_text(bad)
+        assert exact(K._read_cached.__wrapped__(str(cases[1]), 0, 0)) == exact(parsed[1])
