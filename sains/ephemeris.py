@@ -76,7 +76,7 @@ class _ChebSegment:
     init_s: float  #: TDB seconds past J2000 at the start of the first record
     intlen_s: float  #: record length, s
     n_records: int
-    coef_km: np.ndarray  #: (n_records, 3, n_coef), natural (ascending) order
+    coef_km: np.ndarray  #: (n_records, 3, n_coef), natural (ascending) order: a view of the kernel's records
     start_s: float  #: first covered instant (segment summary), TDB s
     end_s: float  #: last covered instant, TDB s
 
@@ -101,6 +101,22 @@ class _ChebSegment:
         # sains/native/ephemeris.c transcribes it), where a matrix product left the order to BLAS
         pv = np.add.accumulate(c[:, :, None] * np.array(td).reshape(1, n, 2), axis=1)[:, -1]
         return pv[:, 0], pv[:, 1] * (2.0 / self.intlen_s)
+
+
+def _records(coef: np.ndarray) -> np.ndarray:
+    """jplephem's coefficients of a segment (3, n_records, n_coef) as (n_records, 3, n_coef), in place.
+
+    jplephem maps the kernel's file: each record is its midpoint and radius, then the 3 x n_coef
+    coefficients, so the transposed view has a record's coefficients together with a record stride of
+    3 n_coef + 2.  Read in place, a run touches the pages of the few records it uses; a contiguous copy
+    of the fifteen segments of DE421 took 31 ms and 16.8 MB at every start.  A kernel of the other byte
+    order, or a layout without contiguous records, is copied to native doubles as before."""
+    view = np.transpose(coef, (1, 0, 2))
+    if (view.dtype == np.float64 and view.dtype.isnative and view.strides[2] == 8
+            and view.strides[1] == 8 * view.shape[2] and view.strides[0] % 8 == 0
+            and view.strides[0] >= 8 * view.shape[1] * view.shape[2]):
+        return view
+    return np.ascontiguousarray(view, dtype=np.float64)
 
 
 class Ephemeris:
@@ -135,13 +151,13 @@ class Ephemeris:
             self._segments[(seg.center, seg.target)] = _ChebSegment(
                 seg.center, seg.target,
                 (init_jd - J2000_JD_TDB) * SECONDS_PER_DAY, intlen_d * SECONDS_PER_DAY,
-                coef.shape[1], np.ascontiguousarray(np.transpose(coef, (1, 0, 2))),
-                float(seg.start_second), float(seg.end_second))
-        #: the compiled kernel's view of the segments (sains/native/ephemeris.c): per segment its four numbers
+                coef.shape[1], _records(coef), float(seg.start_second), float(seg.end_second))
+        #: the compiled kernel's view of the segments (sains/native/ephemeris.c): per segment its five numbers
         #: and the address of its coefficients, in the segments' order (_seg_index); per targets, the chains' indices
         self._seg_index = {pair: j for j, pair in enumerate(self._segments)}
-        self._seg_table = np.array([(g.init_s, g.intlen_s, g.n_records, g.coef_km.shape[2])
-                                    for g in self._segments.values()], dtype=float).reshape(-1, 4)
+        self._seg_table = np.array([(g.init_s, g.intlen_s, g.n_records, g.coef_km.shape[2],
+                                     g.coef_km.strides[0] // 8) for g in self._segments.values()],
+                                   dtype=float).reshape(-1, 5)
         self._seg_coef = (ctypes.c_void_p * max(len(self._segments), 1))(
             *(g.coef_km.ctypes.data for g in self._segments.values()))
         self._seg_table_at = self._seg_table.ctypes.data

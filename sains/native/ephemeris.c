@@ -6,8 +6,9 @@
  * divmod (CPython's float_divmod), the sums over the coefficients run from the first to the last,
  * each chain's states are added to zeros in the chain's order and the sums turned into metres last.
  *
- * seg: per segment (init_s, intlen_s, n_records, n_coef); coef: per segment the address of its
- * coefficients, n_records x 3 x n_coef doubles (km).  chain: per target the number of its segments,
+ * seg: per segment (init_s, intlen_s, n_records, n_coef, record_stride); coef: per segment the address of
+ * its coefficients (km), record r's 3 x n_coef doubles at coef + r * record_stride (the kernel's own
+ * layout, read in place: 3 n_coef plus the record's midpoint and radius).  chain: per target the number of its segments,
  * then their indices.  pos, vel: n_targets x 3 (m, m/s).  Returns 0, or -1 (a time outside a
  * segment's records, too many coefficients): nothing written, the caller takes the Python path.
  */
@@ -49,6 +50,7 @@ static int cheb_state(const double *sg, const double *coef, double t, double *p,
     double init = sg[0], intlen = sg[1];
     long n_records = (long)sg[2];
     int n = (int)sg[3];
+    long stride = (long)sg[4];
     if (n < 2 || n > CHEB_MAX)
         return -1;
     double fi, offset;
@@ -78,7 +80,7 @@ static int cheb_state(const double *sg, const double *coef, double t, double *p,
         T[k] = t1;
         D[k] = d1;
     }
-    const double *c = coef + index * 3 * n;
+    const double *c = coef + index * stride;
     double scale = 2.0 / intlen;
     for (int i = 0; i < 3; i++) {
         const double *ci = c + i * n;
@@ -107,7 +109,7 @@ int sains_ephemeris(int n_targets, const int *chain, const double *seg, const do
         for (int j = 0; j < k; j++) {
             int s = *c++;
             double sp[3], sv[3];
-            if (cheb_state(seg + 4 * s, coef[s], t, sp, sv))
+            if (cheb_state(seg + 5 * s, coef[s], t, sp, sv))
                 return -1;
             for (int a = 0; a < 3; a++) {
                 p[a] += sp[a];
