@@ -613,6 +613,27 @@ def test_the_ephemeris_kernel_gives_the_python_bits_over_the_span(monkeypatch):
         eph.states(targets, eph.end_tdb_s + 1.0)
 
 
+def test_the_ephemeris_reads_the_kernels_records_in_place_and_copies_another_byte_order():
+    """The segments' coefficients are jplephem's map of the kernel, read in place with the record stride
+    (3 n_coef + 2: a record's midpoint and radius first), not a copy; a kernel of the other byte order is
+    copied to native contiguous doubles of the same values."""
+    from sains.ephemeris import _records, load_ephemeris
+
+    eph = load_ephemeris()
+    for seg in eph._kernel.segments:
+        _, _, coef = seg.load_array()
+        g = eph._segments[(seg.center, seg.target)]
+        assert np.shares_memory(g.coef_km, coef)
+        stride = eph._seg_table[eph._seg_index[(seg.center, seg.target)], 4]
+        assert stride * 8 == g.coef_km.strides[0]
+        if g.n_records > 1:  # (a segment of one record has any stride: its record 0 is all that is read)
+            assert stride == 3 * g.coef_km.shape[2] + 2
+    other = coef.astype(coef.dtype.newbyteorder())
+    copied = _records(other)
+    assert copied.dtype.isnative and copied.flags.c_contiguous and not np.shares_memory(copied, other)
+    assert np.array_equal(copied, np.transpose(coef, (1, 0, 2)))
+
+
 @pytest.mark.parametrize("mode", ["white", "per_star", "none"])
 def test_the_camera_kernel_gives_the_star_cameras_python_bits(mode, monkeypatch):
     """sains_star_measure against StarSensor._measurements in Python: random frames of 1 to 10 stars over
