@@ -54,8 +54,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
-import tempfile
 import warnings
 import zipfile
 from dataclasses import asdict, dataclass, field
@@ -72,7 +70,7 @@ from .ephemeris import Ephemeris, load_ephemeris
 from .errors import SainsInputError, check_finite, check_range
 from .geodesy import azimuth_elevation, cross3, geodetic_to_pf, mat_lm
 from .geodesy import dot3_rows as _dot3  # the order sains/native/apparent.c sums in
-from .kernels import cache_dir
+from .kernels import cache_dir, write_cache_file
 
 __all__ = [
     "Catalogue", "load_catalogue", "catalogue_cache_dir", "HIP2_EPOCH_JD_TT",
@@ -295,18 +293,9 @@ def _read_cache(file: Path, key: str) -> dict[str, np.ndarray] | None:
 
 
 def _write_cache(file: Path, key: str, arrays: dict[str, np.ndarray]) -> None:
-    """Write atomically: a temporary file in the same directory, then rename over the target."""
-    try:
-        file.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=file.parent, prefix=file.name + ".", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, key=np.array(key), **arrays)
-            os.replace(tmp, file)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-    except OSError as exc:  # a read-only cache is not fatal: the catalogue is still returned
+    """Write atomically (:func:`sains.kernels.write_cache_file`)."""
+    exc = write_cache_file(file, lambda fh: np.savez(fh, key=np.array(key), **arrays))
+    if exc is not None:  # a read-only cache is not fatal: the catalogue is still returned
         warnings.warn(f"sains: could not write the catalogue cache {file}: {exc}", RuntimeWarning,
                       stacklevel=3)
 

@@ -401,22 +401,11 @@ def _read_field_cache(digest: str) -> dict | None:
 
 def _write_field_cache(parsed: dict) -> None:
     """Write atomically; a cache that cannot be written only costs the next start a parse."""
-    import tempfile
+    from .kernels import write_cache_file
 
-    file = _field_cache_file(parsed["sha256"])
-    try:
-        file.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=file.parent, prefix=file.name + ".", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, sha256=np.array(parsed["sha256"]), C=parsed["C"], S=parsed["S"],
-                         **{k: np.array(parsed[k]) for k in _FIELD_SCALARS})
-            os.replace(tmp, file)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-    except OSError:
-        pass
+    write_cache_file(_field_cache_file(parsed["sha256"]), lambda fh: np.savez(
+        fh, sha256=np.array(parsed["sha256"]), C=parsed["C"], S=parsed["S"],
+        **{k: np.array(parsed[k]) for k in _FIELD_SCALARS}))
 
 
 @lru_cache(maxsize=16)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .errors import SainsInputError
 
-__all__ = ["read_text_kernel", "data_path", "resolve_kernel", "cache_dir"]
+__all__ = ["read_text_kernel", "data_path", "resolve_kernel", "cache_dir", "write_cache_file"]
 
 _DATA_DIR = Path(__file__).resolve().parent / "data"
 
@@ -43,12 +43,34 @@ def data_path(name: str) -> Path:
 
 
 def cache_dir() -> Path:
-    """Where what is derived from the data files is kept (the catalogue, the parsed gravity fields):
-    ``$SAINS_CACHE_DIR``, else ``~/.cache/sains``."""
+    """Where what is derived from the data files is kept (the catalogue, the parsed gravity fields and
+    kernels): ``$SAINS_CACHE_DIR``, else ``~/.cache/sains``."""
     import os
 
     env = os.environ.get("SAINS_CACHE_DIR")
     return Path(env) if env else Path.home() / ".cache" / "sains"
+
+
+def write_cache_file(file: Path, write) -> OSError | None:
+    """Write a cache file atomically: ``write(fh)`` into a new temporary file beside it (binary), renamed
+    over it.  A cache that cannot be written only costs the next start its derivation again: the error is
+    returned (None when written), for a caller that reports it."""
+    import os
+    import tempfile
+
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=file.parent, prefix=file.name + ".", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                write(fh)
+            os.replace(tmp, file)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError as exc:
+        return exc
+    return None
 
 
 def resolve_kernel(name_or_path: str | Path) -> Path:
@@ -195,24 +217,10 @@ def _read_kernel_cache(digest: str) -> dict[str, tuple] | None:
 
 
 def _write_kernel_cache(digest: str, variables: dict[str, tuple]) -> None:
-    """Write atomically; a cache that cannot be written only costs the next start a parse."""
     import json
-    import os
-    import tempfile
 
-    file = _kernel_cache_file(digest)
-    try:
-        file.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=file.parent, prefix=file.name + ".", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump({"sha256": digest, "variables": variables}, fh, separators=(",", ":"))
-            os.replace(tmp, file)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-    except OSError:
-        pass
+    text = json.dumps({"sha256": digest, "variables": variables}, separators=(",", ":"))
+    write_cache_file(_kernel_cache_file(digest), lambda fh: fh.write(text.encode("utf-8")))
 
 
 @lru_cache(maxsize=16)
