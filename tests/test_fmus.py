@@ -455,5 +455,12 @@ def test_the_shim_makes_the_steps_as_pythonfmu_does(fmus, tmp_path, name):
     n1 = len(a.messages)
     assert a.status(f.doStep, 1.0, 1.0) == 3  # the instance holds its failure, and names it again
     assert any(first[0] in m for s, m in a.messages[n1:] if s >= 3)
+    # fmi2Reset: pythonfmu makes a new slave, which hands the shim its own step function (the old one's
+    # slave is gone); it steps again from the start
+    f.reset()
+    assert fn(a.fmu.component) == 1
+    a.initialised()
+    f.doStep(0.0, 1.0)
+    assert last_ok() == 1.0
     f.terminate()
     f.freeInstance()
