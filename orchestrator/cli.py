@@ -174,6 +174,7 @@ def cmd_run(argv: list[str]) -> int:
 
 def _run(args, figures) -> int:
     """:func:`cmd_run` once the arguments are parsed (``figures``: the figure helper, or None)."""
+    from .outdir import check_out_dir
     from .run import prepare_out_dir, run_scenario
 
     scn = load_scenario(args.scenario)
@@ -191,11 +192,12 @@ def _run(args, figures) -> int:
         figures.close()  # a short in-process run is over before the helper has matplotlib: drawn here
         figures = None
     paths = None
+    out = check_out_dir(args.out, scn.name)  # a used output directory is refused before an FMU is built
     if args.backend == "fmu":  # build or check every FMU, and the swaps' parameters, before anything is written
         from .system import build_system, fmu_sources
         paths = fmu_sources(scn)
         build_system(scn, paths)
-    out = prepare_out_dir(args.out, scn.name)
+    out = prepare_out_dir(out, scn.name)
     res = run_scenario(scn, out, backend=args.backend, progress=True, plot=not args.no_plot,
                        realtime_factor=args.realtime, checkpoint_every_s=args.checkpoint_every_s,
                        record_sensors=args.record_sensors, fmu_paths=paths,  # checked once, not again

@@ -77,8 +77,9 @@ def default_out(root: Path, name: str) -> Path:
     return out
 
 
-def prepare_out_dir(out: Path | None, scenario_name: str, results_root: Path = Path("results")) -> Path:
-    """A fresh output directory; an existing non-empty one is refused (earlier results stay intact)."""
+def check_out_dir(out: Path | None, scenario_name: str, results_root: Path = Path("results")) -> Path:
+    """The output directory a run would use, refused if it exists and is not empty (earlier results stay
+    intact); nothing is made yet (a caller checks it before any other work writes, e.g. an FMU build)."""
     out = default_out(results_root, scenario_name) if out is None else check_path("out", out)
     try:
         busy = out.exists() and (not out.is_dir() or any(out.iterdir()))
@@ -87,7 +88,12 @@ def prepare_out_dir(out: Path | None, scenario_name: str, results_root: Path = P
     if busy:
         raise SainsInputError("out", str(out), "already exists and is not empty; choose a new directory "
                               "(earlier results are never overwritten)")
-    return make_writable_dir(out)
+    return out
+
+
+def prepare_out_dir(out: Path | None, scenario_name: str, results_root: Path = Path("results")) -> Path:
+    """A fresh output directory (:func:`check_out_dir`, then made)."""
+    return make_writable_dir(check_out_dir(out, scenario_name, results_root))
 
 
 @contextlib.contextmanager

@@ -55,6 +55,23 @@ def test_short_run_writes_csv_json_png(tmp_path):
     assert json.loads((out / "summary.json").read_text())["seed"] == 7
 
 
+def test_a_used_output_directory_is_refused_before_the_fmus_are_built(tmp_path):
+    """With FMUs (the default backend), an output directory that holds results is refused in one line,
+    exit 2, before the FMUs are built: a fresh build directory stays unmade and the results untouched."""
+    import os
+
+    out = tmp_path / "earlier"
+    out.mkdir()
+    (out / "summary.json").write_text("{}")
+    build = tmp_path / "fmus"
+    r = subprocess.run([sys.executable, "-m", "orchestrator.cli", "mars_mimu", "--duration-s", "2", "--out",
+                        str(out)], capture_output=True, text=True, timeout=600, cwd=tmp_path,
+                       env=dict(os.environ, SAINS_BUILD_DIR=str(build)))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and f"out='{out}'" in r.stderr
+    assert not build.exists() and not (tmp_path / "build").exists()
+    assert [p.name for p in out.iterdir()] == ["summary.json"] and (out / "summary.json").read_text() == "{}"
+
+
 def test_same_seed_same_answer_and_other_seed_differs():
     scn = load_scenario("moon_ln100s").with_overrides(duration_s=10.0)
     a = run_scenario(scn, None, write=False, plot=False).table
