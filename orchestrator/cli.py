@@ -175,7 +175,7 @@ def cmd_run(argv: list[str]) -> int:
 def _run(args, figures) -> int:
     """:func:`cmd_run` once the arguments are parsed (``figures``: the figure helper, or None)."""
     from .outdir import check_out_dir
-    from .run import prepare_out_dir, run_scenario
+    from .run import prepare_out_dir, run_scenario, run_steps
 
     scn = load_scenario(args.scenario)
     scn = scn.with_overrides(seed=args.seed, duration_s=args.duration_s, coupling=args.coupling)
@@ -192,6 +192,7 @@ def _run(args, figures) -> int:
         figures.close()  # a short in-process run is over before the helper has matplotlib: drawn here
         figures = None
     paths = None
+    run_steps(scn, args.checkpoint_every_s, bool(args.realtime) or args.record_sensors)  # whole numbers of steps
     out = check_out_dir(args.out, scn.name)  # a used output directory is refused before an FMU is built
     if args.backend == "fmu":  # build or check every FMU, and the swaps' parameters, before anything is written
         from .system import build_system, fmu_sources

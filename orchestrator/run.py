@@ -28,7 +28,7 @@ from .ssp import read_ssd, write_ssd
 from .truth import models
 from .system import build_system, fmu_sources, make_adapters, required_interface, swap_component
 
-__all__ = ["RunResult", "run_scenario", "resume_run", "ScenarioRun", "prepare_out_dir", "SensorLog",
+__all__ = ["RunResult", "run_scenario", "resume_run", "ScenarioRun", "run_steps", "prepare_out_dir", "SensorLog",
            "build_system", "fmu_sources", "make_adapters", "required_interface", "swap_component"]
 
 
@@ -101,6 +101,27 @@ def _make_master(system, backend: str, coupling: str, dt: float, adapters_factor
     return Master(system, adapters, dt, coupling), adapters
 
 
+def run_steps(scn: Scenario, checkpoint_every_s: float | None = None, single: bool = False,
+              substeps: int | None = None) -> tuple[int, float, int, int | None]:
+    """A run's sub-steps per communication step, that step (s), the number of steps and the checkpoint
+    interval in steps (or None), checked: the duration and the interval whole numbers of steps (a
+    caller checks them before it writes anything; ``single``: one sub-step, a live or recorded run)."""
+    s = scn["scenario"]
+    sub = run_substeps(scn, checkpoint_every_s, single=single) if substeps is None else int(substeps)
+    dt = s["step_size_s"] * sub
+    n_total = int(round(s["duration_s"] / dt))
+    if abs(n_total * dt - s["duration_s"]) > 1e-9 * max(1.0, s["duration_s"]):
+        raise SainsInputError("scenario scenario.duration_s", s["duration_s"],
+                              f"must be a whole number of steps of {dt:g} s")
+    every = None
+    if checkpoint_every_s is not None:
+        every = round(checkpoint_every_s / dt)
+        if every < 1 or abs(every * dt - checkpoint_every_s) > 1e-9 * max(1.0, checkpoint_every_s):
+            raise SainsInputError("checkpoint-every-s", checkpoint_every_s,
+                                  f"must be a positive whole number of steps of {dt:g} s")
+    return sub, dt, n_total, every
+
+
 class ScenarioRun:
     """One scenario run: start (or resume), advance with checkpoints, finish with outputs."""
 
@@ -125,21 +146,8 @@ class ScenarioRun:
         self.record_sensors = record_sensors
         s = scn["scenario"]
         #: steps of step_size_s per communication step (given: a resumed run's, or 1 for a live rig)
-        self.substeps = (run_substeps(scn, checkpoint_every_s, single=bool(realtime_factor) or record_sensors)
-                         if substeps is None else int(substeps))
-        self.dt = s["step_size_s"] * self.substeps
-        self.n_total = int(round(s["duration_s"] / self.dt))
-        if abs(self.n_total * self.dt - s["duration_s"]) > 1e-9 * max(1.0, s["duration_s"]):
-            raise SainsInputError("scenario scenario.duration_s", s["duration_s"],
-                                  f"must be a whole number of steps of {self.dt:g} s")
-        if checkpoint_every_s is not None:
-            every = round(checkpoint_every_s / self.dt)
-            if every < 1 or abs(every * self.dt - checkpoint_every_s) > 1e-9 * max(1.0, checkpoint_every_s):
-                raise SainsInputError("checkpoint-every-s", checkpoint_every_s,
-                                      f"must be a positive whole number of steps of {self.dt:g} s")
-            self.ckpt_every = every
-        else:
-            self.ckpt_every = None
+        self.substeps, self.dt, self.n_total, self.ckpt_every = run_steps(
+            scn, checkpoint_every_s, bool(realtime_factor) or record_sensors, substeps)
         self.rec_every = max(1, int(round(s["record_interval_s"] / self.dt)))
         self.status = RunStatus()
         self.failed_initialising = False  # a component's initialisation failed (nothing was stepped)

@@ -57,7 +57,8 @@ def test_short_run_writes_csv_json_png(tmp_path):
 
 def test_a_used_output_directory_is_refused_before_the_fmus_are_built(tmp_path):
     """With FMUs (the default backend), an output directory that holds results is refused in one line,
-    exit 2, before the FMUs are built: a fresh build directory stays unmade and the results untouched."""
+    exit 2, before the FMUs are built: a fresh build directory stays unmade and the results untouched; a
+    duration of no whole number of steps is refused before the output directory is made."""
     import os
 
     out = tmp_path / "earlier"
@@ -70,6 +71,13 @@ def test_a_used_output_directory_is_refused_before_the_fmus_are_built(tmp_path):
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and f"out='{out}'" in r.stderr
     assert not build.exists() and not (tmp_path / "build").exists()
     assert [p.name for p in out.iterdir()] == ["summary.json"] and (out / "summary.json").read_text() == "{}"
+    # a duration that is not a whole number of steps is refused before the output directory is made
+    fresh = tmp_path / "fresh"
+    r = subprocess.run([sys.executable, "-m", "orchestrator.cli", "mars_mimu", "--duration-s", "10.05", "--out",
+                        str(fresh)], capture_output=True, text=True, timeout=600, cwd=tmp_path,
+                       env=dict(os.environ, SAINS_BUILD_DIR=str(build)))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "duration_s=10.05" in r.stderr
+    assert not fresh.exists() and not build.exists()
 
 
 def test_same_seed_same_answer_and_other_seed_differs():
