@@ -452,6 +452,7 @@ def test_the_shim_makes_the_steps_as_pythonfmu_does(fmus, tmp_path, name):
     assert a.status(f.doStep, 1.0, -1.0) == 3
     first = [m for s, m in a.messages[n0:] if s >= 3]
     assert first and first[0].startswith(f"{name}_step: doStep at t=1 s: ")
+    assert last_ok() == 1.0  # a failed step leaves the last successful time where it was
     n1 = len(a.messages)
     assert a.status(f.doStep, 1.0, 1.0) == 3  # the instance holds its failure, and names it again
     assert any(first[0] in m for s, m in a.messages[n1:] if s >= 3)

@@ -514,7 +514,8 @@ int sains_shim_direct(fmi2Component c) { return c && ((Shim *)c)->direct ? 1 : 0
  * the shim passes the same call on to pythonfmu, whose doStep refuses a failed slave and reports the
  * messages and the failure as before (fmi2Error).  A call that does not reach the slave (the arguments
  * could not be made) goes to pythonfmu too.  The shim keeps the end of its last step for
- * fmi2GetRealStatus(fmi2LastSuccessfulTime), which pythonfmu sets in its own doStep. */
+ * fmi2GetRealStatus(fmi2LastSuccessfulTime), which pythonfmu sets in its own doStep (and keeps, as
+ * pythonfmu does, through a failed step). */
 typedef int (*GilEnsureFn)(void);
 typedef void (*GilReleaseFn)(int);
 typedef void *(*CallFunctionFn)(void *, const char *, ...);
@@ -787,8 +788,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPri
             return fmi2OK;
         }
     }
-    sh->direct_last = 0;
-    return S(p_fmi2DoStep(sh->py, t, h, noPrior));
+    fmi2Status s = S(p_fmi2DoStep(sh->py, t, h, noPrior));
+    if (s != fmi2Error) sh->direct_last = 0; /* pythonfmu made (or discarded) the step: its record is the newer */
+    return s;
 }
 fmi2Status fmi2CancelStep(fmi2Component c) { return S(p_fmi2CancelStep(C(c))); }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) { return S(p_fmi2GetStatus(C(c), k, v)); }
