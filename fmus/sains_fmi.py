@@ -311,13 +311,10 @@ class SainsSlave(Fmi2Slave):
             raise
 
     def do_step(self, current_time, step_size):
-        if self.failed:
+        """pythonfmu's doStep (an FMU whose shim makes no direct steps, and a failed step the shim passes
+        on): :meth:`_step_direct`, its failure raised for pythonfmu to report."""
+        if self._step_direct(float(current_time), float(step_size)):
             raise RuntimeError(self.failed)
-        try:
-            self.block.do_step(float(current_time), float(step_size))
-        except Exception as exc:
-            self._fail(f"doStep at t={current_time:g} s", exc)
-            raise
         return True
 
     def _step_direct(self, current_time: float, step_size: float) -> int:
