@@ -34,7 +34,7 @@ from orchestrator.master import reader as master_reader, writer as master_writer
 from orchestrator.run import fmu_sources, make_adapters, run_scenario
 from orchestrator.scenario import load_scenario, run_substeps
 
-from interleave import interleaved  # benchmarks/interleave.py, beside this script
+from interleave import HERE, add_tree_options, interleaved, trees_of  # benchmarks/interleave.py, beside this script
 
 
 class Timed:
@@ -86,9 +86,6 @@ def timed_run(scn, backend: str) -> tuple[float, dict, float]:
     return time.perf_counter() - t0, clock, res.summary["wall_s"]
 
 
-HERE = Path(__file__).resolve().parents[1]
-
-
 def whole_process(tree: Path, scenario: str, duration_s: float, backend: str, work: Path,
                   k: int) -> tuple[float, float, float]:
     """Wall time (s), run-loop wall time (s) and peak RSS (MB) of ``orchestrate`` in a fresh interpreter."""
@@ -111,13 +108,10 @@ def whole_process(tree: Path, scenario: str, duration_s: float, backend: str, wo
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--scenario", default="mars_mimu")
-    ap.add_argument("--duration-s", type=float, default=1000.0)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--baseline", type=Path, help="another source tree to time alongside this one")
+    add_tree_options(ap, repeat=3)
     ap.add_argument("--no-fmi-cost", action="store_true", help="skip the per-component FMI cost")
     a = ap.parse_args()
-    trees = [HERE] + ([a.baseline.resolve()] if a.baseline else [])
+    trees = trees_of(a)
     backends = ("inprocess", "fmu")
     with tempfile.TemporaryDirectory(prefix="sains-bench-") as tmp:
         res, load0, load1 = interleaved(

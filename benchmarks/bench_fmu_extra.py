@@ -30,9 +30,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from interleave import interleaved  # benchmarks/interleave.py, beside this script
+from interleave import add_tree_options, interleaved, trees_of  # benchmarks/interleave.py, beside this script
 
-HERE = Path(__file__).resolve().parents[1]
 PHASES = ("import orchestrator", "build check", "import pythonfmu", "import fmpy", "first FMU",
           "other FMUs", "initialisation", "run loop", "outputs")
 
@@ -128,10 +127,7 @@ def instructions(tree: Path, backend: str, scenario: str, duration_s: float, wor
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--scenario", default="mars_mimu")
-    ap.add_argument("--duration-s", type=float, default=1000.0)
-    ap.add_argument("--repeat", type=int, default=9)
-    ap.add_argument("--baseline", type=Path, help="another source tree to time alongside this one")
+    add_tree_options(ap, repeat=9)
     ap.add_argument("--instructions", action="store_true",
                     help="count each backend's instructions once (valgrind) instead of timing the phases")
     ap.add_argument("--child", choices=("inprocess", "fmu"), help=argparse.SUPPRESS)
@@ -140,7 +136,7 @@ def main() -> None:
     if a.child:
         child(a.child, a.scenario, str(a.duration_s), a.out)
         return
-    trees = [HERE] + ([a.baseline.resolve()] if a.baseline else [])
+    trees = trees_of(a)
     backends = ("inprocess", "fmu")
     if a.instructions:
         with tempfile.TemporaryDirectory(prefix="sains-bench-") as tmp:

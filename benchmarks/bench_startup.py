@@ -24,10 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from interleave import interleaved  # benchmarks/interleave.py, beside this script
-
-HERE = Path(__file__).resolve().parents[1]
-
+from interleave import add_tree_options, interleaved, trees_of  # benchmarks/interleave.py, beside this script
 
 def one_run(tree: Path, backend: str, scenario: str, work: Path, k: int) -> float:
     out = work / f"{tree.name}-{backend}-{k}"
@@ -43,11 +40,9 @@ def one_run(tree: Path, backend: str, scenario: str, work: Path, k: int) -> floa
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--scenario", default="mars_mimu")
-    ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--baseline", type=Path, help="another source tree to time alongside this one")
+    add_tree_options(ap, repeat=7, duration_s=False)
     a = ap.parse_args()
-    trees = [HERE] + ([a.baseline.resolve()] if a.baseline else [])
+    trees = trees_of(a)
     backends = ("inprocess", "fmu")
     with tempfile.TemporaryDirectory(prefix="sains-startup-") as tmp:
         # each tree builds and unzips its FMUs in its own working directory (the untimed first run)
