@@ -1,6 +1,6 @@
 """Compiled kernels of the hot paths: optional, and bit for bit the Python reference.
 
-Eleven C files, transcriptions of Python functions that stay the reference:
+Twelve C files, transcriptions of Python functions that stay the reference:
 
 * ``mechanization.c``: the filter's corrections of the increments and its mechanization of a case at
   rest over the IMU intervals of a communication step (:meth:`sains.ekf.SainsEkf.propagate_intervals`);
@@ -31,7 +31,10 @@ Eleven C files, transcriptions of Python functions that stay the reference:
   and noise from the normals its generator drew (``sains.blocks.star_sensor.StarSensor._measurements``):
   the truth's model;
 * ``outputs.c``: the filter block's outputs of its estimate and covariance, written into its store
-  (``sains.blocks.ekf.SainsEkfBlock._write``: ``SainsEkf.sigmas``, ``position_cov_enu_m2``, ``healthy``).
+  (``sains.blocks.ekf.SainsEkfBlock._write``: ``SainsEkf.sigmas``, ``position_cov_enu_m2``, ``healthy``);
+* ``floatrepr.c``: rows of doubles as the CSV lines of their Python ``repr`` (the shortest decimal that
+  reads back to the double, by Schubfach, with the powers of ten of ``pow10_table.h``), for the results'
+  time series (``orchestrator.stream.csv_bytes``): the same bytes as ``repr``.
 
 ``pip install`` compiles them into ``_kernels*.so`` beside this file (``[tool.setuptools]
 ext-modules`` in ``pyproject.toml``; ``optional``: without a C compiler the install goes on without
@@ -68,6 +71,7 @@ __all__ = [
     "APPARENT_TURN",
     "CAMERA_PARAM_SIZE",
     "COVARIANCE_DUE",
+    "CSV_ROWS",
     "DONE",
     "EPHEMERIS",
     "FILTER_OUTPUTS",
@@ -83,6 +87,7 @@ __all__ = [
     "PROPAGATE",
     "PROPAGATE_LAYOUT",
     "PROPAGATE_SIZE",
+    "REPR_MAX",
     "SENSE_STATIC",
     "SENSING_SIZE",
     "SH_MAX_DEGREE",
@@ -106,7 +111,7 @@ __all__ = [
 
 #: the kernels' interface version (``SAINS_NATIVE_VERSION`` in mechanization.c): a library of another
 #: version (a stale build) is not used
-VERSION = 7
+VERSION = 8
 #: why ``sains_mechanize`` returned (mechanization.c)
 DONE, COVARIANCE_DUE, TURNING, GRAVITY_MOVE = 0, 1, 2, 3
 #: the lengths of its state and parameter arrays (mechanization.c's ST_LAST and P_LAST)
@@ -143,6 +148,8 @@ OUTPUT_SLOTS = 53 + 9 + 3 + 10 + 44
 STAR_FRAME_PARAM_SIZE = 6
 #: the length of ``sains_star_measure``'s array of the frame's constants (camera.c's CM_LAST)
 CAMERA_PARAM_SIZE = 23
+#: the most bytes of one value's repr in ``sains_csv_rows``'s lines (floatrepr.c's sains_repr_max)
+REPR_MAX = 24
 #: the switches of ``sains_apparent`` (apparent.c's AP_*), read from the library (0 without it)
 APPARENT_PROPER_MOTION = APPARENT_PARALLAX = APPARENT_ABERRATION = APPARENT_TURN = 0
 #: the length of apparent.c's frame before the deflectors (FM_DEFL), of a deflector's part (DF_LAST) and the
@@ -154,7 +161,7 @@ _APPARENT_ROW = 7
 _HERE = Path(__file__).resolve().parent
 
 
-_P, _I, _D = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+_P, _I, _D, _L = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_long
 #: the kernels, each once: its name here, its C function, and that function's result and argument types
 _SIGNATURES = (
     ("MECHANIZATION", "sains_mechanize", _I, [_P] * 7 + [_I, _P]),
@@ -172,6 +179,7 @@ _SIGNATURES = (
     ("STAR_MEASURE", "sains_star_measure", None, [_I, _P, _P, _I, _P, _I, _P, _P, _P]),
     ("FILTER_OUTPUTS", "sains_filter_outputs", _I, [_P, _P, _P, _D, _D, _P, _P]),
     ("STAR_FRAME_SETUP", "sains_star_frame_setup", _I, [_P] * 4 + [_I] + [_P] * 4),
+    ("CSV_ROWS", "sains_csv_rows", _L, [_L, _L, _P, ctypes.c_char, ctypes.c_char_p, _I, _P, _L]),
 )
 
 
@@ -210,7 +218,7 @@ def _load() -> tuple[dict, str]:
                     or lib.sains_imu_param_size() != IMU_PARAM_SIZE
                     or lib.sains_gravity_samples_size() != GRAVITY_SAMPLES_SIZE
                     or lib.sains_camera_param_size() != CAMERA_PARAM_SIZE
-                    or lib.sains_outputs_slots() != OUTPUT_SLOTS
+                    or lib.sains_outputs_slots() != OUTPUT_SLOTS or lib.sains_repr_max() != REPR_MAX
                     or lib.sains_star_frame_size() != UPDATE_MAX_STARS * 100 + STAR_FRAME_PARAM_SIZE):
                 continue
             kernels = {}
@@ -239,7 +247,7 @@ def _load() -> tuple[dict, str]:
 _KERNELS, _STATUS = _load()
 (MECHANIZATION, SH_SCALAR, GRAVITY_SAMPLES, UPDATE_SMALL, UPDATE_STARS, STAR_PREDICTIONS, INJECT_RESET, PROPAGATE,
  SENSE_STATIC, IMU_INCREMENTS, APPARENT, EPHEMERIS, STAR_MEASURE, FILTER_OUTPUTS,
- STAR_FRAME_SETUP) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
+ STAR_FRAME_SETUP, CSV_ROWS) = (_KERNELS.get(name) for name, *_ in _SIGNATURES)
 
 
 def describe() -> str:

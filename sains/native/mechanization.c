@@ -19,7 +19,7 @@
 
 #include "quaternion.h"
 
-#define SAINS_NATIVE_VERSION 7
+#define SAINS_NATIVE_VERSION 8
 
 /* the navigation state and the accumulators (st), in this order */
 enum { ST_LAT, ST_LON, ST_H, ST_VE, ST_VN, ST_VU, ST_QX, ST_QY, ST_QZ, ST_QW, ST_T_NAV, ST_ACC_DT,
