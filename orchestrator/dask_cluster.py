@@ -21,9 +21,29 @@ from pathlib import Path
 
 from sains.errors import SainsInputError
 
-__all__ = ["connect", "probe", "tls_security", "TIMEOUT_S", "check_address"]
+__all__ = ["connect", "probe", "tls_security", "TIMEOUT_S", "check_address", "LOCAL_QUIET", "LOCAL_NO_DASHBOARD"]
 
 TIMEOUT_S = 8.0  #: connect and handshake timeout of an existing scheduler (s)
+
+#: the LocalCluster's housekeeping, at intervals that suit a study of runs of a second or more (an
+#: existing scheduler keeps its own configuration).  Its processes pass it to the workers they start.
+#: distributed's defaults kept an idle cluster of two workers at 9.6-11.4 % of a core (the event loop's
+#: tick every 20 ms in the scheduler, the nannies and the workers, above all; the nannies' memory check
+#: every 100 ms), taken from the runs when both vCPUs work; with these, 1.6-2.0 %
+#: (``benchmarks/bench_montecarlo.py --idle``).  The tick only times the event loop (its warning of an
+#: unresponsive loop comes from the same check), the memory check still stops a worker past its limit
+#: within a second.  Work stealing stays: it evens out a study's last tasks.
+LOCAL_QUIET = {
+    "distributed.admin.tick.interval": "500ms",  # distributed's default 20ms
+    "distributed.worker.memory.monitor-interval": "1s",  # default 100ms
+}
+#: without a dashboard: nobody reads the workers' statistical profiler, which samples every thread's
+#: stack every 10 ms and holds the GIL to do it (measured: runs 5-15 % slower), nor the system monitor
+#: (its CPU and memory series are the dashboard's)
+LOCAL_NO_DASHBOARD = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",  # default 500ms
+}
 _SCHEMES = ("tcp", "tls")
 
 
@@ -131,12 +151,11 @@ def connect(scheduler: str | None, workers: int | None, security=None, dashboard
     n = workers or 2
     kw = dict(n_workers=n, threads_per_worker=1, processes=True, silence_logs=40)
     if dashboard:
-        cluster = LocalCluster(dashboard_address="127.0.0.1:8787", **kw)
+        with dask.config.set(LOCAL_QUIET):
+            cluster = LocalCluster(dashboard_address="127.0.0.1:8787", **kw)
         print(f"orchestrate: Dask dashboard at {cluster.dashboard_link}")
     else:
-        # without a dashboard nobody reads the workers' statistical profiler, which samples every
-        # thread's stack every 10 ms and holds the GIL to do it (measured: runs 5-15 % slower)
-        with _no_http_server(), dask.config.set({"distributed.worker.profile.enabled": False}):
+        with _no_http_server(), dask.config.set({**LOCAL_QUIET, **LOCAL_NO_DASHBOARD}):
             cluster = LocalCluster(dashboard_address=None, preload=["orchestrator.dask_nohttp"],
                                    **kw)
     return Client(cluster), cluster

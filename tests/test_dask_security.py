@@ -76,6 +76,32 @@ def test_local_cluster_opens_no_http_port_without_dashboard():
         cluster.close()
 
 
+def test_the_local_cluster_keeps_house_at_its_own_intervals_in_every_process():
+    """The scheduler, the nanny and the worker process each run their event loop's tick every 500 ms
+    (LOCAL_QUIET, not distributed's 20 ms), the nanny checks the worker's memory every second, and the
+    worker process, which distributed starts in a new interpreter, received that configuration; this
+    process's own configuration is left as it was."""
+    import dask
+
+    from orchestrator.dask_cluster import LOCAL_QUIET
+
+    before = dask.config.get("distributed.admin.tick.interval")
+    client, cluster = connect(None, 1)
+    try:
+        assert LOCAL_QUIET["distributed.admin.tick.interval"] == "500ms"
+        assert cluster.scheduler.periodic_callbacks["tick"].callback_time == 500.0
+        (nanny,) = cluster.workers.values()
+        assert nanny.periodic_callbacks["tick"].callback_time == 500.0
+        assert nanny.periodic_callbacks["memory_monitor"].callback_time == 1000.0
+        seen = client.run(lambda dask_worker: (dask_worker.periodic_callbacks["tick"].callback_time,
+                                               dask.config.get("distributed.worker.profile.enabled")))
+        assert list(seen.values()) == [(500.0, False)]
+    finally:
+        client.close()
+        cluster.close()
+    assert dask.config.get("distributed.admin.tick.interval") == before
+
+
 def _certs(tmp):
     """A CA and a certificate signed by it (for the scheduler and the client), with openssl."""
     def run(*args):
