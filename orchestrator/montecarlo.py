@@ -215,7 +215,11 @@ def summarize(out_dir: Path, scn: Scenario, n_runs: int, seeds: list[int], wall_
         meta = json.loads(js.read_text())
         if meta["seed"] != seeds[k]:
             raise SainsInputError("out", str(out_dir), f"run {k} has seed {meta['seed']}, expected {seeds[k]}")
-        runs.append(read_timeseries(csv))
+        try:
+            runs.append(read_timeseries(csv))
+        except (OSError, ValueError) as exc:
+            raise SainsInputError("out", str(out_dir), f"holds an unreadable run {k} ({csv.name}: {exc}); move "
+                                  "that run's two files away and the same command computes it again") from None
     n_t = min(len(r["time_s"]) for r in runs)
     runs = [{c: v[:n_t] for c, v in r.items()} for r in runs]
     c = consistency(runs)

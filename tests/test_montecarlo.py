@@ -205,6 +205,21 @@ def test_directory_of_another_scenario_is_refused(tmp_path):
     assert np.isfinite(json.loads((out / "montecarlo.json").read_text())["anees"])
 
 
+def test_an_unreadable_run_is_named_in_one_line_and_nothing_is_lost(tmp_path):
+    """A run's CSV damaged after the study (a line of other length): the summary names the run, the file
+    and what is wrong, exits 2, and leaves the study's files as they were."""
+    out = tmp_path / "s"
+    run_study("mars_mimu", 2, out, workers=1, duration_s=5.0)
+    bad = out / "runs" / "0001.csv"
+    bad.write_bytes(bad.read_bytes() + b"garbage,1\r\n")
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    r = orchestrate("mars_mimu", "--monte-carlo", "2", "--duration-s", "5", "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "run 1" in lines[0] and "0001.csv" in lines[0] and "not rows of" in lines[0], lines
+    assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before
+
+
 def test_runs_per_task_keeps_the_tail_short():
     from orchestrator.montecarlo import MAX_TASK_FRACTION, runs_per_task
 
