@@ -64,7 +64,7 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--record-sensors", action="store_true",
                    help="write DIR/sensor_log.csv: every step's sensor outputs, for replay into the filter")
     p.add_argument("--no-plot", action="store_true", help="skip position_errors.png")
-    from .hil import DEFAULT_LISTEN
+    from .hil_ports import DEFAULT_LISTEN  # not .hil: the figure helper starts before numpy's import
 
     p.add_argument("--hil", nargs="?", const=DEFAULT_LISTEN, default=None, metavar="HOST:PORT",
                    help="hardware in the loop (in-process): the filter takes the sensors from a live UDP stream "

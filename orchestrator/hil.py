@@ -34,14 +34,12 @@ from sains.errors import SainsInputError
 from sains.packets import NAV_VARIABLES, TYPE_IDS, encode
 from sains.udp_feed import SLACK_S
 
+from .hil_ports import DEFAULT_LISTEN, NAV_OFFSET, PORT_OFFSETS
 from .master import ComponentError, InProcessComponent
 
 __all__ = ["PORT_OFFSETS", "NAV_OFFSET", "DEFAULT_LISTEN", "stream_adapters", "run_hil", "cmd_hil", "percentiles_ms",
            "parse_hostport", "sensor_outputs"]
 
-PORT_OFFSETS = {"imu": 0, "star_sensor": 1, "altimeter": 2, "odometer": 3}
-NAV_OFFSET = 4
-DEFAULT_LISTEN = "127.0.0.1:47100"
 
 
 def parse_hostport(text: str, field: str) -> tuple[str, int]:

@@ -52,3 +52,19 @@ def test_a_helper_closed_without_a_request_ends_and_draws_nothing(tmp_path):
     assert proc.poll() is not None
     assert helper.draw(tmp_path, tmp_path / "none.csv", ["time_s"], "t", "n") == "it was closed"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_helper_starts_before_the_run_imports_numpy():
+    """``orchestrate SCENARIO`` starts the figure helper as soon as its arguments are parsed, so that
+    matplotlib's import (0.25-0.45 s here) runs beside the run's own imports: the parser and the helper's
+    start must not import numpy or the blocks (the hardware-in-the-loop default port comes from
+    orchestrator.hil_ports, not orchestrator.hil, which imported them and held the helper back 0.13-0.15 s)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, orchestrator.cli as c, orchestrator.figures\n"
+            "c._run_parser().parse_args(['mars_mimu'])\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numpy', 'scipy', 'matplotlib') "
+            "or m.startswith('sains.blocks')))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "[]", r.stdout
