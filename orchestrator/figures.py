@@ -3,9 +3,10 @@
 Importing matplotlib and setting up the first figure take about 0.4 s: half of a short run's
 start (``orchestrate mars_mimu --duration-s 1``).  ``orchestrate SCENARIO`` therefore starts this
 module as a second process (``python -m orchestrator.figures``) before it loads the scenario.  The
-helper imports matplotlib and draws a throw-away figure (the fonts and the renderer set up) on
-another core while the run goes on, then waits for one line on its standard input: JSON naming the
-output directory, the written time series, its plotted columns, the title and the scenario.  It draws
+helper imports matplotlib and, unless the request is already waiting, draws a throw-away figure (the
+fonts and the renderer set up) on another core while the run goes on, then waits for one line on its
+standard input: JSON naming the output directory, the written time series, its plotted columns, the
+title and the scenario.  It draws
 :func:`draw_run_figures` from that file, the same function and the same columns as the run would
 itself, prints ``ok`` and exits.  The request names files and a title: no code comes from it.
 
@@ -91,6 +92,19 @@ class FigureHelper:
             proc.communicate()
 
 
+def _request_waiting() -> bool:
+    """Whether the run has already sent its request (a short run ends before matplotlib's import does):
+    then the warm-up figure, 40-50 ms, would only delay the real one."""
+    if os.name != "posix":
+        return False  # select takes no pipes elsewhere: warm up as before
+    import select
+
+    try:
+        return bool(select.select([sys.stdin], [], [], 0.0)[0])
+    except (OSError, ValueError):
+        return False
+
+
 def _serve() -> int:
     """The helper's side: set matplotlib up, then draw the one request on standard input."""
     import io
@@ -100,9 +114,10 @@ def _serve() -> int:
 
     from .results import new_figure
 
-    fig = new_figure((2, 2))  # matplotlib imported, the fonts and the renderer set up
-    fig.subplots(3, 1, sharex=True)[0].plot([0.0, 1.0], [0.0, 1.0], label="x")
-    fig.savefig(io.BytesIO(), format="png", dpi=20)
+    fig = new_figure((2, 2))  # matplotlib imported
+    if not _request_waiting():  # the run goes on: set the fonts and the renderer up meanwhile
+        fig.subplots(3, 1, sharex=True)[0].plot([0.0, 1.0], [0.0, 1.0], label="x")
+        fig.savefig(io.BytesIO(), format="png", dpi=20)
     line = sys.stdin.readline()
     if not line.strip():
         return 0  # the run ended without figures
