@@ -128,5 +128,15 @@ def _serve() -> int:
     return 0
 
 
+def _main() -> None:
+    """The helper process: :func:`_serve`, then an exit without the interpreter's teardown (its figures
+    are written and renamed, its answer flushed; the run waits for the exit, and tearing matplotlib's
+    objects down took it 86-161 ms, median 141, against 12 ms for this exit)."""
+    code = _serve()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(_serve())
+    _main()
