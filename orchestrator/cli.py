@@ -161,9 +161,11 @@ def cmd_run(argv: list[str]) -> int:
     if not args.scenario:
         _run_parser().error("a scenario is required (see --list)")
     figures = None
-    if (not args.no_plot and args.hil is None and args.monte_carlo is None
-            and (args.backend == "fmu" or args.duration_s is None or args.duration_s >= FIGURE_HELPER_MIN_S)):
-        from .figures import FigureHelper  # matplotlib's import on another core, from the start of the run
+    if not args.no_plot and args.hil is None and args.monte_carlo is None:
+        # matplotlib's import on another core, from the start of the run: it pays even for a 1 s in-process
+        # run (0.667 against 0.699 s drawn in this process, medians of 21 interleaved rounds), now that the
+        # helper starts before numpy's import and ends without the interpreter's teardown
+        from .figures import FigureHelper
         figures = FigureHelper()
     try:
         return _run(args, figures)
@@ -188,9 +190,6 @@ def _run(args, figures) -> int:
         return _monte_carlo(scn, args)
     if args.workers or args.scheduler:
         _run_parser().error("--workers and --scheduler need --monte-carlo N")
-    if figures is not None and args.backend != "fmu" and scn["scenario"]["duration_s"] < FIGURE_HELPER_MIN_S:
-        figures.close()  # a short in-process run is over before the helper has matplotlib: drawn here
-        figures = None
     paths = None
     run_steps(scn, args.checkpoint_every_s, bool(args.realtime) or args.record_sensors)  # whole numbers of steps
     out = check_out_dir(args.out, scn.name)  # a used output directory is refused before an FMU is built
@@ -204,13 +203,6 @@ def _run(args, figures) -> int:
                        record_sensors=args.record_sensors, fmu_paths=paths,  # checked once, not again
                        figures=figures)
     return _report(res, out, not args.no_plot)
-
-
-#: the figure helper (orchestrator.figures) pays when the run's own work outlasts its set-up of matplotlib
-#: (about 0.6 s on 2 cores): always with FMUs, in-process from this much simulated time (a 1 s in-process
-#: run took 0.97 s drawing its figure itself and 1.10 s with the helper, medians of bench_startup.py);
-#: started before the scenario is read, and closed when an in-process scenario turns out shorter
-FIGURE_HELPER_MIN_S = 200.0
 
 
 def _monte_carlo(scn, args) -> int:
