@@ -43,16 +43,21 @@ from orchestrator.run import fmu_sources
 from orchestrator.scenario import load_scenario
 
 
+def per_run(runs: list[dict]) -> dict:
+    """From a study's run records: the mean run loop, the mean set-up on a worker (task time minus run
+    loop) and the largest set-up (a worker's first run, its imports)."""
+    setups = [r["task_wall_s"] - r["wall_s"] for r in runs]
+    return {"loop": statistics.mean(r["wall_s"] for r in runs), "setup": statistics.mean(setups),
+            "first": max(setups)}
+
+
 def study(n: int, duration_s: float, workers: int, scenario: str = "mars_ln100s") -> tuple[float, dict, dict]:
     with tempfile.TemporaryDirectory(prefix="sains-mc-") as tmp:
         t0 = time.perf_counter()
         mc = run_study(scenario, n, Path(tmp) / "study", workers=workers, duration_s=duration_s)
         wall = time.perf_counter() - t0
         runs = [json.loads(p.read_text()) for p in sorted((Path(tmp) / "study" / "runs").glob("*.json"))]
-    loop = statistics.mean(r["wall_s"] for r in runs)
-    setup = statistics.mean(r["task_wall_s"] - r["wall_s"] for r in runs)
-    first = max(r["task_wall_s"] - r["wall_s"] for r in runs)
-    return wall, mc, {"loop": loop, "setup": setup, "first": first}
+    return wall, mc, per_run(runs)
 
 
 def whole_process(n: int, duration_s: float, workers: int, scenario: str = "mars_ln100s") -> tuple[float, dict, dict]:
@@ -68,27 +73,22 @@ def whole_process(n: int, duration_s: float, workers: int, scenario: str = "mars
         wall = time.perf_counter() - t0
         mc = json.loads((out / "montecarlo.json").read_text())
         runs = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
-    loop = statistics.mean(r["wall_s"] for r in runs)
-    setup = statistics.mean(r["task_wall_s"] - r["wall_s"] for r in runs)
-    first = max(r["task_wall_s"] - r["wall_s"] for r in runs)
-    return wall, mc, {"loop": loop, "setup": setup, "first": first}
+    return wall, mc, per_run(runs)
 
 
 def idle_share(quiet: bool, seconds: float = 10.0) -> float:
     """Percent of a core a waiting two-worker LocalCluster takes (this process and its children)."""
-    import dask
     import psutil
-    from dask.distributed import Client, LocalCluster
 
-    from orchestrator.dask_cluster import _no_http_server, connect
+    import orchestrator.dask_cluster as dc
 
-    if quiet:
-        client, cluster = connect(None, 2)
-    else:
-        with _no_http_server(), dask.config.set({"distributed.worker.profile.enabled": False}):
-            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, silence_logs=40,
-                                   dashboard_address=None, preload=["orchestrator.dask_nohttp"])
-        client = Client(cluster)
+    saved = dc.LOCAL_QUIET, dc.LOCAL_NO_DASHBOARD
+    if not quiet:  # the studies' cluster with distributed's intervals, the profiler off as in both
+        dc.LOCAL_QUIET, dc.LOCAL_NO_DASHBOARD = {}, {"distributed.worker.profile.enabled": False}
+    try:
+        client, cluster = dc.connect(None, 2)
+    finally:
+        dc.LOCAL_QUIET, dc.LOCAL_NO_DASHBOARD = saved
     try:
         time.sleep(2.0)  # past the start
         me = psutil.Process()
