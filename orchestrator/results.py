@@ -165,7 +165,8 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
 
     The rows are parsed by numpy's C reader (``np.loadtxt``), which reads each number as ``float`` does
     (correctly rounded: the same bits), 2.4 times as fast (100 Monte Carlo runs of 1001 rows: 0.81 ->
-    0.33 s).  A row that is not numbers, or not as long as the header, raises ValueError."""
+    0.33 s).  A row that is not numbers, or not as long as the header, raises ValueError (its message
+names no file: the caller does)."""
     import warnings
 
     with open(path, newline="") as fh:
@@ -179,7 +180,7 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
     if data.size == 0:
         data = np.zeros((0, len(header)))
     if data.shape[1] != len(header):
-        raise ValueError(f"{path}: rows of {data.shape[1]} values under a header of {len(header)} columns")
+        raise ValueError(f"not rows of {len(header)} numbers: its rows have {data.shape[1]}")
     return {c: data[:, j] for j, c in enumerate(header)}
 
 
