@@ -26,6 +26,7 @@ from pathlib import Path
 
 from interleave import add_tree_options, interleaved, trees_of  # benchmarks/interleave.py, beside this script
 
+
 def one_run(tree: Path, backend: str, scenario: str, work: Path, k: int) -> float:
     out = work / f"{tree.name}-{backend}-{k}"
     env = dict(os.environ, PYTHONPATH=str(tree))

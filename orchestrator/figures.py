@@ -6,9 +6,9 @@ module as a second process (``python -m orchestrator.figures``) before it loads 
 helper imports matplotlib and, unless the request is already waiting, draws a throw-away figure (the
 fonts and the renderer set up) on another core while the run goes on, then waits for one line on its
 standard input: JSON naming the output directory, the written time series, its plotted columns, the
-title and the scenario.  It draws
-:func:`draw_run_figures` from that file, the same function and the same columns as the run would
-itself, prints ``ok`` and exits.  The request names files and a title: no code comes from it.
+title and the scenario.  It draws :func:`draw_run_figures` from that file, the same function and the
+same columns as the run would itself, prints ``ok`` and exits.  The request names files and a title:
+no code comes from it.
 
 When the helper cannot start, fails or is gone, the run draws the figures itself (nothing is lost)
 and says so in one line.  The helper writes nothing but the figures of the run's output directory

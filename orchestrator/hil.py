@@ -41,7 +41,6 @@ __all__ = ["PORT_OFFSETS", "NAV_OFFSET", "DEFAULT_LISTEN", "stream_adapters", "r
            "parse_hostport", "sensor_outputs"]
 
 
-
 def parse_hostport(text: str, field: str) -> tuple[str, int]:
     host, sep, port = str(text).rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) <= 65535 - NAV_OFFSET:
